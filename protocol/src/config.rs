@@ -1,0 +1,928 @@
+//! The run config: one TOML schema for every parameter of the system model, two presets,
+//! and the single place where a file is resolved and validated.
+//!
+//! A file names a `preset` (`"default"`, the system model's defaults, or `"paper"`, the
+//! paper's literal choices) and overrides any subset of its keys. Loading merges the file's
+//! tables over the preset, deserialises the result with unknown keys refused, and then
+//! checks every value against its allowed range. Every error names the key.
+
+// `!(x > y)` is deliberate here: it also refuses NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use std::fmt;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// A position in metres, `[x, y, z]`.
+pub type Point = [f64; 3];
+
+/// Which preset a config starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// The system model's defaults (MODEL.md).
+    #[default]
+    Default,
+    /// The paper's literal choices where the system model departs from them.
+    Paper,
+}
+
+impl Preset {
+    pub const NAMES: &'static str = "\"default\" | \"paper\"";
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "default" => Some(Self::Default),
+            "paper" => Some(Self::Paper),
+            _ => None,
+        }
+    }
+}
+
+/// The complete, resolved run config. Every process of a run receives the same one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The preset the file started from (informational once resolved).
+    pub preset: Preset,
+    pub geometry: Geometry,
+    pub motion: Motion,
+    pub target: Target,
+    pub sensing: Sensing,
+    pub report: ReportLink,
+    pub fas: Fas,
+    pub constraints: Constraints,
+    pub reward: Reward,
+    pub estimator: Estimator,
+    pub learning: Learning,
+    pub epochs: Epochs,
+    pub seeds: Seeds,
+}
+
+/// Start positions, the BS and the world box (m).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Geometry {
+    /// The active UAV (`k = 0`), which transmits the measuring signal.
+    pub active_start: Point,
+    /// The passive UAVs (`k = 1..`), each with a fluid antenna. At least 3.
+    pub passive_start: Vec<Point>,
+    pub bs: Point,
+    pub target_start: Point,
+    /// Every start (UAVs and target) is perturbed per episode, uniformly by up to this
+    /// many metres along each axis.
+    pub init_jitter_m: f64,
+    pub box_min: Point,
+    pub box_max: Point,
+}
+
+/// Time and controlled-UAV motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motion {
+    pub slot_s: f64,
+    pub episode_slots: usize,
+    pub uav_speed_mps: f64,
+    /// Heading changes an action may make in one slot (degrees).
+    pub heading_changes_deg: Vec<f64>,
+    /// Absolute climb angles an action may choose (degrees).
+    pub climb_angles_deg: Vec<f64>,
+}
+
+/// The shape a target flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Trajectory {
+    /// Horizontal arc of constant radius.
+    CLine,
+    /// Helix of constant radius and climb rate.
+    UniformCircle,
+    /// Constant altitude, heading swinging sinusoidally.
+    SLine,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    pub trajectory: Trajectory,
+    /// Total speed (m/s).
+    pub speed_mps: f64,
+    /// Probability per slot of a random ±90° turn (half left, half right).
+    pub uncertainty: f64,
+    pub turn_deg: f64,
+    pub c_line_radius_m: f64,
+    pub circle_radius_m: f64,
+    pub circle_climb_mps: f64,
+    pub s_line_amplitude_deg: f64,
+    pub s_line_period_s: f64,
+}
+
+/// How a passive UAV's ranging error grows with the sensing SNR.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ranging {
+    /// Cramér–Rao bound of time-of-arrival ranging: `σ = c / (2π B_rms √(2γ))`.
+    Crlb,
+    /// The paper's Prop. 1: `σ² = 1/γ`.
+    Paper,
+}
+
+/// The sensing link active → target → passive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensing {
+    pub ranging: Ranging,
+    pub active_power_w: f64,
+    pub rcs_m2: f64,
+    pub noise_dbm: f64,
+    pub carrier_hz: f64,
+    /// Matched-filter processing gain applied to the sensing SNR (linear).
+    pub processing_gain: f64,
+    pub radar_bandwidth_hz: f64,
+    /// The constant `B` of the paper's Prop. 1 (`e = B σ`); used only by that formula.
+    pub prop1_b: f64,
+}
+
+/// The report link passive UAV → BS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportLink {
+    pub carrier_hz: f64,
+    pub path_loss_exponent: f64,
+    pub ref_distance_m: f64,
+    pub shadowing_std_db: f64,
+    /// Decorrelation distance of the AR(1) shadowing; 0 draws it afresh every slot.
+    pub shadowing_corr_m: f64,
+    /// Number of paths `I`; path 1 is line of sight.
+    pub paths: usize,
+    pub passive_power_w: f64,
+    pub noise_dbm: f64,
+    pub payload_bits: f64,
+    pub bandwidth_hz: f64,
+    pub deadline_s: f64,
+}
+
+/// What an agent knows of its report channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Csi {
+    /// Measured gain of every port (dB).
+    Ports,
+    /// Per-path complex gains and the large-scale loss.
+    Paths,
+    /// Angles of departure only (the paper's state).
+    Aod,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fas {
+    /// Number of ports `N`.
+    pub ports: usize,
+    /// Antenna length in wavelengths `S`.
+    pub size_wavelengths: f64,
+    pub csi: Csi,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Constraints {
+    pub l_min_m: f64,
+    pub l_max_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenaltyMode {
+    /// `R = −ξ/ξ_scale − penalty · violations`.
+    Add,
+    /// `R = −ξ/ξ_scale` without violation, else `−penalty` (the paper).
+    Replace,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reward {
+    pub penalty_mode: PenaltyMode,
+    pub xi_scale_m: f64,
+    pub penalty: f64,
+}
+
+/// The BS's positioning solver.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Estimator {
+    pub max_iterations: usize,
+    /// Stop when a step moves the estimate less than this (m).
+    pub tolerance_m: f64,
+}
+
+/// The training scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algo {
+    Ar,
+    Vd,
+    Iql,
+    NoTransformer,
+    NoRnn,
+    NoFas,
+    Heuristic,
+}
+
+impl Algo {
+    pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic";
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Learning {
+    pub algo: Algo,
+    /// Width of the local Q network's hidden layer and GRU state (= χ size).
+    pub hidden: usize,
+    pub coordinator_heads: usize,
+    pub coordinator_dim: usize,
+    /// Slots of χ history the coordinator attends over (`T_H`).
+    pub history_slots: usize,
+    pub mixer_embed: usize,
+    /// Weight of a TD error with `Q_G − Q^T ≥ 0` (eq. loss_updated).
+    pub delta: f64,
+    pub gamma: f64,
+    pub batch_episodes: usize,
+    pub buffer_episodes: usize,
+    pub lr: f64,
+    pub grad_clip: f64,
+    pub target_sync_updates: usize,
+    pub eps_start: f64,
+    pub eps_end: f64,
+    pub eps_anneal_steps: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Epochs {
+    pub count: usize,
+    pub train_episodes: usize,
+    pub eval_episodes: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Seeds {
+    /// Seeds training episodes, networks and exploration.
+    pub seed: u64,
+    /// Seeds the evaluation episodes, the same at every epoch.
+    pub eval_seed: u64,
+}
+
+impl RunConfig {
+    /// The system model's defaults.
+    pub fn default_preset() -> Self {
+        Self {
+            preset: Preset::Default,
+            geometry: Geometry {
+                active_start: [300.0, 300.0, 300.0],
+                passive_start: vec![
+                    [237.0, 890.0, 744.0],
+                    [310.0, 743.0, 891.0],
+                    [832.0, 497.0, 328.0],
+                    [548.0, 647.0, 400.0],
+                ],
+                bs: [0.0, 0.0, 20.0],
+                target_start: [500.0, 600.0, 500.0],
+                init_jitter_m: 0.0,
+                box_min: [0.0, 0.0, 20.0],
+                box_max: [1500.0, 1500.0, 1200.0],
+            },
+            motion: Motion {
+                slot_s: 1.0,
+                episode_slots: 25,
+                uav_speed_mps: 5.0,
+                heading_changes_deg: vec![-60.0, -30.0, 0.0, 30.0, 60.0],
+                climb_angles_deg: vec![-60.0, -30.0, 0.0, 30.0, 60.0],
+            },
+            target: Target {
+                trajectory: Trajectory::CLine,
+                speed_mps: 5.0,
+                uncertainty: 0.0,
+                turn_deg: 90.0,
+                c_line_radius_m: 300.0,
+                circle_radius_m: 100.0,
+                circle_climb_mps: 0.5,
+                s_line_amplitude_deg: 60.0,
+                s_line_period_s: 10.0,
+            },
+            sensing: Sensing {
+                ranging: Ranging::Crlb,
+                active_power_w: 5.0,
+                rcs_m2: 0.1,
+                noise_dbm: -90.0,
+                carrier_hz: 2e9,
+                processing_gain: 1e4,
+                radar_bandwidth_hz: 20e6,
+                prop1_b: 1.0,
+            },
+            report: ReportLink {
+                carrier_hz: 2e9,
+                path_loss_exponent: 2.2,
+                ref_distance_m: 1.0,
+                shadowing_std_db: 4.0,
+                shadowing_corr_m: 50.0,
+                paths: 5,
+                passive_power_w: 5.0,
+                noise_dbm: -90.0,
+                payload_bits: 1000.0,
+                bandwidth_hz: 1e6,
+                deadline_s: 0.03,
+            },
+            fas: Fas {
+                ports: 32,
+                size_wavelengths: 5.0,
+                csi: Csi::Ports,
+            },
+            constraints: Constraints {
+                l_min_m: 20.0,
+                l_max_m: 1000.0,
+            },
+            reward: Reward {
+                penalty_mode: PenaltyMode::Add,
+                xi_scale_m: 10.0,
+                penalty: 10.0,
+            },
+            estimator: Estimator {
+                max_iterations: 20,
+                tolerance_m: 1e-6,
+            },
+            learning: Learning {
+                algo: Algo::Ar,
+                hidden: 64,
+                coordinator_heads: 4,
+                coordinator_dim: 64,
+                history_slots: 8,
+                mixer_embed: 32,
+                delta: 0.5,
+                gamma: 0.99,
+                batch_episodes: 32,
+                buffer_episodes: 5000,
+                lr: 5e-4,
+                grad_clip: 10.0,
+                target_sync_updates: 200,
+                eps_start: 1.0,
+                eps_end: 0.05,
+                eps_anneal_steps: 50_000,
+            },
+            epochs: Epochs {
+                count: 200,
+                train_episodes: 20,
+                eval_episodes: 10,
+            },
+            seeds: Seeds {
+                seed: 1,
+                eval_seed: 1_000_003,
+            },
+        }
+    }
+
+    /// The paper's literal choices where the system model departs: ranging `σ² = 1/γ` with
+    /// no processing gain, AoD-only state, shadowing drawn afresh every slot, and the
+    /// replace-mode penalty of 1e6 with `ξ_scale = 1`.
+    pub fn paper_preset() -> Self {
+        let mut c = Self::default_preset();
+        c.preset = Preset::Paper;
+        c.sensing.ranging = Ranging::Paper;
+        c.sensing.processing_gain = 1.0;
+        c.report.shadowing_corr_m = 0.0;
+        c.fas.csi = Csi::Aod;
+        c.reward.penalty_mode = PenaltyMode::Replace;
+        c.reward.penalty = 1e6;
+        c.reward.xi_scale_m = 1.0;
+        c
+    }
+
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Default => Self::default_preset(),
+            Preset::Paper => Self::paper_preset(),
+        }
+    }
+
+    /// Reads, resolves and validates a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigLoadError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigLoadError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Resolves a TOML text over its preset and validates the result.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigLoadError> {
+        let user: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigLoadError::Syntax(e.to_string()))?;
+        let preset = match user.get("preset") {
+            None => Preset::Default,
+            Some(toml::Value::String(s)) => {
+                Preset::from_name(s).ok_or_else(|| ConfigLoadError::Key {
+                    key: "preset".into(),
+                    message: format!("unknown preset {s:?}, allowed: {}", Preset::NAMES),
+                })?
+            }
+            Some(other) => {
+                return Err(ConfigLoadError::Key {
+                    key: "preset".into(),
+                    message: format!(
+                        "expected a string ({}), found a {}",
+                        Preset::NAMES,
+                        other.type_str()
+                    ),
+                });
+            }
+        };
+        let mut merged = toml::Table::try_from(Self::preset(preset))
+            .map_err(|e| ConfigLoadError::Syntax(format!("preset does not serialise: {e}")))?;
+        merge_tables(&mut merged, user);
+        let config: Self =
+            serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(|e| {
+                let key = e.path().to_string();
+                ConfigLoadError::Key {
+                    key: if key == "." {
+                        "(top level)".into()
+                    } else {
+                        key
+                    },
+                    message: e.into_inner().to_string(),
+                }
+            })?;
+        config.validate().map_err(ConfigLoadError::Invalid)?;
+        Ok(config)
+    }
+
+    /// The config as TOML, as written to a run folder.
+    pub fn to_toml_string(&self) -> String {
+        // Serialising plain data of this schema cannot fail.
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Number of controlled UAVs (one active plus the passive ones).
+    pub fn uav_count(&self) -> usize {
+        1 + self.geometry.passive_start.len()
+    }
+
+    /// Checks every value against its allowed range; returns all the problems at once.
+    pub fn validate(&self) -> Result<(), Vec<Violation>> {
+        let mut v = Checker::default();
+        let g = &self.geometry;
+        for axis in 0..3 {
+            let key = format!("geometry.box_max[{axis}]");
+            if !(g.box_max[axis] > g.box_min[axis]) || !g.box_max[axis].is_finite() {
+                v.push(
+                    &key,
+                    g.box_max[axis],
+                    &format!(
+                        "finite and > geometry.box_min[{axis}] = {}",
+                        g.box_min[axis]
+                    ),
+                );
+            }
+            v.finite(&format!("geometry.box_min[{axis}]"), g.box_min[axis]);
+            v.finite(&format!("geometry.bs[{axis}]"), g.bs[axis]);
+        }
+        v.inside_box("geometry.active_start", g.active_start, g);
+        v.inside_box("geometry.target_start", g.target_start, g);
+        if g.passive_start.len() < 3 || g.passive_start.len() > 16 {
+            v.push(
+                "geometry.passive_start",
+                g.passive_start.len() as f64,
+                "3 to 16 passive UAVs (the BS needs 3 reports to position)",
+            );
+        }
+        for (i, p) in g.passive_start.iter().enumerate() {
+            v.inside_box(&format!("geometry.passive_start[{i}]"), *p, g);
+        }
+        v.range("geometry.init_jitter_m", g.init_jitter_m, 0.0, 1000.0);
+
+        let m = &self.motion;
+        v.positive("motion.slot_s", m.slot_s);
+        v.count("motion.episode_slots", m.episode_slots, 1, 100_000);
+        v.positive("motion.uav_speed_mps", m.uav_speed_mps);
+        v.count(
+            "motion.heading_changes_deg",
+            m.heading_changes_deg.len(),
+            1,
+            64,
+        );
+        for (i, a) in m.heading_changes_deg.iter().enumerate() {
+            v.range(
+                &format!("motion.heading_changes_deg[{i}]"),
+                *a,
+                -180.0,
+                180.0,
+            );
+        }
+        v.count("motion.climb_angles_deg", m.climb_angles_deg.len(), 1, 64);
+        for (i, a) in m.climb_angles_deg.iter().enumerate() {
+            v.range(&format!("motion.climb_angles_deg[{i}]"), *a, -90.0, 90.0);
+        }
+
+        let t = &self.target;
+        v.positive("target.speed_mps", t.speed_mps);
+        v.range("target.uncertainty", t.uncertainty, 0.0, 1.0);
+        v.range("target.turn_deg", t.turn_deg, -180.0, 180.0);
+        v.positive("target.c_line_radius_m", t.c_line_radius_m);
+        v.positive("target.circle_radius_m", t.circle_radius_m);
+        v.range("target.circle_climb_mps", t.circle_climb_mps, 0.0, f64::MAX);
+        v.range(
+            "target.s_line_amplitude_deg",
+            t.s_line_amplitude_deg,
+            0.0,
+            180.0,
+        );
+        v.positive("target.s_line_period_s", t.s_line_period_s);
+        let chord_limit = |radius: f64| 2.0 * radius / m.slot_s;
+        match t.trajectory {
+            Trajectory::CLine if t.speed_mps >= chord_limit(t.c_line_radius_m) => v.push(
+                "target.speed_mps",
+                t.speed_mps,
+                &format!(
+                    "< 2·target.c_line_radius_m/motion.slot_s = {} (one slot's chord must fit the arc)",
+                    chord_limit(t.c_line_radius_m)
+                ),
+            ),
+            Trajectory::UniformCircle => {
+                if t.speed_mps <= t.circle_climb_mps {
+                    v.push(
+                        "target.speed_mps",
+                        t.speed_mps,
+                        &format!(
+                            "> target.circle_climb_mps = {} (the helix needs horizontal speed)",
+                            t.circle_climb_mps
+                        ),
+                    );
+                } else {
+                    let horizontal = (t.speed_mps.powi(2) - t.circle_climb_mps.powi(2)).sqrt();
+                    if horizontal >= chord_limit(t.circle_radius_m) {
+                        v.push(
+                            "target.speed_mps",
+                            t.speed_mps,
+                            &format!(
+                                "horizontal speed < 2·target.circle_radius_m/motion.slot_s = {}",
+                                chord_limit(t.circle_radius_m)
+                            ),
+                        );
+                    }
+                }
+            }
+            _ => {}
+        }
+
+        let s = &self.sensing;
+        v.positive("sensing.active_power_w", s.active_power_w);
+        v.positive("sensing.rcs_m2", s.rcs_m2);
+        v.range("sensing.noise_dbm", s.noise_dbm, -300.0, 100.0);
+        v.positive("sensing.carrier_hz", s.carrier_hz);
+        v.positive("sensing.processing_gain", s.processing_gain);
+        v.positive("sensing.radar_bandwidth_hz", s.radar_bandwidth_hz);
+        v.positive("sensing.prop1_b", s.prop1_b);
+
+        let r = &self.report;
+        v.positive("report.carrier_hz", r.carrier_hz);
+        v.positive("report.path_loss_exponent", r.path_loss_exponent);
+        v.positive("report.ref_distance_m", r.ref_distance_m);
+        v.range("report.shadowing_std_db", r.shadowing_std_db, 0.0, 100.0);
+        v.range("report.shadowing_corr_m", r.shadowing_corr_m, 0.0, f64::MAX);
+        v.count("report.paths", r.paths, 1, 64);
+        v.positive("report.passive_power_w", r.passive_power_w);
+        v.range("report.noise_dbm", r.noise_dbm, -300.0, 100.0);
+        v.positive("report.payload_bits", r.payload_bits);
+        v.positive("report.bandwidth_hz", r.bandwidth_hz);
+        v.positive("report.deadline_s", r.deadline_s);
+
+        let f = &self.fas;
+        v.count("fas.ports", f.ports, 2, 1024);
+        v.positive("fas.size_wavelengths", f.size_wavelengths);
+
+        let c = &self.constraints;
+        v.range("constraints.l_min_m", c.l_min_m, 0.0, f64::MAX);
+        if !(c.l_max_m > c.l_min_m) || !c.l_max_m.is_finite() {
+            v.push(
+                "constraints.l_max_m",
+                c.l_max_m,
+                &format!("finite and > constraints.l_min_m = {}", c.l_min_m),
+            );
+        }
+
+        let w = &self.reward;
+        v.positive("reward.xi_scale_m", w.xi_scale_m);
+        v.range("reward.penalty", w.penalty, 0.0, f64::MAX);
+
+        let e = &self.estimator;
+        v.count("estimator.max_iterations", e.max_iterations, 1, 1000);
+        v.positive("estimator.tolerance_m", e.tolerance_m);
+
+        let l = &self.learning;
+        v.count("learning.hidden", l.hidden, 1, 4096);
+        v.count("learning.coordinator_dim", l.coordinator_dim, 1, 4096);
+        v.count("learning.coordinator_heads", l.coordinator_heads, 1, 64);
+        if l.coordinator_heads > 0 && l.coordinator_dim % l.coordinator_heads != 0 {
+            v.push(
+                "learning.coordinator_heads",
+                l.coordinator_heads as f64,
+                &format!(
+                    "a divisor of learning.coordinator_dim = {}",
+                    l.coordinator_dim
+                ),
+            );
+        }
+        v.count(
+            "learning.history_slots",
+            l.history_slots,
+            1,
+            m.episode_slots.max(1),
+        );
+        v.count("learning.mixer_embed", l.mixer_embed, 1, 4096);
+        if !(l.delta > 0.0 && l.delta <= 1.0) {
+            v.push("learning.delta", l.delta, "in (0, 1]");
+        }
+        v.range("learning.gamma", l.gamma, 0.0, 1.0);
+        v.count("learning.batch_episodes", l.batch_episodes, 1, 4096);
+        v.count(
+            "learning.buffer_episodes",
+            l.buffer_episodes,
+            l.batch_episodes.max(1),
+            10_000_000,
+        );
+        v.positive("learning.lr", l.lr);
+        v.positive("learning.grad_clip", l.grad_clip);
+        v.count(
+            "learning.target_sync_updates",
+            l.target_sync_updates,
+            1,
+            usize::MAX,
+        );
+        v.range("learning.eps_start", l.eps_start, 0.0, 1.0);
+        v.range(
+            "learning.eps_end",
+            l.eps_end,
+            0.0,
+            l.eps_start.clamp(0.0, 1.0),
+        );
+
+        let p = &self.epochs;
+        v.count("epochs.count", p.count, 1, 1_000_000);
+        v.count("epochs.train_episodes", p.train_episodes, 1, 1_000_000);
+        v.count("epochs.eval_episodes", p.eval_episodes, 1, 1_000_000);
+
+        v.finish()
+    }
+}
+
+/// Recursively lays `over`'s keys onto `base`: tables merge, every other value replaces.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// One value outside its allowed range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Violation {
+    pub key: String,
+    pub value: f64,
+    pub allowed: String,
+}
+
+impl fmt::Display for Violation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} = {} is out of range (allowed: {})",
+            self.key, self.value, self.allowed
+        )
+    }
+}
+
+#[derive(Default)]
+struct Checker(Vec<Violation>);
+
+impl Checker {
+    fn push(&mut self, key: &str, value: f64, allowed: &str) {
+        self.0.push(Violation {
+            key: key.to_string(),
+            value,
+            allowed: allowed.to_string(),
+        });
+    }
+
+    fn finite(&mut self, key: &str, x: f64) {
+        if !x.is_finite() {
+            self.push(key, x, "a finite number");
+        }
+    }
+
+    fn positive(&mut self, key: &str, x: f64) {
+        if !(x > 0.0 && x.is_finite()) {
+            self.push(key, x, "finite and > 0");
+        }
+    }
+
+    fn range(&mut self, key: &str, x: f64, lo: f64, hi: f64) {
+        if !(x >= lo && x <= hi && x.is_finite()) {
+            let hi = if hi == f64::MAX {
+                "∞".to_string()
+            } else {
+                hi.to_string()
+            };
+            self.push(key, x, &format!("[{lo}, {hi}]"));
+        }
+    }
+
+    fn count(&mut self, key: &str, n: usize, lo: usize, hi: usize) {
+        if n < lo || n > hi {
+            let hi = if hi == usize::MAX {
+                "∞".to_string()
+            } else {
+                hi.to_string()
+            };
+            self.push(key, n as f64, &format!("{lo} to {hi}"));
+        }
+    }
+
+    fn inside_box(&mut self, key: &str, p: Point, g: &Geometry) {
+        for axis in 0..3 {
+            if !(p[axis] >= g.box_min[axis] && p[axis] <= g.box_max[axis]) {
+                self.push(
+                    &format!("{key}[{axis}]"),
+                    p[axis],
+                    &format!(
+                        "inside the world box [{}, {}]",
+                        g.box_min[axis], g.box_max[axis]
+                    ),
+                );
+            }
+        }
+    }
+
+    fn finish(self) -> Result<(), Vec<Violation>> {
+        if self.0.is_empty() {
+            Ok(())
+        } else {
+            Err(self.0)
+        }
+    }
+}
+
+/// Why a config could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigLoadError {
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("config is not valid TOML: {0}")]
+    Syntax(String),
+    #[error("config key `{key}`: {message}")]
+    Key { key: String, message: String },
+    #[error("config has {} invalid value(s):\n  {}", .0.len(), .0.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("\n  "))]
+    Invalid(Vec<Violation>),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key_error(text: &str) -> (String, String) {
+        match RunConfig::from_toml_str(text) {
+            Err(ConfigLoadError::Key { key, message }) => (key, message),
+            other => panic!("expected a key error, got {other:?}"),
+        }
+    }
+
+    fn violations(text: &str) -> Vec<Violation> {
+        match RunConfig::from_toml_str(text) {
+            Err(ConfigLoadError::Invalid(v)) => v,
+            other => panic!("expected invalid values, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn empty_file_is_the_default_preset() {
+        assert_eq!(
+            RunConfig::from_toml_str("").unwrap(),
+            RunConfig::default_preset()
+        );
+    }
+
+    #[test]
+    fn both_presets_are_valid() {
+        RunConfig::default_preset().validate().unwrap();
+        RunConfig::paper_preset().validate().unwrap();
+    }
+
+    #[test]
+    fn paper_preset_holds_the_papers_literal_choices() {
+        let c = RunConfig::from_toml_str("preset = \"paper\"").unwrap();
+        assert_eq!(c.sensing.ranging, Ranging::Paper);
+        assert_eq!(c.fas.csi, Csi::Aod);
+        assert_eq!(c.reward.penalty, 1e6);
+        assert_eq!(c.reward.xi_scale_m, 1.0);
+        assert_eq!(c.reward.penalty_mode, PenaltyMode::Replace);
+        assert_eq!(c.sensing.processing_gain, 1.0);
+    }
+
+    #[test]
+    fn file_overrides_only_the_keys_it_names() {
+        let c = RunConfig::from_toml_str("preset = \"paper\"\n[fas]\nports = 8\n").unwrap();
+        assert_eq!(c.fas.ports, 8);
+        assert_eq!(
+            c.fas.csi,
+            Csi::Aod,
+            "untouched key keeps the preset's value"
+        );
+        assert_eq!(c.sensing.ranging, Ranging::Paper);
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let c = RunConfig::paper_preset();
+        assert_eq!(RunConfig::from_toml_str(&c.to_toml_string()).unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let (key, message) = key_error("[fas]\nportz = 3\n");
+        assert_eq!(key, "fas.portz");
+        assert!(message.contains("portz"), "{message}");
+        let (key, message) = key_error("colour = 3\n");
+        assert!(message.contains("colour"), "{key}: {message}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let (key, message) = key_error("[sensing]\nactive_power_w = \"five\"\n");
+        assert_eq!(key, "sensing.active_power_w");
+        assert!(message.contains("invalid type"), "{message}");
+        let (key, _) = key_error("[learning]\nalgo = \"qmix\"\n");
+        assert_eq!(key, "learning.algo");
+    }
+
+    #[test]
+    fn bad_preset_is_named() {
+        let (key, message) = key_error("preset = \"fancy\"");
+        assert_eq!(key, "preset");
+        assert!(message.contains("fancy") && message.contains("paper"));
+    }
+
+    #[test]
+    fn out_of_range_values_name_key_and_range() {
+        let v = violations("[fas]\nports = 1\n");
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].key, "fas.ports");
+        assert_eq!(v[0].allowed, "2 to 1024");
+
+        let v = violations("[sensing]\nactive_power_w = -5.0\n");
+        assert_eq!(v[0].key, "sensing.active_power_w");
+        assert!(v[0].allowed.contains("> 0"));
+
+        let v = violations("[constraints]\nl_min_m = 1000.0\nl_max_m = 1000.0\n");
+        assert_eq!(v[0].key, "constraints.l_max_m");
+        assert!(v[0].allowed.contains("l_min_m"));
+
+        let v = violations("[target]\nuncertainty = 1.5\n");
+        assert_eq!(v[0].key, "target.uncertainty");
+
+        let v = violations("[geometry]\npassive_start = [[1.0, 1.0, 100.0], [2.0, 2.0, 100.0]]\n");
+        assert_eq!(v[0].key, "geometry.passive_start");
+
+        let v = violations("[geometry]\nactive_start = [300.0, 300.0, 5.0]\n");
+        assert_eq!(v[0].key, "geometry.active_start[2]");
+    }
+
+    #[test]
+    fn all_problems_are_reported_together() {
+        let v = violations("[fas]\nports = 0\n[report]\nbandwidth_hz = 0.0\n");
+        let keys: Vec<_> = v.iter().map(|v| v.key.as_str()).collect();
+        assert_eq!(keys, ["report.bandwidth_hz", "fas.ports"]);
+        let text = ConfigLoadError::Invalid(v).to_string();
+        assert!(text.contains("report.bandwidth_hz") && text.contains("fas.ports"));
+    }
+
+    #[test]
+    fn nan_is_refused() {
+        let v = violations("[sensing]\nrcs_m2 = nan\n");
+        assert_eq!(v[0].key, "sensing.rcs_m2");
+    }
+
+    #[test]
+    fn helix_faster_than_its_climb_rate_is_required() {
+        let v = violations("[target]\ntrajectory = \"uniform_circle\"\nspeed_mps = 0.4\n");
+        assert_eq!(v[0].key, "target.speed_mps");
+    }
+}

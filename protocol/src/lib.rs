@@ -1,0 +1,16 @@
+//! What every armarl process shares: the run config schema and its validation, the ids that
+//! name runs, agents, episodes and updates, and the protocol version.
+//!
+//! Modules:
+//! - [`config`]: the TOML run config, its `default` and `paper` presets, and validation.
+//! - [`ids`]: newtypes for run ids, agent indices, episode ids and update numbers.
+//!
+//! The wire messages (headers and service names) join this crate with the training cluster.
+
+pub mod config;
+pub mod ids;
+
+pub use config::{ConfigLoadError, RunConfig};
+
+/// Version of the wire protocol; a peer with another version is refused at its hello.
+pub const PROTOCOL_VERSION: u32 = 1;

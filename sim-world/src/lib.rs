@@ -1,0 +1,25 @@
+//! The physics of the armarl system model (MODEL.md): what the `world` process simulates.
+//!
+//! Modules:
+//! - [`units`]: constants and dB conversions.
+//! - [`streams`]: the seeded, portable random streams of an episode.
+//! - [`motion`]: controlled-UAV motion and the discrete action set.
+//! - [`trajectory`]: the target's trajectory shapes, speed and random turns.
+//! - [`sensing`]: the sensing SNR and both ranging-error models.
+//! - [`link`]: the report link: path loss, shadowing, paths, fading, FAS ports, SINR, latency.
+//! - [`constraints`]: the distance, box and deadline constraints.
+//! - [`observe`]: each agent's normalised local observation.
+//! - [`world`]: one episode, slot by slot.
+
+pub mod constraints;
+pub mod link;
+pub mod motion;
+pub mod observe;
+pub mod sensing;
+pub mod streams;
+pub mod trajectory;
+pub mod units;
+pub mod world;
+
+pub use motion::Vec3;
+pub use world::{Report, SlotOutcome, StepError, World, WorldParams, WorldState};

@@ -1,0 +1,121 @@
+//! Each agent's local observation (§III, "States"), normalised.
+//!
+//! Layout, in order:
+//! - every UAV: position `(q − box_min)/(box_max − box_min)` (3), heading as `cos ψ, sin ψ`
+//!   (2, no wrap-around jump), climb `θ/(π/2)` (1);
+//! - passive UAVs then: `cos φ_i` of the I angles of departure (I), the previous slot's
+//!   ranging estimate `m̂_{k,t−1} / 1000 m` (1), whether the previous report arrived (1),
+//!   and the channel knowledge of `fas.csi`:
+//!   - `ports`: every port's gain `(|g(n)|²_dB + 100)/10` (N), floored at −200 dB;
+//!   - `paths`: every path's fading `√I·ε_i` as re, im (2I) and `(L^B − 100)/10` (1);
+//!   - `aod`: nothing more.
+
+use armarl_protocol::config::Csi;
+
+use crate::link::SlotChannel;
+use crate::motion::{UavState, Vec3};
+use crate::units::to_db;
+
+/// Offset (dB) and scale (dB) of the gain and loss features.
+pub const GAIN_REF_DB: f64 = 100.0;
+pub const GAIN_SCALE_DB: f64 = 10.0;
+/// Floor of a port gain in dB, so that a zero gain stays finite.
+pub const GAIN_FLOOR_DB: f64 = -200.0;
+/// Scale of the ranging estimate feature (m).
+pub const RANGE_SCALE_M: f64 = 1000.0;
+
+/// Sizes of the observations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ObservationLayout {
+    pub csi: Csi,
+    pub paths: usize,
+    pub ports: usize,
+}
+
+impl ObservationLayout {
+    const KINEMATICS: usize = 6;
+
+    pub fn active_len(&self) -> usize {
+        Self::KINEMATICS
+    }
+
+    pub fn passive_len(&self) -> usize {
+        Self::KINEMATICS + self.paths + 2 + self.csi_len()
+    }
+
+    pub fn csi_len(&self) -> usize {
+        match self.csi {
+            Csi::Ports => self.ports,
+            Csi::Paths => 2 * self.paths + 1,
+            Csi::Aod => 0,
+        }
+    }
+
+    /// Observation length of agent k.
+    pub fn len(&self, agent: usize) -> usize {
+        if agent == 0 {
+            self.active_len()
+        } else {
+            self.passive_len()
+        }
+    }
+
+    /// Writes the kinematic features; returns how many were written.
+    pub fn write_kinematics(
+        &self,
+        uav: &UavState,
+        box_min: Vec3,
+        box_size: Vec3,
+        out: &mut [f32],
+    ) -> usize {
+        let p = (uav.position - box_min).component_div(&box_size);
+        out[0] = p.x as f32;
+        out[1] = p.y as f32;
+        out[2] = p.z as f32;
+        out[3] = uav.heading.cos() as f32;
+        out[4] = uav.heading.sin() as f32;
+        out[5] = (uav.climb / std::f64::consts::FRAC_PI_2) as f32;
+        Self::KINEMATICS
+    }
+
+    /// Writes a passive UAV's features after its kinematics.
+    pub fn write_passive(
+        &self,
+        channel: &SlotChannel,
+        last_estimate_m: f64,
+        last_delivered: bool,
+        out: &mut [f32],
+    ) {
+        let mut i = Self::KINEMATICS;
+        for &c in &channel.cos_aod {
+            out[i] = c as f32;
+            i += 1;
+        }
+        out[i] = (last_estimate_m / RANGE_SCALE_M) as f32;
+        out[i + 1] = if last_delivered { 1.0 } else { 0.0 };
+        i += 2;
+        match self.csi {
+            Csi::Ports => {
+                for &g in &channel.port_gain {
+                    out[i] = gain_feature(g);
+                    i += 1;
+                }
+            }
+            Csi::Paths => {
+                let scale = (self.paths as f64).sqrt();
+                for e in &channel.fading {
+                    out[i] = (scale * e.re) as f32;
+                    out[i + 1] = (scale * e.im) as f32;
+                    i += 2;
+                }
+                out[i] = ((channel.path_loss_db - GAIN_REF_DB) / GAIN_SCALE_DB) as f32;
+            }
+            Csi::Aod => {}
+        }
+    }
+}
+
+/// The normalised feature of a linear power gain.
+pub fn gain_feature(gain: f64) -> f32 {
+    ((to_db(gain).max(GAIN_FLOOR_DB) + GAIN_REF_DB) / GAIN_SCALE_DB) as f32
+}
