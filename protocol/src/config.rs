@@ -754,15 +754,12 @@ impl Checker {
     }
 
     fn inside_box(&mut self, key: &str, p: Point, g: &Geometry) {
-        for axis in 0..3 {
-            if !(p[axis] >= g.box_min[axis] && p[axis] <= g.box_max[axis]) {
+        for (axis, ((&x, &lo), &hi)) in p.iter().zip(&g.box_min).zip(&g.box_max).enumerate() {
+            if !(x >= lo && x <= hi) {
                 self.push(
                     &format!("{key}[{axis}]"),
-                    p[axis],
-                    &format!(
-                        "inside the world box [{}, {}]",
-                        g.box_min[axis], g.box_max[axis]
-                    ),
+                    x,
+                    &format!("inside the world box [{lo}, {hi}]"),
                 );
             }
         }

@@ -1,0 +1,493 @@
+//! Target positioning at the BS (§II-C, "TDOA method") and the error analysis of §IV.
+//!
+//! - [`solve`]: weighted Gauss–Newton with Levenberg–Marquardt damping on
+//!   `min_u Σ_k w_k (‖q_0−u‖ + ‖u−q_k‖ − m̂_k)²`, Jacobian rows `(u−q_k)/d_k + (u−q_0)/d_0`.
+//! - [`Positioner`]: the BS's per-slot estimator: solves from the previous estimate with
+//!   weights `1/σ̂_k²` from its own ranging model, and predicts at constant velocity when
+//!   fewer than 3 reports arrived.
+//! - [`gdop_trace`], [`theorem1_error`], [`prop1_min_error`]: Theorem 1 and Proposition 1.
+
+use armarl_protocol::config::Estimator;
+use armarl_sim_world::Vec3;
+use armarl_sim_world::sensing::SensingModel;
+use nalgebra::{Matrix3, Vector3};
+
+/// Reports needed to position (three unknowns).
+pub const MIN_REPORTS: usize = 3;
+
+/// One delivered report: where its UAV was, the range it measured, and its weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    pub position: Vec3,
+    /// Bistatic range active → target → this UAV (m).
+    pub range_m: f64,
+    /// `w_k`, usually `1/σ̂_k²`.
+    pub weight: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveOptions {
+    pub max_iterations: usize,
+    pub tolerance_m: f64,
+}
+
+impl From<&Estimator> for SolveOptions {
+    fn from(e: &Estimator) -> Self {
+        Self {
+            max_iterations: e.max_iterations,
+            tolerance_m: e.tolerance_m,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solution {
+    pub position: Vec3,
+    pub iterations: usize,
+    /// Whether the last step moved less than the tolerance.
+    pub converged: bool,
+    /// Weighted squared residual at the solution.
+    pub cost: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    #[error("{got} report(s) arrived; positioning needs at least {MIN_REPORTS}")]
+    TooFewReports { got: usize },
+    #[error("report {index} is not finite or has a non-positive weight: {measurement:?}")]
+    BadMeasurement {
+        index: usize,
+        measurement: Measurement,
+    },
+    #[error("the start point or the active UAV's position is not finite")]
+    BadStart,
+}
+
+/// Residuals and normal equations at `u`: returns (cost, JᵀWJ, JᵀWr).
+fn normal_equations(
+    active: Vec3,
+    meas: &[Measurement],
+    u: Vec3,
+) -> (f64, Matrix3<f64>, Vector3<f64>) {
+    // A point exactly on a UAV has no direction; nudge the distance away from zero.
+    const EPS: f64 = 1e-9;
+    let to_active = u - active;
+    let d0 = to_active.norm().max(EPS);
+    let g0 = to_active / d0;
+    let mut jtj = Matrix3::zeros();
+    let mut jtr = Vector3::zeros();
+    let mut cost = 0.0;
+    for m in meas {
+        let to_k = u - m.position;
+        let dk = to_k.norm().max(EPS);
+        let row = to_k / dk + g0;
+        let r = d0 + dk - m.range_m;
+        cost += m.weight * r * r;
+        jtj += m.weight * row * row.transpose();
+        jtr += m.weight * r * row;
+    }
+    (cost, jtj, jtr)
+}
+
+fn cost_at(active: Vec3, meas: &[Measurement], u: Vec3) -> f64 {
+    let d0 = (u - active).norm();
+    meas.iter()
+        .map(|m| {
+            let r = d0 + (u - m.position).norm() - m.range_m;
+            m.weight * r * r
+        })
+        .sum()
+}
+
+/// Weighted Gauss–Newton / Levenberg–Marquardt from `start`.
+pub fn solve(
+    active: Vec3,
+    meas: &[Measurement],
+    start: Vec3,
+    opts: &SolveOptions,
+) -> Result<Solution, SolveError> {
+    if meas.len() < MIN_REPORTS {
+        return Err(SolveError::TooFewReports { got: meas.len() });
+    }
+    for (index, m) in meas.iter().enumerate() {
+        let finite = m.position.iter().all(|x| x.is_finite()) && m.range_m.is_finite();
+        if !(finite && m.weight > 0.0 && m.weight.is_finite()) {
+            return Err(SolveError::BadMeasurement {
+                index,
+                measurement: *m,
+            });
+        }
+    }
+    if !start.iter().chain(active.iter()).all(|x| x.is_finite()) {
+        return Err(SolveError::BadStart);
+    }
+    // Scale-free damping: weights may be of any magnitude.
+    let mut lambda = 1e-6;
+    let mut u = start;
+    let (mut cost, mut jtj, mut jtr) = normal_equations(active, meas, u);
+    let mut converged = false;
+    let mut iterations = 0;
+    while iterations < opts.max_iterations {
+        iterations += 1;
+        let mut accepted = None;
+        while lambda < 1e12 {
+            let mut a = jtj;
+            for i in 0..3 {
+                a[(i, i)] += lambda * jtj[(i, i)].max(1e-12 * jtj.trace().max(1e-300));
+            }
+            if let Some(chol) = a.cholesky() {
+                let step = -chol.solve(&jtr);
+                let candidate = u + step;
+                let c = cost_at(active, meas, candidate);
+                if c <= cost {
+                    accepted = Some((candidate, step.norm(), c));
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        let Some((next, step, _)) = accepted else {
+            // No damping finds a descent: u is a minimum to machine precision.
+            converged = true;
+            break;
+        };
+        u = next;
+        (cost, jtj, jtr) = normal_equations(active, meas, u);
+        lambda = (lambda * 0.1).max(1e-9);
+        if step < opts.tolerance_m {
+            converged = true;
+            break;
+        }
+    }
+    Ok(Solution {
+        position: u,
+        iterations,
+        converged,
+        cost,
+    })
+}
+
+/// How an estimate was made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// Solved from the delivered reports.
+    Solved { reports: usize, iterations: usize },
+    /// Predicted at constant velocity: too few reports arrived (or they could not be used).
+    Extrapolated { reports: usize },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    pub position: Vec3,
+    pub method: Method,
+}
+
+/// The BS's estimator over an episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Positioner {
+    sensing: SensingModel,
+    options: SolveOptions,
+    previous: Vec3,
+    before_previous: Vec3,
+    scratch: Vec<Measurement>,
+}
+
+impl Positioner {
+    /// A positioner whose first estimate starts at `initial` (the passive UAVs' centroid).
+    pub fn new(sensing: SensingModel, options: SolveOptions, initial: Vec3) -> Self {
+        Self {
+            sensing,
+            options,
+            previous: initial,
+            before_previous: initial,
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Starts a new episode from `initial`.
+    pub fn reset(&mut self, initial: Vec3) {
+        self.previous = initial;
+        self.before_previous = initial;
+    }
+
+    /// The last estimate (the start point before the first one).
+    pub fn previous(&self) -> Vec3 {
+        self.previous
+    }
+
+    /// Estimates `û_t` from the reports `(position, m̂)` that arrived this slot.
+    pub fn estimate(
+        &mut self,
+        active: Vec3,
+        reports: impl IntoIterator<Item = (Vec3, f64)>,
+    ) -> Estimate {
+        let prior = self.previous;
+        let d0 = (active - prior).norm();
+        self.scratch.clear();
+        for (position, range_m) in reports {
+            let sigma = self.sensing.sigma(d0, (prior - position).norm());
+            self.scratch.push(Measurement {
+                position,
+                range_m,
+                weight: 1.0 / (sigma * sigma),
+            });
+        }
+        let reports = self.scratch.len();
+        let solved = if reports >= MIN_REPORTS {
+            solve(active, &self.scratch, prior, &self.options)
+                .ok()
+                .filter(|s| s.position.iter().all(|x| x.is_finite()))
+        } else {
+            None
+        };
+        let estimate = match solved {
+            Some(s) => Estimate {
+                position: s.position,
+                method: Method::Solved {
+                    reports,
+                    iterations: s.iterations,
+                },
+            },
+            None => Estimate {
+                position: prior + (prior - self.before_previous),
+                method: Method::Extrapolated { reports },
+            },
+        };
+        self.before_previous = prior;
+        self.previous = estimate.position;
+        estimate
+    }
+}
+
+/// The rows `(u−q_k)/d_k + (u−q_0)/d_0` of W (eq. W).
+fn jacobian_rows(active: Vec3, passives: &[Vec3], target: Vec3) -> impl Iterator<Item = Vec3> + '_ {
+    let to_active = target - active;
+    let g0 = to_active / to_active.norm();
+    passives.iter().map(move |q| {
+        let to_k = target - q;
+        to_k / to_k.norm() + g0
+    })
+}
+
+/// `Tr((WᵀW)^{-1})`, the GDOP of the bistatic solution; `None` for a degenerate geometry.
+pub fn gdop_trace(active: Vec3, passives: &[Vec3], target: Vec3) -> Option<f64> {
+    let mut wtw = Matrix3::zeros();
+    for row in jacobian_rows(active, passives, target) {
+        wtw += row * row.transpose();
+    }
+    let inv = wtw.try_inverse()?;
+    let t = inv.trace();
+    (t.is_finite() && t > 0.0).then_some(t)
+}
+
+/// Theorem 1: `ξ = √(σ² Tr((WᵀW)^{-1}))` for equal ranging errors σ.
+pub fn theorem1_error(sigma: f64, gdop_trace: f64) -> f64 {
+    (sigma * sigma * gdop_trace).sqrt()
+}
+
+/// Proposition 1: `ξ_min = 3 d_0 L_min ρ / (2(α_0 β √p_0 + Bρ))`, in the paper's constants
+/// (ρ the noise amplitude, β the reflection amplitude, B the constant of `e = Bσ`).
+pub fn prop1_min_error(
+    d0: f64,
+    l_min: f64,
+    rho: f64,
+    alpha0: f64,
+    beta: f64,
+    p0: f64,
+    b: f64,
+) -> f64 {
+    3.0 * d0 * l_min * rho / (2.0 * (alpha0 * beta * p0.sqrt() + b * rho))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armarl_protocol::RunConfig;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    fn initial_geometry() -> (Vec3, Vec<Vec3>, Vec3) {
+        let g = RunConfig::default_preset().geometry;
+        (
+            Vec3::from(g.active_start),
+            g.passive_start.iter().map(|p| Vec3::from(*p)).collect(),
+            Vec3::from(g.target_start),
+        )
+    }
+
+    fn opts() -> SolveOptions {
+        SolveOptions::from(&RunConfig::default_preset().estimator)
+    }
+
+    fn exact(active: Vec3, passives: &[Vec3], target: Vec3) -> Vec<Measurement> {
+        let d0 = (active - target).norm();
+        passives
+            .iter()
+            .map(|q| Measurement {
+                position: *q,
+                range_m: d0 + (target - q).norm(),
+                weight: 1.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn zero_noise_returns_the_truth_from_50_m_away() {
+        let (active, passives, target) = initial_geometry();
+        let meas = exact(active, &passives, target);
+        for dir in [
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, -1.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 1.0, -1.0).normalize(),
+        ] {
+            let s = solve(active, &meas, target + 50.0 * dir, &opts()).unwrap();
+            assert!(
+                (s.position - target).norm() < 1e-6,
+                "{dir:?}: {:?}",
+                s.position
+            );
+            assert!(s.converged);
+        }
+    }
+
+    #[test]
+    fn three_reports_determine_the_position() {
+        let (active, passives, target) = initial_geometry();
+        let meas = exact(active, &passives[..3], target);
+        let s = solve(
+            active,
+            &meas,
+            target + Vec3::new(20.0, -20.0, 10.0),
+            &opts(),
+        )
+        .unwrap();
+        assert!((s.position - target).norm() < 1e-6);
+    }
+
+    #[test]
+    fn monte_carlo_mse_matches_theorem_1() {
+        // σ = 3 m on all four reports, started at the truth: the LS MSE is σ²·Tr((WᵀW)^{-1}).
+        let (active, passives, target) = initial_geometry();
+        let gdop = gdop_trace(active, &passives, target).unwrap();
+        let predicted = 9.0 * gdop;
+        let clean = exact(active, &passives, target);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let trials = 20_000;
+        let mut sum = 0.0;
+        let mut noisy = clean.clone();
+        for _ in 0..trials {
+            for (n, c) in noisy.iter_mut().zip(&clean) {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                n.range_m = c.range_m + 3.0 * z;
+            }
+            let s = solve(active, &noisy, target, &opts()).unwrap();
+            sum += (s.position - target).norm_squared();
+        }
+        let mse = sum / trials as f64;
+        assert!(
+            (mse / predicted - 1.0).abs() < 0.05,
+            "MC MSE {mse} vs σ²·GDOP {predicted}"
+        );
+    }
+
+    #[test]
+    fn gdop_of_the_initial_geometry() {
+        // MODEL.md: Tr((WᵀW)^{-1}) ≈ 2.852 at the initial geometry.
+        let (active, passives, target) = initial_geometry();
+        let t = gdop_trace(active, &passives, target).unwrap();
+        assert!((t - 2.852).abs() < 5e-3, "{t}");
+        assert!((theorem1_error(3.0, t) - (9.0 * t).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gdop_hand_value_on_a_symmetric_geometry() {
+        // Active far along +z (g0 ≈ (0,0,-1) seen from the target... here exactly below),
+        // passives on the ±x, ±y axes at the target's height: rows e_x+g0, −e_x+g0, e_y+g0,
+        // −e_y+g0 with g0 = (0,0,1). WᵀW = diag(2, 2, 4) → trace of inverse = 1/2+1/2+1/4.
+        let target = Vec3::new(0.0, 0.0, 0.0);
+        let active = Vec3::new(0.0, 0.0, -100.0);
+        let passives = [
+            Vec3::new(10.0, 0.0, 0.0),
+            Vec3::new(-10.0, 0.0, 0.0),
+            Vec3::new(0.0, 10.0, 0.0),
+            Vec3::new(0.0, -10.0, 0.0),
+        ];
+        // Rows: (u−q_k)/d_k = −e_x, e_x, −e_y, e_y; (u−q_0)/d_0 = +e_z.
+        let t = gdop_trace(active, &passives, target).unwrap();
+        assert!((t - 1.25).abs() < 1e-12, "{t}");
+    }
+
+    #[test]
+    fn degenerate_geometry_has_no_gdop() {
+        let target = Vec3::new(0.0, 0.0, 0.0);
+        let passives = [Vec3::new(10.0, 0.0, 0.0); 4];
+        assert_eq!(
+            gdop_trace(Vec3::new(-10.0, 0.0, 0.0), &passives, target),
+            None
+        );
+    }
+
+    #[test]
+    fn prop1_closed_form() {
+        // 3·d0·L·ρ / (2(α0 β √p0 + Bρ)) with d0 = 400, L = 20, ρ = 1e-6, α0 = 1e-4, β = 7,
+        // p0 = 4, B = 1: numerator 3·400·20·1e-6 = 0.024; denominator 2(1e-4·7·2 + 1e-6)
+        // = 2·0.001401 = 0.002802 → 8.565_31.
+        let x = prop1_min_error(400.0, 20.0, 1e-6, 1e-4, 7.0, 4.0, 1.0);
+        assert!((x - 0.024 / 0.002802).abs() < 1e-9, "{x}");
+        // Doubling the transmit power's root (p0 ×4) nearly halves the floor when Bρ is small.
+        let y = prop1_min_error(400.0, 20.0, 1e-6, 1e-4, 7.0, 16.0, 0.0);
+        let z = prop1_min_error(400.0, 20.0, 1e-6, 1e-4, 7.0, 4.0, 0.0);
+        assert!((z / y - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn too_few_or_bad_reports_are_refused() {
+        let (active, passives, target) = initial_geometry();
+        let meas = exact(active, &passives, target);
+        assert_eq!(
+            solve(active, &meas[..2], target, &opts()),
+            Err(SolveError::TooFewReports { got: 2 })
+        );
+        let mut bad = meas.clone();
+        bad[1].range_m = f64::NAN;
+        assert!(matches!(
+            solve(active, &bad, target, &opts()),
+            Err(SolveError::BadMeasurement { index: 1, .. })
+        ));
+        let mut bad = meas;
+        bad[2].weight = 0.0;
+        assert!(solve(active, &bad, target, &opts()).is_err());
+    }
+
+    #[test]
+    fn positioner_extrapolates_at_constant_velocity_below_three_reports() {
+        let (active, passives, target) = initial_geometry();
+        let c = RunConfig::default_preset();
+        let mut p = Positioner::new(
+            SensingModel::new(&c.sensing),
+            opts(),
+            target + Vec3::new(30.0, 0.0, 0.0),
+        );
+        let reports = |u: Vec3| {
+            passives
+                .iter()
+                .map(move |q| (*q, (active - u).norm() + (u - q).norm()))
+                .collect::<Vec<_>>()
+        };
+        let e1 = p.estimate(active, reports(target));
+        assert!(matches!(e1.method, Method::Solved { reports: 4, .. }));
+        assert!((e1.position - target).norm() < 1e-6);
+        let moved = target + Vec3::new(5.0, 0.0, 0.0);
+        let e2 = p.estimate(active, reports(moved));
+        assert!((e2.position - moved).norm() < 1e-6);
+        // Two reports: û = û_{t−1} + (û_{t−1} − û_{t−2}) = moved + (5, 0, 0).
+        let e3 = p.estimate(active, reports(moved).into_iter().take(2));
+        assert_eq!(e3.method, Method::Extrapolated { reports: 2 });
+        assert!((e3.position - (moved + Vec3::new(5.0, 0.0, 0.0))).norm() < 1e-6);
+        // No report at the very start: the start point stays.
+        p.reset(target);
+        let e = p.estimate(active, std::iter::empty());
+        assert_eq!(e.position, target);
+    }
+}

@@ -1,0 +1,36 @@
+//! The shared reward `R_t` from the positioning error and the slot's violations.
+
+use armarl_protocol::config::{PenaltyMode, Reward};
+
+/// `R_t` for positioning error `xi_m` (m) and `violations` constraint violations:
+/// `add`: `−ξ/ξ_scale − penalty·violations`; `replace`: `−ξ/ξ_scale` without violation,
+/// else `−penalty`.
+pub fn reward(cfg: &Reward, xi_m: f64, violations: u32) -> f64 {
+    let error_term = -xi_m / cfg.xi_scale_m;
+    match cfg.penalty_mode {
+        PenaltyMode::Add => error_term - cfg.penalty * f64::from(violations),
+        PenaltyMode::Replace if violations == 0 => error_term,
+        PenaltyMode::Replace => -cfg.penalty,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armarl_protocol::RunConfig;
+
+    #[test]
+    fn add_mode_keeps_the_error_term() {
+        let r = RunConfig::default_preset().reward;
+        assert_eq!(reward(&r, 25.0, 0), -2.5);
+        assert_eq!(reward(&r, 25.0, 2), -2.5 - 20.0);
+    }
+
+    #[test]
+    fn replace_mode_is_the_papers() {
+        let r = RunConfig::paper_preset().reward;
+        assert_eq!(reward(&r, 25.0, 0), -25.0);
+        assert_eq!(reward(&r, 25.0, 1), -1e6);
+        assert_eq!(reward(&r, 25.0, 3), -1e6);
+    }
+}
