@@ -1,0 +1,77 @@
+//! A bad config stops `armarl` with an error that names the key; nothing starts.
+
+use armarl_tests::{TempDir, armarl};
+
+fn fails_with(config: &str, needles: &[&str]) {
+    let dir = TempDir::new("bad-config");
+    let path = dir.write("run.toml", config);
+    let out = armarl(&["model-report", "--config", path.to_str().unwrap()]);
+    assert!(!out.status.success(), "{config:?} was accepted");
+    assert!(out.stdout.is_empty(), "nothing is printed but the error");
+    let err = String::from_utf8_lossy(&out.stderr);
+    for n in needles {
+        assert!(err.contains(n), "error for {config:?} lacks {n:?}:\n{err}");
+    }
+}
+
+#[test]
+fn unknown_key() {
+    fails_with(
+        "[sensing]\nactive_powr_w = 5.0\n",
+        &["sensing.active_powr_w", "unknown field"],
+    );
+}
+
+#[test]
+fn wrong_type() {
+    fails_with("[fas]\nports = \"many\"\n", &["fas.ports", "invalid type"]);
+}
+
+#[test]
+fn too_few_ports() {
+    fails_with("[fas]\nports = 1\n", &["fas.ports = 1", "2 to 1024"]);
+}
+
+#[test]
+fn negative_power() {
+    fails_with(
+        "[report]\npassive_power_w = -1.0\n",
+        &["report.passive_power_w = -1", "> 0"],
+    );
+}
+
+#[test]
+fn l_min_not_below_l_max() {
+    fails_with(
+        "[constraints]\nl_min_m = 500.0\nl_max_m = 400.0\n",
+        &["constraints.l_max_m = 400", "constraints.l_min_m = 500"],
+    );
+}
+
+#[test]
+fn not_toml() {
+    fails_with("[fas\nports = 3", &["not valid TOML"]);
+}
+
+#[test]
+fn missing_file_is_named() {
+    let out = armarl(&["model-report", "--config", "/nonexistent/run.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/run.toml"));
+}
+
+#[test]
+fn resolved_config_round_trips() {
+    let out = armarl(&["config", "--preset", "paper"]);
+    assert!(out.status.success());
+    let dir = TempDir::new("round-trip");
+    let path = dir.write("paper.toml", &String::from_utf8_lossy(&out.stdout));
+    let again = armarl(&["config", "--config", path.to_str().unwrap()]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(out.stdout, again.stdout);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("ranging = \"paper\""));
+}

@@ -1,0 +1,4 @@
+//! End-to-end tests: the real `armarl` binary, started as a user would.
+
+mod config_errors;
+mod model_report;
