@@ -1,0 +1,281 @@
+//! Checkpoints as safetensors files: every parameter under its layer path, the optimizer's
+//! moments under `adam.m.<path>` and `adam.v.<path>`, and plain metadata (the Adam step,
+//! what the file holds). numpy and PyTorch users read them with the `safetensors` package.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use safetensors::tensor::{Dtype, TensorView};
+
+use crate::param::{Adam, Module, Param};
+use crate::real::Real;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("checkpoint {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("checkpoint {path}: not a safetensors file: {message}")]
+    Format { path: String, message: String },
+    #[error("checkpoint {path}: tensor {name} is missing")]
+    Missing { path: String, name: String },
+    #[error("checkpoint {path}: tensor {name} is {found}, expected {expected}")]
+    Mismatch {
+        path: String,
+        name: String,
+        found: String,
+        expected: String,
+    },
+    #[error("checkpoint {path}: metadata {key} is missing or not valid ({found:?})")]
+    Metadata {
+        path: String,
+        key: String,
+        found: Option<String>,
+    },
+}
+
+fn dtype<T: Real>() -> Dtype {
+    if T::DTYPE == "F64" {
+        Dtype::F64
+    } else {
+        Dtype::F32
+    }
+}
+
+fn to_bytes<T: Real>(v: &[T]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(std::mem::size_of_val(v));
+    for &x in v {
+        if T::DTYPE == "F64" {
+            out.extend_from_slice(&x.as_f64().to_le_bytes());
+        } else {
+            out.extend_from_slice(&(x.as_f64() as f32).to_le_bytes());
+        }
+    }
+    out
+}
+
+fn from_bytes<T: Real>(b: &[u8]) -> Vec<T> {
+    if T::DTYPE == "F64" {
+        b.chunks_exact(8)
+            .map(|c| T::of(f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))))
+            .collect()
+    } else {
+        b.chunks_exact(4)
+            .map(|c| {
+                T::of(f64::from(f32::from_le_bytes(
+                    c.try_into().unwrap_or([0; 4]),
+                )))
+            })
+            .collect()
+    }
+}
+
+/// Tensors to write: (name, shape, data).
+#[derive(Debug, Default)]
+pub struct TensorSet {
+    tensors: Vec<(String, Vec<usize>, Vec<u8>, Dtype)>,
+    metadata: HashMap<String, String>,
+}
+
+impl TensorSet {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds every parameter of a module under its name.
+    pub fn add_module<T: Real, M: Module<T>>(&mut self, module: &M) {
+        module.visit(&mut |p: &Param<T>| {
+            self.tensors.push((
+                p.name.clone(),
+                p.shape.clone(),
+                to_bytes(&p.value),
+                dtype::<T>(),
+            ));
+        });
+    }
+
+    /// Adds a module's Adam moments as `adam.m.<name>`, `adam.v.<name>` and its step.
+    pub fn add_adam<T: Real, M: Module<T>>(&mut self, module: &M, adam: &Adam<T>, prefix: &str) {
+        let mut i = 0;
+        module.visit(&mut |p: &Param<T>| {
+            self.tensors.push((
+                format!("{prefix}.m.{}", p.name),
+                p.shape.clone(),
+                to_bytes(&adam.m[i]),
+                dtype::<T>(),
+            ));
+            self.tensors.push((
+                format!("{prefix}.v.{}", p.name),
+                p.shape.clone(),
+                to_bytes(&adam.v[i]),
+                dtype::<T>(),
+            ));
+            i += 1;
+        });
+        self.metadata
+            .insert(format!("{prefix}.step"), adam.step.to_string());
+    }
+
+    pub fn add_metadata(&mut self, key: &str, value: &str) {
+        self.metadata.insert(key.to_string(), value.to_string());
+    }
+
+    /// Writes the file atomically: to a temporary beside it, fsync, rename.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let views: Vec<(String, TensorView<'_>)> = self
+            .tensors
+            .iter()
+            .map(|(name, shape, data, dt)| {
+                TensorView::new(*dt, shape.clone(), data)
+                    .map(|v| (name.clone(), v))
+                    .map_err(|e| CheckpointError::Format {
+                        path: path.display().to_string(),
+                        message: e.to_string(),
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        let bytes = safetensors::serialize(views, Some(self.metadata.clone())).map_err(|e| {
+            CheckpointError::Format {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            }
+        })?;
+        let io = |source| CheckpointError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        let tmp = path.with_extension("safetensors.tmp");
+        {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp).map_err(io)?;
+            f.write_all(&bytes).map_err(io)?;
+            f.sync_all().map_err(io)?;
+        }
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+}
+
+/// A checkpoint file read into memory.
+pub struct Checkpoint {
+    path: String,
+    bytes: Vec<u8>,
+}
+
+impl Checkpoint {
+    pub fn open(path: &Path) -> Result<Self, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let c = Self {
+            path: path.display().to_string(),
+            bytes,
+        };
+        c.tensors()?;
+        Ok(c)
+    }
+
+    fn tensors(&self) -> Result<safetensors::SafeTensors<'_>, CheckpointError> {
+        safetensors::SafeTensors::deserialize(&self.bytes).map_err(|e| CheckpointError::Format {
+            path: self.path.clone(),
+            message: e.to_string(),
+        })
+    }
+
+    pub fn metadata(&self, key: &str) -> Option<String> {
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&self.bytes).ok()?;
+        meta.metadata().as_ref()?.get(key).cloned()
+    }
+
+    fn read<T: Real>(&self, name: &str, shape: &[usize]) -> Result<Vec<T>, CheckpointError> {
+        let st = self.tensors()?;
+        let view = st.tensor(name).map_err(|_| CheckpointError::Missing {
+            path: self.path.clone(),
+            name: name.to_string(),
+        })?;
+        if view.shape() != shape || view.dtype() != dtype::<T>() {
+            return Err(CheckpointError::Mismatch {
+                path: self.path.clone(),
+                name: name.to_string(),
+                found: format!("{:?} {:?}", view.dtype(), view.shape()),
+                expected: format!("{} {:?}", T::DTYPE, shape),
+            });
+        }
+        Ok(from_bytes(view.data()))
+    }
+
+    /// Loads every parameter of `module` by name; on any error the module is unchanged.
+    pub fn load_module<T: Real, M: Module<T>>(
+        &self,
+        module: &mut M,
+    ) -> Result<(), CheckpointError> {
+        let mut values = Vec::new();
+        let mut err = None;
+        module.visit(&mut |p| match self.read::<T>(&p.name, &p.shape) {
+            Ok(v) => values.push(v),
+            Err(e) => {
+                err.get_or_insert(e);
+            }
+        });
+        if let Some(e) = err {
+            return Err(e);
+        }
+        let mut i = 0;
+        module.visit_mut(&mut |p| {
+            p.value.copy_from_slice(&values[i]);
+            i += 1;
+        });
+        Ok(())
+    }
+
+    /// Loads Adam moments and step saved by [`TensorSet::add_adam`] with the same prefix.
+    pub fn load_adam<T: Real, M: Module<T>>(
+        &self,
+        module: &M,
+        adam: &mut Adam<T>,
+        prefix: &str,
+    ) -> Result<(), CheckpointError> {
+        let key = format!("{prefix}.step");
+        let found = self.metadata(&key);
+        let step = found
+            .as_deref()
+            .and_then(|s| s.parse::<u64>().ok())
+            .ok_or_else(|| CheckpointError::Metadata {
+                path: self.path.clone(),
+                key: key.clone(),
+                found: found.clone(),
+            })?;
+        let mut m = Vec::new();
+        let mut v = Vec::new();
+        let mut err = None;
+        module.visit(&mut |p| {
+            let r = self
+                .read::<T>(&format!("{prefix}.m.{}", p.name), &p.shape)
+                .and_then(|a| {
+                    Ok((
+                        a,
+                        self.read::<T>(&format!("{prefix}.v.{}", p.name), &p.shape)?,
+                    ))
+                });
+            match r {
+                Ok((a, b)) => {
+                    m.push(a);
+                    v.push(b);
+                }
+                Err(e) => {
+                    err.get_or_insert(e);
+                }
+            }
+        });
+        if let Some(e) = err {
+            return Err(e);
+        }
+        adam.m = m;
+        adam.v = v;
+        adam.step = step;
+        Ok(())
+    }
+}

@@ -1,0 +1,72 @@
+//! Checkpoints round-trip networks and optimizer states, and refuse what does not fit.
+
+use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
+use armarl_nn::linear::Linear;
+use armarl_nn::{Adam, Module};
+use rand::SeedableRng;
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("armarl-nn-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("ck.safetensors")
+}
+
+#[test]
+fn round_trip_of_parameters_and_adam() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut net = Linear::<f32>::new("agent.fc1", 3, 2, &mut rng);
+    let mut adam = Adam::new(&net, 1e-3);
+    net.weight.grad = vec![0.1, -0.2, 0.3, 0.4, 0.5, -0.6];
+    net.bias.grad = vec![1.0, -1.0];
+    adam.step(&mut net);
+    let path = temp("round-trip");
+    let mut set = TensorSet::new();
+    set.add_module(&net);
+    set.add_adam(&net, &adam, "adam");
+    set.add_metadata("kind", "test");
+    set.save(&path).unwrap();
+
+    let ck = Checkpoint::open(&path).unwrap();
+    assert_eq!(ck.metadata("kind").as_deref(), Some("test"));
+    let mut other = Linear::<f32>::new("agent.fc1", 3, 2, &mut rng);
+    let mut other_adam = Adam::new(&other, 1e-3);
+    ck.load_module(&mut other).unwrap();
+    ck.load_adam(&other, &mut other_adam, "adam").unwrap();
+    assert_eq!(other.flat_values(), net.flat_values());
+    assert_eq!(other_adam, adam);
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn mismatched_or_corrupt_checkpoints_are_refused_with_the_reason() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let net = Linear::<f32>::new("agent.fc1", 3, 2, &mut rng);
+    let path = temp("mismatch");
+    let mut set = TensorSet::new();
+    set.add_module(&net);
+    set.save(&path).unwrap();
+    let ck = Checkpoint::open(&path).unwrap();
+
+    let mut wider = Linear::<f32>::new("agent.fc1", 4, 2, &mut rng);
+    let before = wider.flat_values();
+    let err = ck.load_module(&mut wider).unwrap_err();
+    assert!(matches!(err, CheckpointError::Mismatch { .. }));
+    assert!(err.to_string().contains("agent.fc1.weight"), "{err}");
+    assert_eq!(
+        wider.flat_values(),
+        before,
+        "a refused load changes nothing"
+    );
+
+    let mut renamed = Linear::<f32>::new("agent.fc2", 3, 2, &mut rng);
+    assert!(matches!(
+        ck.load_module(&mut renamed),
+        Err(CheckpointError::Missing { .. })
+    ));
+
+    std::fs::write(&path, b"not a checkpoint").unwrap();
+    let err = Checkpoint::open(&path).err().expect("corrupt file refused");
+    assert!(err.to_string().contains("not a safetensors file"), "{err}");
+    assert!(err.to_string().contains(path.to_str().unwrap()));
+    std::fs::remove_file(&path).unwrap();
+}
