@@ -1,11 +1,17 @@
 //! The base station of armarl: it positions the target from the reports that arrived and
-//! turns the error into the shared reward. (The coordinator, mixer and their updates join
-//! this crate with the learner.)
+//! turns the error into the shared reward; and it learns the coordinator and the mixer
+//! that couple the agents, returning each agent's gradients.
 //!
 //! Modules:
+//! - [`learner`]: the coordinator, the mixers, the weighted TD loss and the BS's update.
 //! - [`positioning`]: the weighted Gauss–Newton/LM solver, the per-slot estimator with its
 //!   constant-velocity fallback, and Theorem 1 / Proposition 1.
 //! - [`reward`]: the shared reward of a slot.
 
+// Numeric kernels index several parallel arrays with one counter; iterator chains would hide
+// the formula.
+#![allow(clippy::needless_range_loop)]
+
+pub mod learner;
 pub mod positioning;
 pub mod reward;

@@ -14,6 +14,10 @@
 //! - [`checkpoint`]: safetensors checkpoints of parameters and optimizer states.
 //! - [`gradcheck`]: central finite differences for gradient tests.
 
+// Numeric kernels index several parallel arrays with one counter; iterator chains would hide
+// the formula.
+#![allow(clippy::needless_range_loop)]
+
 pub mod attention;
 pub mod checkpoint;
 pub mod gradcheck;

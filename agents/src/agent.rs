@@ -1,0 +1,496 @@
+//! One learning agent: its online and target Q networks, ε-greedy acting with the hidden
+//! state carried, its episode memory, and its half of an update (Algorithm 1, steps 2–3):
+//! replay the batch through both networks and hand the BS `Q_k`, `χ_k`, the target value
+//! at the online argmax and `χ^-_k`; then backpropagate the BS's `∂L/∂Q_k`, `∂L/∂χ_k`
+//! through time and step its own Adam.
+
+use std::path::Path;
+
+use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
+use armarl_nn::{Adam, Module, Real};
+use armarl_protocol::RunConfig;
+use armarl_protocol::config::Algo;
+use armarl_protocol::ids::EpisodeId;
+use armarl_sim_world::motion::ActionSpace;
+use armarl_sim_world::observe::ObservationLayout;
+use armarl_sim_world::streams::stream;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::memory::{EpisodeMemory, EpisodeRecord};
+use crate::network::{NetKind, QNet, Unroll};
+
+/// Domains of the agents' random streams.
+const INIT_DOMAIN: u64 = 0x4147_4E54_494E_4954;
+const EXPLORE_DOMAIN: u64 = 0x4147_4E54_4558_504C;
+const PORT_DOMAIN: u64 = 0x4147_4E54_504F_5254;
+
+/// Everything an agent needs to know, derived from the run config and its index.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentConfig {
+    pub index: usize,
+    pub kind: NetKind,
+    pub obs_dim: usize,
+    /// Size of the action set the network chooses from.
+    pub net_actions: usize,
+    /// With `no_fas`, a passive agent learns only its movement and its port is drawn
+    /// uniformly from this many ports each slot.
+    pub random_ports: Option<usize>,
+    pub hidden: usize,
+    pub slots: usize,
+    pub lr: f64,
+    pub grad_clip: f64,
+    pub eps_start: f64,
+    pub eps_end: f64,
+    pub eps_anneal_steps: u64,
+    pub buffer_episodes: usize,
+    pub seed: u64,
+}
+
+impl AgentConfig {
+    pub fn from_run(c: &RunConfig, index: usize) -> Self {
+        let layout = ObservationLayout {
+            csi: c.fas.csi,
+            paths: c.report.paths,
+            ports: c.fas.ports,
+        };
+        let space = ActionSpace::new(&c.motion, c.fas.ports);
+        let no_fas = c.learning.algo == Algo::NoFas && index > 0;
+        let l = &c.learning;
+        Self {
+            index,
+            kind: if l.algo == Algo::NoRnn {
+                NetKind::Mlp
+            } else {
+                NetKind::Gru
+            },
+            obs_dim: layout.len(index),
+            net_actions: if no_fas {
+                space.movements()
+            } else {
+                space.count(index)
+            },
+            random_ports: no_fas.then_some(c.fas.ports),
+            hidden: l.hidden,
+            slots: c.motion.episode_slots,
+            lr: l.lr,
+            grad_clip: l.grad_clip,
+            eps_start: l.eps_start,
+            eps_end: l.eps_end,
+            eps_anneal_steps: l.eps_anneal_steps,
+            buffer_episodes: l.buffer_episodes,
+            seed: c.seeds.seed,
+        }
+    }
+
+    /// ε after `steps` training steps: linear from `eps_start` to `eps_end`.
+    pub fn epsilon(&self, steps: u64) -> f64 {
+        if self.eps_anneal_steps == 0 || steps >= self.eps_anneal_steps {
+            return self.eps_end;
+        }
+        let f = steps as f64 / self.eps_anneal_steps as f64;
+        self.eps_start + (self.eps_end - self.eps_start) * f
+    }
+}
+
+/// What an agent hands the BS for one update; batch-major (`b·T + t`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentTensors<T> {
+    /// `Q_k` of the taken actions `[B, T]`.
+    pub q_taken: Vec<T>,
+    /// `χ_k` `[B, T, H]`.
+    pub chi: Vec<T>,
+    /// The target network's value at the online argmax `[B, T]`.
+    pub q_target: Vec<T>,
+    /// `χ^-_k` `[B, T, H]`.
+    pub chi_target: Vec<T>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AgentError {
+    #[error("agent {agent}: observation has {got} values, expected {expected}")]
+    ObservationLength {
+        agent: usize,
+        got: usize,
+        expected: usize,
+    },
+    #[error("agent {agent}: observation value {index} is not finite ({value})")]
+    ObservationNotFinite {
+        agent: usize,
+        index: usize,
+        value: f32,
+    },
+    #[error("agent {agent}: no episode is running")]
+    NoEpisode { agent: usize },
+    #[error("agent {agent}: episode {episode:?} has {got} steps, expected {expected}")]
+    EpisodeLength {
+        agent: usize,
+        episode: EpisodeId,
+        got: usize,
+        expected: usize,
+    },
+    #[error("agent {agent}: episode {episode:?} is not in its memory")]
+    UnknownEpisode { agent: usize, episode: EpisodeId },
+    #[error("agent {agent}: an update needs at least one episode")]
+    EmptyBatch { agent: usize },
+    #[error("agent {agent}: gradients arrived without a forward pass of that update")]
+    NoPendingUpdate { agent: usize },
+    #[error("agent {agent}: {what} has {got} values, expected {expected}")]
+    GradientLength {
+        agent: usize,
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error("agent {agent}: {what} value {index} is not finite")]
+    GradientNotFinite {
+        agent: usize,
+        what: &'static str,
+        index: usize,
+    },
+}
+
+struct Running<T> {
+    id: EpisodeId,
+    explore: bool,
+    record: EpisodeRecord,
+    chi: Vec<T>,
+    prev: Option<u32>,
+}
+
+struct Pending<T> {
+    unroll: Unroll<T>,
+    /// Taken actions, time-major.
+    taken: Vec<u32>,
+}
+
+/// What an update's backward pass measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentUpdateStats {
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+pub struct Agent<T: Real> {
+    pub config: AgentConfig,
+    pub online: QNet<T>,
+    pub target: QNet<T>,
+    pub adam: Adam<T>,
+    pub memory: EpisodeMemory,
+    explore_rng: ChaCha8Rng,
+    port_rng: ChaCha8Rng,
+    /// Training steps acted (drives ε).
+    pub steps: u64,
+    running: Option<Running<T>>,
+    pending: Option<Pending<T>>,
+}
+
+impl<T: Real> Agent<T> {
+    pub fn new(config: AgentConfig) -> Self {
+        let mut init = stream(config.seed, INIT_DOMAIN, config.index as u64, 0);
+        let online = QNet::new(
+            config.kind,
+            config.obs_dim,
+            config.net_actions,
+            config.hidden,
+            &mut init,
+        );
+        let target = online.clone();
+        let adam = Adam::new(&online, config.lr);
+        Self {
+            explore_rng: stream(config.seed, EXPLORE_DOMAIN, config.index as u64, 0),
+            port_rng: stream(config.seed, PORT_DOMAIN, config.index as u64, 0),
+            memory: EpisodeMemory::new(config.buffer_episodes),
+            config,
+            online,
+            target,
+            adam,
+            steps: 0,
+            running: None,
+            pending: None,
+        }
+    }
+
+    pub fn epsilon(&self) -> f64 {
+        self.config.epsilon(self.steps)
+    }
+
+    /// Starts an episode: hidden state zero, no previous action. `explore` is true for
+    /// training episodes (ε-greedy, recorded) and false for evaluation (greedy).
+    pub fn begin_episode(&mut self, id: EpisodeId, explore: bool) {
+        self.running = Some(Running {
+            id,
+            explore,
+            record: EpisodeRecord {
+                obs: Vec::with_capacity(self.config.slots * self.config.obs_dim),
+                actions: Vec::with_capacity(self.config.slots),
+            },
+            chi: vec![T::zero(); self.config.hidden],
+            prev: None,
+        });
+    }
+
+    /// Acts on one observation; returns the action for the world (`m·N + n` for a passive
+    /// UAV).
+    pub fn act(&mut self, obs: &[f32]) -> Result<u64, AgentError> {
+        let agent = self.config.index;
+        if obs.len() != self.config.obs_dim {
+            return Err(AgentError::ObservationLength {
+                agent,
+                got: obs.len(),
+                expected: self.config.obs_dim,
+            });
+        }
+        if let Some((index, &value)) = obs.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(AgentError::ObservationNotFinite {
+                agent,
+                index,
+                value,
+            });
+        }
+        let eps = self.epsilon();
+        let run = self
+            .running
+            .as_mut()
+            .ok_or(AgentError::NoEpisode { agent })?;
+        let x: Vec<T> = obs.iter().map(|&v| T::of(f64::from(v))).collect();
+        let q = self.online.act_step(&x, run.prev, &mut run.chi);
+        let action = if run.explore && self.explore_rng.random::<f64>() < eps {
+            self.explore_rng
+                .random_range(0..self.config.net_actions as u32)
+        } else {
+            argmax(&q) as u32
+        };
+        if run.explore {
+            self.steps += 1;
+            run.record.obs.extend_from_slice(obs);
+            run.record.actions.push(action);
+        }
+        run.prev = Some(action);
+        Ok(match self.config.random_ports {
+            Some(ports) => {
+                u64::from(action) * ports as u64 + self.port_rng.random_range(0..ports as u64)
+            }
+            None => u64::from(action),
+        })
+    }
+
+    /// Ends the running episode; a training episode goes into the memory.
+    pub fn end_episode(&mut self) -> Result<(), AgentError> {
+        let agent = self.config.index;
+        let run = self.running.take().ok_or(AgentError::NoEpisode { agent })?;
+        if run.explore {
+            let got = run.record.actions.len();
+            if got != self.config.slots {
+                return Err(AgentError::EpisodeLength {
+                    agent,
+                    episode: run.id,
+                    got,
+                    expected: self.config.slots,
+                });
+            }
+            self.memory.insert(run.id, run.record);
+        }
+        Ok(())
+    }
+
+    /// The forward half of an update over the episodes `ids`.
+    pub fn update_forward(&mut self, ids: &[EpisodeId]) -> Result<AgentTensors<T>, AgentError> {
+        let agent = self.config.index;
+        let (b, t, d, h) = (
+            ids.len(),
+            self.config.slots,
+            self.config.obs_dim,
+            self.config.hidden,
+        );
+        if b == 0 {
+            return Err(AgentError::EmptyBatch { agent });
+        }
+        let mut records = Vec::with_capacity(b);
+        for id in ids {
+            records.push(self.memory.get(id).ok_or(AgentError::UnknownEpisode {
+                agent,
+                episode: *id,
+            })?);
+        }
+        let mut x = vec![T::zero(); t * b * d];
+        let mut prev = vec![None; t * b];
+        let mut taken = vec![0u32; t * b];
+        for (bi, r) in records.iter().enumerate() {
+            for s in 0..t {
+                let row = s * b + bi;
+                for (dst, &src) in x[row * d..(row + 1) * d]
+                    .iter_mut()
+                    .zip(&r.obs[s * d..(s + 1) * d])
+                {
+                    *dst = T::of(f64::from(src));
+                }
+                taken[row] = r.actions[s];
+                prev[row] = if s == 0 { None } else { Some(r.actions[s - 1]) };
+            }
+        }
+        let online = self.online.unroll(x.clone(), prev.clone(), b, t);
+        let q_all = self.online.all_q(&online);
+        let target = self.target.unroll(x, prev, b, t);
+        let a = self.config.net_actions;
+        let mut out = AgentTensors {
+            q_taken: vec![T::zero(); b * t],
+            chi: vec![T::zero(); b * t * h],
+            q_target: vec![T::zero(); b * t],
+            chi_target: vec![T::zero(); b * t * h],
+        };
+        for s in 0..t {
+            for bi in 0..b {
+                let row = s * b + bi;
+                let dst = bi * t + s;
+                let q_row = &q_all[row * a..(row + 1) * a];
+                out.q_taken[dst] = q_row[taken[row] as usize];
+                let best = argmax(q_row);
+                out.q_target[dst] = self.target.q_of(target.chi_at(s, bi), best);
+                out.chi[dst * h..(dst + 1) * h].copy_from_slice(online.chi_at(s, bi));
+                out.chi_target[dst * h..(dst + 1) * h].copy_from_slice(target.chi_at(s, bi));
+            }
+        }
+        self.pending = Some(Pending {
+            unroll: online,
+            taken,
+        });
+        Ok(out)
+    }
+
+    /// The backward half without the optimizer step: gradients of the loss with respect to
+    /// every online parameter, from the BS's `∂L/∂Q_k` `[B, T]` and `∂L/∂χ_k` `[B, T, H]`.
+    pub fn backward(&mut self, dq: &[T], dchi: &[T]) -> Result<AgentUpdateStats, AgentError> {
+        let agent = self.config.index;
+        let pending = self
+            .pending
+            .as_mut()
+            .ok_or(AgentError::NoPendingUpdate { agent })?;
+        let (b, t, h) = (
+            pending.unroll.batch,
+            pending.unroll.slots,
+            self.config.hidden,
+        );
+        check_gradient(agent, "dL/dQ", dq, b * t)?;
+        check_gradient(agent, "dL/dchi", dchi, b * t * h)?;
+        let mut dq_tm = vec![T::zero(); b * t];
+        let mut dchi_tm = vec![T::zero(); b * t * h];
+        for bi in 0..b {
+            for s in 0..t {
+                let (src, dst) = (bi * t + s, s * b + bi);
+                dq_tm[dst] = dq[src];
+                dchi_tm[dst * h..(dst + 1) * h].copy_from_slice(&dchi[src * h..(src + 1) * h]);
+            }
+        }
+        self.online.zero_grad();
+        let mut pending = self
+            .pending
+            .take()
+            .ok_or(AgentError::NoPendingUpdate { agent })?;
+        self.online
+            .backward(&mut pending.unroll, &pending.taken, &dq_tm, &dchi_tm);
+        Ok(AgentUpdateStats {
+            grad_norm: self.online.grad_sq_norm().sqrt(),
+        })
+    }
+
+    /// Clips the gradient norm and steps Adam.
+    pub fn step(&mut self) {
+        self.online.clip_grad_norm(self.config.grad_clip);
+        self.adam.step(&mut self.online);
+    }
+
+    /// The whole backward half: gradients, clipping, Adam.
+    pub fn update_backward(
+        &mut self,
+        dq: &[T],
+        dchi: &[T],
+    ) -> Result<AgentUpdateStats, AgentError> {
+        let stats = self.backward(dq, dchi)?;
+        self.step();
+        Ok(stats)
+    }
+
+    /// Copies the online network into the target network.
+    pub fn sync_target(&mut self) {
+        self.target.copy_values_from(&self.online);
+    }
+
+    /// Saves the online and target networks and the optimizer state.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let mut set = TensorSet::new();
+        set.add_module(&self.online);
+        let mut target = self.target.clone();
+        rename(&mut target, "target.");
+        set.add_module(&target);
+        set.add_adam(&self.online, &self.adam, "adam");
+        set.add_metadata("agent_index", &self.config.index.to_string());
+        set.add_metadata("steps", &self.steps.to_string());
+        set.save(path)
+    }
+
+    /// Loads what [`Self::save`] wrote; on error nothing changes.
+    pub fn load(&mut self, path: &Path) -> Result<(), CheckpointError> {
+        let ck = Checkpoint::open(path)?;
+        let mut online = self.online.clone();
+        ck.load_module(&mut online)?;
+        let mut target = self.target.clone();
+        rename(&mut target, "target.");
+        ck.load_module(&mut target)?;
+        rename_back(&mut target, "target.");
+        let mut adam = self.adam.clone();
+        ck.load_adam(&online, &mut adam, "adam")?;
+        let steps = ck
+            .metadata("steps")
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| CheckpointError::Metadata {
+                path: path.display().to_string(),
+                key: "steps".into(),
+                found: ck.metadata("steps"),
+            })?;
+        self.online = online;
+        self.target = target;
+        self.adam = adam;
+        self.steps = steps;
+        Ok(())
+    }
+}
+
+fn rename<T: Real, M: Module<T>>(m: &mut M, prefix: &str) {
+    m.visit_mut(&mut |p| p.name = format!("{prefix}{}", p.name));
+}
+
+fn rename_back<T: Real, M: Module<T>>(m: &mut M, prefix: &str) {
+    m.visit_mut(&mut |p| p.name = p.name.trim_start_matches(prefix).to_string());
+}
+
+fn check_gradient<T: Real>(
+    agent: usize,
+    what: &'static str,
+    g: &[T],
+    expected: usize,
+) -> Result<(), AgentError> {
+    if g.len() != expected {
+        return Err(AgentError::GradientLength {
+            agent,
+            what,
+            got: g.len(),
+            expected,
+        });
+    }
+    if let Some(index) = g.iter().position(|v| !v.is_finite()) {
+        return Err(AgentError::GradientNotFinite { agent, what, index });
+    }
+    Ok(())
+}
+
+/// Index of the largest value (the first on ties).
+pub fn argmax<T: Real>(v: &[T]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}

@@ -1,0 +1,277 @@
+//! The local Q network `Linear → ReLU → GRUCell → Linear` (or, for the `no_rnn` ablation,
+//! `Linear → ReLU → Linear → ReLU → Linear`), whose recurrent state (hidden layer) is the
+//! agent's embedding χ.
+//!
+//! The first layer's input is the observation and the one-hot of the agent's previous
+//! action; the one-hot enters as a column gather of the weight (no product with a mostly
+//! zero vector), and is absent at t = 0.
+
+use armarl_nn::gru::{GruCache, GruCell};
+use armarl_nn::linear::{Linear, relu, relu_backward};
+use armarl_nn::{Module, Param, Real};
+use rand::Rng;
+
+/// The network's architecture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NetKind {
+    /// Recurrent: χ is the GRU state.
+    Gru,
+    /// Feed-forward (`no_rnn`): χ is the second hidden layer.
+    Mlp,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct QNet<T> {
+    pub kind: NetKind,
+    pub obs_dim: usize,
+    pub actions: usize,
+    pub hidden: usize,
+    pub fc1: Linear<T>,
+    pub rnn: Option<GruCell<T>>,
+    pub mid: Option<Linear<T>>,
+    pub out: Linear<T>,
+}
+
+/// What a sequence forward pass keeps for the backward pass. Rows are time-major:
+/// row `t·B + b`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Unroll<T> {
+    pub batch: usize,
+    pub slots: usize,
+    /// Observations `[T·B, obs]`.
+    pub x: Vec<T>,
+    /// Previous actions (`None` at t = 0) `[T·B]`.
+    pub prev: Vec<Option<u32>>,
+    /// First hidden layer after ReLU `[T·B, H]`.
+    pub h1: Vec<T>,
+    /// χ `[(T+1)·B, H]`: row block 0 is the initial state (zeros), block t+1 is χ_t.
+    pub chi: Vec<T>,
+    pub caches: Vec<GruCache<T>>,
+}
+
+impl<T> Unroll<T> {
+    /// χ_t of batch row b.
+    pub fn chi_at(&self, t: usize, b: usize) -> &[T] {
+        let h = self.chi.len() / ((self.slots + 1) * self.batch);
+        let row = (t + 1) * self.batch + b;
+        &self.chi[row * h..(row + 1) * h]
+    }
+}
+
+impl<T: Real> QNet<T> {
+    pub fn new<R: Rng>(
+        kind: NetKind,
+        obs_dim: usize,
+        actions: usize,
+        hidden: usize,
+        rng: &mut R,
+    ) -> Self {
+        let fc1 = Linear::new("agent.fc1", obs_dim + actions, hidden, rng);
+        let (rnn, mid) = match kind {
+            NetKind::Gru => (Some(GruCell::new("agent.rnn", hidden, hidden, rng)), None),
+            NetKind::Mlp => (None, Some(Linear::new("agent.mid", hidden, hidden, rng))),
+        };
+        let out = Linear::new("agent.out", hidden, actions, rng);
+        Self {
+            kind,
+            obs_dim,
+            actions,
+            hidden,
+            fc1,
+            rnn,
+            mid,
+            out,
+        }
+    }
+
+    /// First layer for `rows` rows: `ReLU(W_o x + W_a[:, prev] + b)`.
+    fn first_layer(&self, x: &[T], prev: &[Option<u32>], rows: usize, h1: &mut [T]) {
+        let h = self.hidden;
+        self.fc1.forward_cols(x, rows, self.obs_dim, h1);
+        let stride = self.obs_dim + self.actions;
+        for (r, p) in prev.iter().enumerate().take(rows) {
+            if let Some(a) = *p {
+                let col = self.obs_dim + a as usize;
+                for j in 0..h {
+                    h1[r * h + j] += self.fc1.weight.value[j * stride + col];
+                }
+            }
+        }
+        relu(&mut h1[..rows * h]);
+    }
+
+    /// χ from h1 for the feed-forward kind.
+    fn mid_layer(&self, h1: &[T], rows: usize, chi: &mut [T]) {
+        if let Some(mid) = &self.mid {
+            mid.forward(h1, rows, chi);
+            relu(&mut chi[..rows * self.hidden]);
+        }
+    }
+
+    /// One acting step for one agent: returns every action's Q value and updates the
+    /// carried state `chi` (`[H]`, zeros at the episode start).
+    pub fn act_step(&self, obs: &[T], prev: Option<u32>, chi: &mut [T]) -> Vec<T> {
+        let h = self.hidden;
+        let mut h1 = vec![T::zero(); h];
+        self.first_layer(obs, &[prev], 1, &mut h1);
+        let mut next = vec![T::zero(); h];
+        match &self.rnn {
+            Some(rnn) => rnn.step(&h1, chi, 1, &mut GruCache::default(), &mut next),
+            None => self.mid_layer(&h1, 1, &mut next),
+        }
+        chi.copy_from_slice(&next);
+        let mut q = vec![T::zero(); self.actions];
+        self.out.forward(chi, 1, &mut q);
+        q
+    }
+
+    /// Runs the network over `slots` steps of `batch` episodes (time-major inputs).
+    pub fn unroll(
+        &self,
+        x: Vec<T>,
+        prev: Vec<Option<u32>>,
+        batch: usize,
+        slots: usize,
+    ) -> Unroll<T> {
+        let (h, rows) = (self.hidden, batch * slots);
+        let mut h1 = vec![T::zero(); rows * h];
+        self.first_layer(&x, &prev, rows, &mut h1);
+        let mut chi = vec![T::zero(); (slots + 1) * batch * h];
+        let mut caches = Vec::new();
+        match &self.rnn {
+            Some(rnn) => {
+                for t in 0..slots {
+                    let mut cache = GruCache::default();
+                    let (before, after) = chi.split_at_mut((t + 1) * batch * h);
+                    rnn.step(
+                        &h1[t * batch * h..(t + 1) * batch * h],
+                        &before[t * batch * h..],
+                        batch,
+                        &mut cache,
+                        &mut after[..batch * h],
+                    );
+                    caches.push(cache);
+                }
+            }
+            None => self.mid_layer(&h1, rows, &mut chi[batch * h..]),
+        }
+        Unroll {
+            batch,
+            slots,
+            x,
+            prev,
+            h1,
+            chi,
+            caches,
+        }
+    }
+
+    /// Q values of every action for every row `[T·B, A]` (time-major).
+    pub fn all_q(&self, u: &Unroll<T>) -> Vec<T> {
+        let rows = u.batch * u.slots;
+        let mut q = vec![T::zero(); rows * self.actions];
+        self.out
+            .forward(&u.chi[u.batch * self.hidden..], rows, &mut q);
+        q
+    }
+
+    /// The Q value of action `a` at χ (one output row, a gather).
+    pub fn q_of(&self, chi: &[T], a: usize) -> T {
+        let w = &self.out.weight.value[a * self.hidden..(a + 1) * self.hidden];
+        w.iter()
+            .zip(chi)
+            .fold(self.out.bias.value[a], |s, (&w, &x)| s + w * x)
+    }
+
+    /// Backward through the unroll from `∂L/∂Q(taken)` (`dq[t·B + b]`, with the taken
+    /// actions) and `∂L/∂χ` (`dchi[(t·B + b)·H ..]`); accumulates every parameter gradient.
+    pub fn backward(&mut self, u: &mut Unroll<T>, taken: &[u32], dq: &[T], dchi: &[T]) {
+        let (h, b, slots) = (self.hidden, u.batch, u.slots);
+        let rows = b * slots;
+        // ∂L/∂χ_t in total from the Q head and from the BS; the output layer's gradient
+        // is a gather on the taken actions.
+        let mut d_chi = dchi[..rows * h].to_vec();
+        for r in 0..rows {
+            let (a, g) = (taken[r] as usize, dq[r]);
+            if g == T::zero() {
+                continue;
+            }
+            let chi = &u.chi[(b + r) * h..(b + r + 1) * h];
+            self.out.bias.grad[a] += g;
+            for j in 0..h {
+                self.out.weight.grad[a * h + j] += g * chi[j];
+                d_chi[r * h + j] += g * self.out.weight.value[a * h + j];
+            }
+        }
+        let mut d_h1 = vec![T::zero(); rows * h];
+        match (&mut self.rnn, &mut self.mid) {
+            (Some(rnn), _) => {
+                let g3 = 3 * h;
+                let mut d_gi = vec![T::zero(); rows * g3];
+                let mut d_gh = vec![T::zero(); rows * g3];
+                let mut carry = vec![T::zero(); b * h];
+                let mut d_prev = vec![T::zero(); b * h];
+                for t in (0..slots).rev() {
+                    let block = t * b * h..(t + 1) * b * h;
+                    for (c, d) in carry.iter_mut().zip(&d_chi[block.clone()]) {
+                        *c += *d;
+                    }
+                    let cache = &mut u.caches[t];
+                    rnn.backward_step(
+                        &u.chi[block.clone()],
+                        &carry,
+                        b,
+                        cache,
+                        &mut d_prev,
+                        Some(&mut d_h1[block]),
+                    );
+                    d_gi[t * b * g3..(t + 1) * b * g3].copy_from_slice(&cache.d_gi);
+                    d_gh[t * b * g3..(t + 1) * b * g3].copy_from_slice(&cache.d_gh);
+                    std::mem::swap(&mut carry, &mut d_prev);
+                }
+                rnn.accumulate_weight_grads(&u.h1, &u.chi[..rows * h], &d_gi, &d_gh, rows);
+            }
+            (None, Some(mid)) => {
+                relu_backward(&u.chi[b * h..], &mut d_chi);
+                mid.backward(&u.h1, &d_chi, rows, Some(&mut d_h1));
+            }
+            (None, None) => unreachable!("a QNet has a recurrent or a middle layer"),
+        }
+        relu_backward(&u.h1, &mut d_h1);
+        self.fc1
+            .backward_cols(&u.x, &d_h1, rows, self.obs_dim, None);
+        let stride = self.obs_dim + self.actions;
+        for (r, p) in u.prev.iter().enumerate() {
+            if let Some(a) = *p {
+                let col = self.obs_dim + a as usize;
+                for j in 0..h {
+                    self.fc1.weight.grad[j * stride + col] += d_h1[r * h + j];
+                }
+            }
+        }
+    }
+}
+
+impl<T: Real> Module<T> for QNet<T> {
+    fn visit(&self, f: &mut dyn FnMut(&Param<T>)) {
+        self.fc1.visit(f);
+        if let Some(r) = &self.rnn {
+            r.visit(f);
+        }
+        if let Some(m) = &self.mid {
+            m.visit(f);
+        }
+        self.out.visit(f);
+    }
+
+    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param<T>)) {
+        self.fc1.visit_mut(f);
+        if let Some(r) = &mut self.rnn {
+            r.visit_mut(f);
+        }
+        if let Some(m) = &mut self.mid {
+            m.visit_mut(f);
+        }
+        self.out.visit_mut(f);
+    }
+}

@@ -1,0 +1,484 @@
+//! The BS's half of learning (Algorithm 1, steps 2–3): the coordinator and mixer, their
+//! target copies, the weighted TD loss of eq. loss_updated with double-Q targets, the
+//! replay of rewards, and the update that returns each agent's `∂L/∂Q_k` and `∂L/∂χ_k`.
+//!
+//! Modules:
+//! - [`coordinator`]: the attention-based coordinator that turns χ histories into Ω_t.
+//! - [`mixer`]: the QMIX-style hypernetwork mixer conditioned on a state.
+//! - [`replay`]: rewards by episode id, and batch sampling.
+
+pub mod coordinator;
+pub mod mixer;
+pub mod replay;
+
+use armarl_nn::{Adam, Module, Param, Real};
+use armarl_protocol::RunConfig;
+use armarl_protocol::config::Algo;
+use armarl_protocol::ids::EpisodeId;
+use armarl_sim_world::streams::stream;
+use rand_chacha::ChaCha8Rng;
+
+use coordinator::{Coordinator, CoordinatorCache};
+use mixer::{Mixer, MixerCache};
+use replay::Replay;
+
+const INIT_DOMAIN: u64 = 0x4253_494E_4954_0001;
+const SAMPLE_DOMAIN: u64 = 0x4253_5341_4D50_0002;
+
+/// What the BS learner needs, derived from the run config.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BsConfig {
+    pub algo: Algo,
+    pub agents: usize,
+    pub slots: usize,
+    pub chi_dim: usize,
+    pub dim: usize,
+    pub heads: usize,
+    pub band: usize,
+    pub embed: usize,
+    pub gamma: f64,
+    pub delta: f64,
+    pub lr: f64,
+    pub grad_clip: f64,
+    pub target_sync: u64,
+    pub batch: usize,
+    pub buffer: usize,
+    pub seed: u64,
+}
+
+impl BsConfig {
+    pub fn from_run(c: &RunConfig) -> Self {
+        let l = &c.learning;
+        Self {
+            algo: l.algo,
+            agents: c.uav_count(),
+            slots: c.motion.episode_slots,
+            chi_dim: l.hidden,
+            dim: l.coordinator_dim,
+            heads: l.coordinator_heads,
+            band: l.history_slots,
+            embed: l.mixer_embed,
+            gamma: l.gamma,
+            delta: l.delta,
+            lr: l.lr,
+            grad_clip: l.grad_clip,
+            target_sync: l.target_sync_updates as u64,
+            batch: l.batch_episodes,
+            buffer: l.buffer_episodes,
+            seed: c.seeds.seed,
+        }
+    }
+}
+
+/// How the agents' values are combined into `Q_G`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Mixing<T> {
+    /// `ar` and its agent ablations: the mixer conditioned on the coordinator's Ω_t.
+    Attention {
+        coordinator: Box<Coordinator<T>>,
+        mixer: Mixer<T>,
+    },
+    /// `no_transformer`: the mixer conditioned on the concatenated current χ.
+    Concat { mixer: Mixer<T> },
+    /// `vd`: `Q_G = Σ_k Q_k`.
+    Sum,
+    /// `iql`: no mixing; each agent's own TD loss on the shared reward.
+    Independent,
+}
+
+impl<T: Real> Mixing<T> {
+    pub fn new(c: &BsConfig, rng: &mut ChaCha8Rng) -> Self {
+        match c.algo {
+            Algo::Ar | Algo::NoRnn | Algo::NoFas | Algo::Heuristic => Self::Attention {
+                coordinator: Box::new(Coordinator::new(
+                    "coordinator",
+                    c.agents,
+                    c.slots,
+                    c.chi_dim,
+                    c.dim,
+                    c.heads,
+                    c.band,
+                    rng,
+                )),
+                mixer: Mixer::new("mixer", c.agents, c.dim, c.embed, rng),
+            },
+            Algo::NoTransformer => Self::Concat {
+                mixer: Mixer::new("mixer", c.agents, c.agents * c.chi_dim, c.embed, rng),
+            },
+            Algo::Vd => Self::Sum,
+            Algo::Iql => Self::Independent,
+        }
+    }
+}
+
+impl<T: Real> Module<T> for Mixing<T> {
+    fn visit(&self, f: &mut dyn FnMut(&Param<T>)) {
+        match self {
+            Self::Attention { coordinator, mixer } => {
+                coordinator.visit(f);
+                mixer.visit(f);
+            }
+            Self::Concat { mixer } => mixer.visit(f),
+            Self::Sum | Self::Independent => {}
+        }
+    }
+
+    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param<T>)) {
+        match self {
+            Self::Attention { coordinator, mixer } => {
+                coordinator.visit_mut(f);
+                mixer.visit_mut(f);
+            }
+            Self::Concat { mixer } => mixer.visit_mut(f),
+            Self::Sum | Self::Independent => {}
+        }
+    }
+}
+
+/// One agent's tensors for an update, batch-major (`b·T + t`).
+#[derive(Debug, Clone, Copy)]
+pub struct AgentBatch<'a, T> {
+    pub q_taken: &'a [T],
+    pub chi: &'a [T],
+    pub q_target: &'a [T],
+    pub chi_target: &'a [T],
+}
+
+/// The loss and what goes back to the agents.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LossOutput<T> {
+    pub loss: f64,
+    /// `∂L/∂Q_k` per agent `[B, T]`.
+    pub dq: Vec<Vec<T>>,
+    /// `∂L/∂χ_k` per agent `[B, T, H]`.
+    pub dchi: Vec<Vec<T>>,
+    /// Mean `Q_G` and mean TD target of the batch.
+    pub mean_q: f64,
+    pub mean_target: f64,
+}
+
+/// What an update did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BsUpdate<T> {
+    pub output: LossOutput<T>,
+    /// Number of this update (counted from 0).
+    pub update_no: u64,
+    /// Whether every target network is synced after this update.
+    pub sync_targets: bool,
+    /// The BS's own gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BsError {
+    #[error("expected tensors from {expected} agents, got {got}")]
+    AgentCount { expected: usize, got: usize },
+    #[error("agent {agent}: {what} has {got} values, expected {expected}")]
+    Length {
+        agent: usize,
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error("agent {agent}: {what} value {index} is not finite")]
+    NotFinite {
+        agent: usize,
+        what: &'static str,
+        index: usize,
+    },
+    #[error("episode {0:?} is not in the replay")]
+    UnknownEpisode(EpisodeId),
+    #[error("the rewards of episode {episode:?} have {got} slots, expected {expected}")]
+    RewardLength {
+        episode: EpisodeId,
+        got: usize,
+        expected: usize,
+    },
+    #[error("the update produced a non-finite loss or gradient; it was not applied")]
+    NonFiniteUpdate,
+}
+
+/// The learning half of the BS.
+pub struct BsLearner<T: Real> {
+    pub config: BsConfig,
+    pub online: Mixing<T>,
+    pub target: Mixing<T>,
+    pub adam: Adam<T>,
+    pub replay: Replay,
+    sampler: ChaCha8Rng,
+    /// Updates applied so far.
+    pub updates: u64,
+}
+
+/// `[N, K, width]` from K sources of `[N, width]`.
+fn interleave<T: Real>(sources: &[&[T]], rows: usize, width: usize) -> Vec<T> {
+    let k = sources.len();
+    let mut out = vec![T::zero(); rows * k * width];
+    for (a, src) in sources.iter().enumerate() {
+        for n in 0..rows {
+            out[(n * k + a) * width..(n * k + a + 1) * width]
+                .copy_from_slice(&src[n * width..(n + 1) * width]);
+        }
+    }
+    out
+}
+
+fn weight<T: Real>(diff: T, delta: T) -> T {
+    if diff < T::zero() { T::one() } else { delta }
+}
+
+impl<T: Real> BsLearner<T> {
+    pub fn new(config: BsConfig) -> Self {
+        let mut rng = stream(config.seed, INIT_DOMAIN, 0, 0);
+        let online = Mixing::new(&config, &mut rng);
+        let target = online.clone();
+        let adam = Adam::new(&online, config.lr);
+        Self {
+            replay: Replay::new(config.buffer),
+            sampler: stream(config.seed, SAMPLE_DOMAIN, 0, 0),
+            config,
+            online,
+            target,
+            adam,
+            updates: 0,
+        }
+    }
+
+    /// Stores a finished training episode's rewards.
+    pub fn store_episode(&mut self, id: EpisodeId, rewards: Vec<f32>) {
+        self.replay.insert(id, rewards);
+    }
+
+    /// The next update's batch of episode ids, once the replay holds a batch.
+    pub fn sample_batch(&mut self) -> Option<Vec<EpisodeId>> {
+        self.replay.sample(self.config.batch, &mut self.sampler)
+    }
+
+    fn check(&self, agents: &[AgentBatch<'_, T>], rows: usize) -> Result<(), BsError> {
+        let (k, h) = (self.config.agents, self.config.chi_dim);
+        if agents.len() != k {
+            return Err(BsError::AgentCount {
+                expected: k,
+                got: agents.len(),
+            });
+        }
+        for (agent, a) in agents.iter().enumerate() {
+            for (what, v, n) in [
+                ("Q", a.q_taken, rows),
+                ("chi", a.chi, rows * h),
+                ("target Q", a.q_target, rows),
+                ("target chi", a.chi_target, rows * h),
+            ] {
+                if v.len() != n {
+                    return Err(BsError::Length {
+                        agent,
+                        what,
+                        got: v.len(),
+                        expected: n,
+                    });
+                }
+                if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(BsError::NotFinite { agent, what, index });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The loss of eq. loss_updated for rewards `[B, T]` and the agents' tensors, with the
+    /// gradients of the BS's own parameters accumulated (after zeroing) and the agents'
+    /// gradients returned. Nothing is updated.
+    pub fn loss_and_grads(
+        &mut self,
+        rewards: &[T],
+        agents: &[AgentBatch<'_, T>],
+    ) -> Result<LossOutput<T>, BsError> {
+        let (k, h, t) = (self.config.agents, self.config.chi_dim, self.config.slots);
+        let rows = rewards.len();
+        self.check(agents, rows)?;
+        let batch = rows / t;
+        let gamma = T::of(self.config.gamma);
+        let delta = T::of(self.config.delta);
+        let scale = T::of(2.0 / rows as f64);
+        // Next slot's value within the episode; none after the last slot.
+        let target_of = |v: &[T], n: usize| -> T {
+            if (n % t) + 1 < t {
+                rewards[n] + gamma * v[n + 1]
+            } else {
+                rewards[n]
+            }
+        };
+        let q = interleave(
+            &agents.iter().map(|a| a.q_taken).collect::<Vec<_>>(),
+            rows,
+            1,
+        );
+        let qt = interleave(
+            &agents.iter().map(|a| a.q_target).collect::<Vec<_>>(),
+            rows,
+            1,
+        );
+        self.online.zero_grad();
+
+        if let Mixing::Independent = self.online {
+            // Each agent's own TD loss on the shared reward, averaged over agents.
+            let mut dq = vec![vec![T::zero(); rows]; k];
+            let mut loss = 0.0;
+            let (mut mean_q, mut mean_target) = (0.0, 0.0);
+            let per_agent_scale = scale / T::of(k as f64);
+            for (a, dq_a) in dq.iter_mut().enumerate() {
+                let qa: Vec<T> = (0..rows).map(|n| q[n * k + a]).collect();
+                let qta: Vec<T> = (0..rows).map(|n| qt[n * k + a]).collect();
+                for n in 0..rows {
+                    let y = target_of(&qta, n);
+                    let diff = qa[n] - y;
+                    let w = weight(diff, delta);
+                    loss += (w * diff * diff).as_f64();
+                    dq_a[n] = per_agent_scale * w * diff;
+                    mean_q += qa[n].as_f64();
+                    mean_target += y.as_f64();
+                }
+            }
+            let denom = (rows * k) as f64;
+            return Ok(LossOutput {
+                loss: loss / denom,
+                dq,
+                dchi: vec![vec![T::zero(); rows * h]; k],
+                mean_q: mean_q / denom,
+                mean_target: mean_target / denom,
+            });
+        }
+
+        let tokens = interleave(&agents.iter().map(|a| a.chi).collect::<Vec<_>>(), rows, h);
+        let tokens_t = interleave(
+            &agents.iter().map(|a| a.chi_target).collect::<Vec<_>>(),
+            rows,
+            h,
+        );
+        // Q_G online and target.
+        let mut mixer_cache = MixerCache::default();
+        let mut coord_cache = CoordinatorCache::default();
+        let mut omega = Vec::new();
+        let (q_g, q_g_t) = match (&self.online, &self.target) {
+            (
+                Mixing::Attention { coordinator, mixer },
+                Mixing::Attention {
+                    coordinator: tc,
+                    mixer: tm,
+                },
+            ) => {
+                omega = coordinator.forward(&tokens, batch, &mut coord_cache);
+                let q_g = mixer.forward(&q, &omega, rows, &mut mixer_cache);
+                let omega_t = tc.forward(&tokens_t, batch, &mut CoordinatorCache::default());
+                (
+                    q_g,
+                    tm.forward(&qt, &omega_t, rows, &mut MixerCache::default()),
+                )
+            }
+            (Mixing::Concat { mixer }, Mixing::Concat { mixer: tm }) => (
+                mixer.forward(&q, &tokens, rows, &mut mixer_cache),
+                tm.forward(&qt, &tokens_t, rows, &mut MixerCache::default()),
+            ),
+            _ => {
+                let sum = |v: &[T]| -> Vec<T> {
+                    v.chunks_exact(k)
+                        .map(|c| c.iter().fold(T::zero(), |s, &x| s + x))
+                        .collect()
+                };
+                (sum(&q), sum(&qt))
+            }
+        };
+        let mut d_qg = vec![T::zero(); rows];
+        let mut loss = 0.0;
+        let mut mean_target = 0.0;
+        for n in 0..rows {
+            let y = target_of(&q_g_t, n);
+            let diff = q_g[n] - y;
+            let w = weight(diff, delta);
+            loss += (w * diff * diff).as_f64();
+            d_qg[n] = scale * w * diff;
+            mean_target += y.as_f64();
+        }
+        let mean_q = q_g.iter().map(|x| x.as_f64()).sum::<f64>() / rows as f64;
+        // Back to the agents.
+        let (dq_flat, dchi_flat) = match &mut self.online {
+            Mixing::Attention { coordinator, mixer } => {
+                let (dq, d_omega) = mixer.backward(&q, &omega, &mixer_cache, &d_qg);
+                (dq, coordinator.backward(&tokens, &coord_cache, &d_omega))
+            }
+            Mixing::Concat { mixer } => mixer.backward(&q, &tokens, &mixer_cache, &d_qg),
+            _ => {
+                let dq: Vec<T> = d_qg
+                    .iter()
+                    .flat_map(|&g| std::iter::repeat_n(g, k))
+                    .collect();
+                (dq, vec![T::zero(); rows * k * h])
+            }
+        };
+        let mut dq = vec![vec![T::zero(); rows]; k];
+        let mut dchi = vec![vec![T::zero(); rows * h]; k];
+        for n in 0..rows {
+            for a in 0..k {
+                dq[a][n] = dq_flat[n * k + a];
+                dchi[a][n * h..(n + 1) * h]
+                    .copy_from_slice(&dchi_flat[(n * k + a) * h..(n * k + a + 1) * h]);
+            }
+        }
+        Ok(LossOutput {
+            loss: loss / rows as f64,
+            dq,
+            dchi,
+            mean_q,
+            mean_target: mean_target / rows as f64,
+        })
+    }
+
+    /// One update on episodes `ids`: loss, BS step, and the agents' gradients.
+    pub fn update(
+        &mut self,
+        ids: &[EpisodeId],
+        agents: &[AgentBatch<'_, T>],
+    ) -> Result<BsUpdate<T>, BsError> {
+        let t = self.config.slots;
+        let mut rewards = Vec::with_capacity(ids.len() * t);
+        for id in ids {
+            let r = self
+                .replay
+                .rewards(id)
+                .ok_or(BsError::UnknownEpisode(*id))?;
+            if r.len() != t {
+                return Err(BsError::RewardLength {
+                    episode: *id,
+                    got: r.len(),
+                    expected: t,
+                });
+            }
+            rewards.extend(r.iter().map(|&x| T::of(f64::from(x))));
+        }
+        let output = self.loss_and_grads(&rewards, agents)?;
+        let finite = output.loss.is_finite()
+            && self.online.grads_finite()
+            && output
+                .dq
+                .iter()
+                .chain(&output.dchi)
+                .all(|v| v.iter().all(|x| x.is_finite()));
+        if !finite {
+            return Err(BsError::NonFiniteUpdate);
+        }
+        let grad_norm = self.online.clip_grad_norm(self.config.grad_clip);
+        self.adam.step(&mut self.online);
+        let update_no = self.updates;
+        self.updates += 1;
+        let sync_targets = self.updates % self.config.target_sync.max(1) == 0;
+        if sync_targets {
+            self.target.copy_values_from(&self.online);
+        }
+        Ok(BsUpdate {
+            output,
+            update_no,
+            sync_targets,
+            grad_norm,
+        })
+    }
+}

@@ -1,0 +1,108 @@
+//! The BS's replay: each episode's rewards, keyed by episode id, and uniform sampling of
+//! update batches from a seeded stream. It holds the same episodes as every agent's
+//! memory (same capacity, same insertion order).
+
+use std::collections::{HashMap, VecDeque};
+
+use armarl_protocol::ids::EpisodeId;
+use rand::Rng;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    capacity: usize,
+    order: VecDeque<EpisodeId>,
+    rewards: HashMap<EpisodeId, Vec<f32>>,
+}
+
+impl Replay {
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            capacity: capacity.max(1),
+            order: VecDeque::new(),
+            rewards: HashMap::new(),
+        }
+    }
+
+    pub fn insert(&mut self, id: EpisodeId, rewards: Vec<f32>) {
+        if self.rewards.insert(id, rewards).is_none() {
+            self.order.push_back(id);
+        }
+        while self.order.len() > self.capacity {
+            if let Some(old) = self.order.pop_front() {
+                self.rewards.remove(&old);
+            }
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.order.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.order.is_empty()
+    }
+
+    pub fn rewards(&self, id: &EpisodeId) -> Option<&[f32]> {
+        self.rewards.get(id).map(Vec::as_slice)
+    }
+
+    /// `batch` distinct episode ids drawn uniformly (a partial Fisher–Yates shuffle of the
+    /// stored order), or `None` while fewer are stored.
+    pub fn sample<R: Rng>(&self, batch: usize, rng: &mut R) -> Option<Vec<EpisodeId>> {
+        if batch == 0 || self.order.len() < batch {
+            return None;
+        }
+        let mut idx: Vec<usize> = (0..self.order.len()).collect();
+        for i in 0..batch {
+            let j = rng.random_range(i..idx.len());
+            idx.swap(i, j);
+        }
+        Some(idx[..batch].iter().map(|&i| self.order[i]).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn samples_distinct_ids_uniformly_and_repeatably() {
+        let mut r = Replay::new(10);
+        for i in 0..10 {
+            r.insert(EpisodeId::train(i), vec![0.0; 3]);
+        }
+        assert!(
+            r.sample(11, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
+                .is_none()
+        );
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut counts = [0u32; 10];
+        for _ in 0..10_000 {
+            let s = r.sample(3, &mut rng).unwrap();
+            assert!(s[0] != s[1] && s[1] != s[2] && s[0] != s[2]);
+            for id in s {
+                counts[id.index as usize] += 1;
+            }
+        }
+        // Each id appears in 3/10 of the batches: 3000 ± 5σ (σ ≈ 46).
+        assert!(
+            counts.iter().all(|&c| (2770..=3230).contains(&c)),
+            "{counts:?}"
+        );
+        let a = r.sample(5, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9));
+        let b = r.sample(5, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9));
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn evicts_the_oldest() {
+        let mut r = Replay::new(2);
+        for i in 0..3 {
+            r.insert(EpisodeId::train(i), vec![i as f32]);
+        }
+        assert_eq!(r.len(), 2);
+        assert!(r.rewards(&EpisodeId::train(0)).is_none());
+        assert_eq!(r.rewards(&EpisodeId::train(2)), Some(&[2.0f32][..]));
+    }
+}

@@ -1,0 +1,400 @@
+//! The BS learner: the mixer against the reference, finite-difference checks of the
+//! coordinator and each mixer, the weighted loss, and the exactness of the training split.
+
+use armarl_agents::{Agent, AgentConfig};
+use armarl_bs_coordinator::learner::coordinator::{Coordinator, CoordinatorCache};
+use armarl_bs_coordinator::learner::mixer::{Mixer, MixerCache};
+use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner, Mixing};
+use armarl_nn::gradcheck::{max_relative_error, max_relative_error_input};
+use armarl_nn::{Module, Param};
+use armarl_protocol::RunConfig;
+use armarl_protocol::config::{Algo, Csi};
+use armarl_protocol::ids::EpisodeId;
+use rand::SeedableRng;
+use serde_json::Value;
+
+fn reference() -> Value {
+    serde_json::from_str(include_str!("../../nn/reference/reference.json")).expect("reference JSON")
+}
+
+fn arr(r: &Value, key: &str) -> Vec<f64> {
+    r[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("reference has {key}"))
+        .iter()
+        .map(|v| v.as_f64().expect("number"))
+        .collect()
+}
+
+fn assert_close(got: &[f64], want: &[f64], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (g - w).abs() <= 1e-10 * w.abs().max(1.0),
+            "{what}[{i}]: {g} vs reference {w}"
+        );
+    }
+}
+
+fn set(p: &mut Param<f64>, v: Vec<f64>) {
+    assert_eq!(p.value.len(), v.len(), "{}", p.name);
+    p.value = v;
+}
+
+fn rng() -> rand_chacha::ChaCha8Rng {
+    rand_chacha::ChaCha8Rng::seed_from_u64(0)
+}
+
+fn pattern(n: usize, seed: f64) -> Vec<f64> {
+    (0..n)
+        .map(|i| 0.5 * (0.7 * i as f64 + seed).sin())
+        .collect()
+}
+
+fn weighted_sum(y: &[f64], g: &[f64]) -> f64 {
+    y.iter().zip(g).map(|(a, b)| a * b).sum()
+}
+
+#[test]
+fn mixer_matches_the_reference() {
+    let r = reference();
+    let mut m = Mixer::<f64>::new("mixer", 3, 4, 2, &mut rng());
+    for (layer, name) in [
+        (&mut m.hyper_w1, "hyper_w1"),
+        (&mut m.hyper_b1, "hyper_b1"),
+        (&mut m.hyper_w2, "hyper_w2"),
+        (&mut m.v1, "v1"),
+        (&mut m.v2, "v2"),
+    ] {
+        set(&mut layer.weight, arr(&r, &format!("mixer.{name}.weight")));
+        set(&mut layer.bias, arr(&r, &format!("mixer.{name}.bias")));
+    }
+    let (q, s, g) = (arr(&r, "mixer.q"), arr(&r, "mixer.s"), arr(&r, "mixer.g"));
+    let mut cache = MixerCache::default();
+    let q_tot = m.forward(&q, &s, 2, &mut cache);
+    assert_close(&q_tot, &arr(&r, "mixer.q_tot"), "q_tot");
+    m.zero_grad();
+    let (dq, ds) = m.backward(&q, &s, &cache, &g);
+    assert_close(&dq, &arr(&r, "mixer.grad.q"), "dq");
+    assert_close(&ds, &arr(&r, "mixer.grad.s"), "ds");
+    m.visit(&mut |p| {
+        let key = format!("mixer.grad.{}", p.name.trim_start_matches("mixer."));
+        assert_close(&p.grad, &arr(&r, &key), &key);
+    });
+}
+
+#[test]
+fn mixer_weights_are_non_negative_so_q_g_is_monotone() {
+    let m = Mixer::<f64>::new("mixer", 3, 4, 5, &mut rng());
+    let s = pattern(4, 0.2);
+    let mut q = pattern(3, 1.0);
+    let base = m.forward(&q, &s, 1, &mut MixerCache::default())[0];
+    for k in 0..3 {
+        q[k] += 0.5;
+        assert!(m.forward(&q, &s, 1, &mut MixerCache::default())[0] >= base);
+        q[k] -= 0.5;
+    }
+}
+
+#[test]
+fn mixer_gradients_match_finite_differences() {
+    let (n, k, sd, e) = (6, 5, 7, 3);
+    let mut m = Mixer::<f64>::new("mixer", k, sd, e, &mut rng());
+    let q = pattern(n * k, 0.4);
+    let s = pattern(n * sd, 1.9);
+    let g = pattern(n, 2.9);
+    let run = |m: &Mixer<f64>, q: &[f64], s: &[f64]| {
+        weighted_sum(&m.forward(q, s, n, &mut MixerCache::default()), &g)
+    };
+    let mut cache = MixerCache::default();
+    m.forward(&q, &s, n, &mut cache);
+    m.zero_grad();
+    let (dq, ds) = m.backward(&q, &s, &cache, &g);
+    let grads = m.flat_grads();
+    assert!(max_relative_error(&mut m, &grads, 1e-6, 1e-7, |m| run(m, &q, &s)) < 1e-6);
+    assert!(max_relative_error_input(&q, &dq, 1e-6, 1e-7, |q| run(&m, q, &s)) < 1e-6);
+    assert!(max_relative_error_input(&s, &ds, 1e-6, 1e-7, |s| run(&m, &q, s)) < 1e-6);
+}
+
+#[test]
+fn coordinator_gradients_match_finite_differences() {
+    // 2 episodes, 4 slots, 3 agents, χ of 5, model dim 4 with 2 heads, band 2.
+    let (b, t, k, h) = (2, 4, 3, 5);
+    let mut c = Coordinator::<f64>::new("coordinator", k, t, h, 4, 2, 2, &mut rng());
+    let chi = pattern(b * t * k * h, 0.6);
+    let g = pattern(b * t * 4, 3.3);
+    let run = |c: &Coordinator<f64>, chi: &[f64]| {
+        weighted_sum(&c.forward(chi, b, &mut CoordinatorCache::default()), &g)
+    };
+    let mut cache = CoordinatorCache::default();
+    c.forward(&chi, b, &mut cache);
+    c.zero_grad();
+    let d_chi = c.backward(&chi, &cache, &g);
+    let grads = c.flat_grads();
+    // Attention's key bias has a zero gradient (a shift of every score of a query): its
+    // central difference is pure round-off, hence the floor of 1e-4.
+    let e = max_relative_error(&mut c, &grads, 1e-6, 1e-4, |c| run(c, &chi));
+    assert!(e < 1e-5, "parameters: {e}");
+    let e = max_relative_error_input(&chi, &d_chi, 1e-6, 1e-6, |x| run(&c, x));
+    assert!(e < 1e-5, "inputs: {e}");
+}
+
+/// A tiny run config: 2×2 movements, 2 ports, 4 slots, χ of 4, batch 2.
+fn tiny(algo: Algo) -> RunConfig {
+    let mut c = RunConfig::default_preset();
+    c.motion.heading_changes_deg = vec![-30.0, 30.0];
+    c.motion.climb_angles_deg = vec![0.0, 30.0];
+    c.motion.episode_slots = 4;
+    c.fas.ports = 2;
+    c.fas.csi = Csi::Aod;
+    let l = &mut c.learning;
+    l.algo = algo;
+    l.hidden = 4;
+    l.coordinator_dim = 4;
+    l.coordinator_heads = 2;
+    l.history_slots = 2;
+    l.mixer_embed = 3;
+    l.batch_episodes = 2;
+    c.validate().expect("tiny config is valid");
+    c
+}
+
+/// Agents in f64 with two recorded training episodes of synthetic observations, and a BS
+/// learner with those episodes' rewards.
+fn setup(algo: Algo) -> (Vec<Agent<f64>>, BsLearner<f64>, Vec<EpisodeId>, Vec<f64>) {
+    let c = tiny(algo);
+    let mut agents: Vec<Agent<f64>> = (0..c.uav_count())
+        .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
+        .collect();
+    let mut bs = BsLearner::<f64>::new(BsConfig::from_run(&c));
+    let ids = vec![EpisodeId::train(0), EpisodeId::train(1)];
+    let mut rewards = Vec::new();
+    for (e, id) in ids.iter().enumerate() {
+        for a in agents.iter_mut() {
+            a.begin_episode(*id, true);
+            for s in 0..4 {
+                let obs: Vec<f32> =
+                    pattern(a.config.obs_dim, (e * 10 + s + a.config.index * 3) as f64)
+                        .iter()
+                        .map(|&v| v as f32)
+                        .collect();
+                a.act(&obs).unwrap();
+            }
+            a.end_episode().unwrap();
+        }
+        let r: Vec<f32> = (0..4).map(|s| -0.3 - 0.1 * (s + e) as f32).collect();
+        rewards.extend(r.iter().map(|&x| f64::from(x)));
+        bs.store_episode(*id, r);
+    }
+    (agents, bs, ids, rewards)
+}
+
+fn composed_loss(
+    agents: &mut [Agent<f64>],
+    bs: &mut BsLearner<f64>,
+    ids: &[EpisodeId],
+    rewards: &[f64],
+) -> f64 {
+    let tensors: Vec<_> = agents
+        .iter_mut()
+        .map(|a| a.update_forward(ids).unwrap())
+        .collect();
+    let batches: Vec<AgentBatch<'_, f64>> = tensors
+        .iter()
+        .map(|t| AgentBatch {
+            q_taken: &t.q_taken,
+            chi: &t.chi,
+            q_target: &t.q_target,
+            chi_target: &t.chi_target,
+        })
+        .collect();
+    bs.loss_and_grads(rewards, &batches).unwrap().loss
+}
+
+/// Central differences of the composed loss with respect to a flat parameter vector.
+fn numeric_grad(values: &[f64], h: f64, mut set_and_eval: impl FnMut(&[f64]) -> f64) -> Vec<f64> {
+    let mut x = values.to_vec();
+    let mut out = vec![0.0; values.len()];
+    for i in 0..values.len() {
+        x[i] = values[i] + h;
+        let up = set_and_eval(&x);
+        x[i] = values[i] - h;
+        let down = set_and_eval(&x);
+        x[i] = values[i];
+        out[i] = (up - down) / (2.0 * h);
+    }
+    set_and_eval(values);
+    out
+}
+
+/// Below a thousandth of the largest component, a central difference's round-off (about
+/// 1e-10 absolute here) dominates its value: such components are compared against that
+/// floor instead of their own size.
+fn scale_floor(g: &[f64]) -> f64 {
+    1e-3 * g.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+/// The largest componentwise relative difference, `|a − b| / max(|a|, |b|, floor)`.
+fn max_rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / x.abs().max(y.abs()).max(floor))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_split_is_exact() {
+    for algo in [
+        Algo::Ar,
+        Algo::NoTransformer,
+        Algo::Vd,
+        Algo::Iql,
+        Algo::NoRnn,
+    ] {
+        let (mut agents, mut bs, ids, rewards) = setup(algo);
+        // Make the target networks differ from the online ones, as after training.
+        for a in agents.iter_mut() {
+            let v: Vec<f64> = a
+                .target
+                .flat_values()
+                .iter()
+                .map(|x| x * 0.9 + 0.01)
+                .collect();
+            a.target.set_flat_values(&v);
+        }
+        // The split: the BS's gradients, then each agent's own backward.
+        let tensors: Vec<_> = agents
+            .iter_mut()
+            .map(|a| a.update_forward(&ids).unwrap())
+            .collect();
+        let batches: Vec<AgentBatch<'_, f64>> = tensors
+            .iter()
+            .map(|t| AgentBatch {
+                q_taken: &t.q_taken,
+                chi: &t.chi,
+                q_target: &t.q_target,
+                chi_target: &t.chi_target,
+            })
+            .collect();
+        let out = bs.loss_and_grads(&rewards, &batches).unwrap();
+        let bs_grads = bs.online.flat_grads();
+        let mut agent_grads = Vec::new();
+        for (a, (dq, dchi)) in agents.iter_mut().zip(out.dq.iter().zip(&out.dchi)) {
+            a.backward(dq, dchi).unwrap();
+            agent_grads.push(a.online.flat_grads());
+        }
+        // The whole loss, composed, differentiated numerically.
+        for k in 0..agents.len() {
+            let base = agents[k].online.flat_values();
+            let numeric = numeric_grad(&base, 1e-6, |x| {
+                agents[k].online.set_flat_values(x);
+                composed_loss(&mut agents, &mut bs, &ids, &rewards)
+            });
+            let e = max_rel(&agent_grads[k], &numeric, scale_floor(&numeric));
+            assert!(e < 1e-5, "{algo:?}: agent {k}: relative error {e}");
+        }
+        if !bs_grads.is_empty() {
+            let base = bs.online.flat_values();
+            let numeric = numeric_grad(&base, 1e-6, |x| {
+                bs.online.set_flat_values(x);
+                composed_loss(&mut agents, &mut bs, &ids, &rewards)
+            });
+            let e = max_rel(&bs_grads, &numeric, scale_floor(&numeric));
+            assert!(e < 1e-5, "{algo:?}: BS (Φ, Θ): relative error {e}");
+        }
+    }
+}
+
+#[test]
+fn vd_gives_every_agent_the_same_dq() {
+    let (mut agents, mut bs, ids, rewards) = setup(Algo::Vd);
+    let tensors: Vec<_> = agents
+        .iter_mut()
+        .map(|a| a.update_forward(&ids).unwrap())
+        .collect();
+    let batches: Vec<AgentBatch<'_, f64>> = tensors
+        .iter()
+        .map(|t| AgentBatch {
+            q_taken: &t.q_taken,
+            chi: &t.chi,
+            q_target: &t.q_target,
+            chi_target: &t.chi_target,
+        })
+        .collect();
+    let out = bs.loss_and_grads(&rewards, &batches).unwrap();
+    for dq in &out.dq[1..] {
+        assert_eq!(dq, &out.dq[0]);
+    }
+    assert!(out.dq[0].iter().any(|&g| g != 0.0));
+    assert!(out.dchi.iter().all(|d| d.iter().all(|&g| g == 0.0)));
+    assert!(matches!(bs.online, Mixing::Sum));
+}
+
+#[test]
+fn weighted_loss_uses_one_below_the_target_and_delta_above() {
+    // vd, one episode of 2 slots, two agents' worth of values chosen by hand.
+    let mut c = tiny(Algo::Vd);
+    c.motion.episode_slots = 2;
+    c.learning.history_slots = 1;
+    c.learning.batch_episodes = 1;
+    c.learning.delta = 0.25;
+    c.learning.gamma = 0.5;
+    let mut bs = BsLearner::<f64>::new(BsConfig::from_run(&c));
+    let k = c.uav_count();
+    // Q_G = Σ Q_k: slot 0 → 1.0, slot 1 → 3.0; target Q_G at slot 1 → 2.0.
+    let mut q = vec![vec![0.0; 2]; k];
+    q[0] = vec![1.0, 3.0];
+    let mut qt = vec![vec![0.0; 2]; k];
+    qt[0] = vec![0.0, 2.0];
+    let zeros = vec![0.0; 2 * 4];
+    let batches: Vec<AgentBatch<'_, f64>> = (0..k)
+        .map(|a| AgentBatch {
+            q_taken: &q[a],
+            chi: &zeros,
+            q_target: &qt[a],
+            chi_target: &zeros,
+        })
+        .collect();
+    // Rewards 1, 1: y_0 = 1 + 0.5·2 = 2 (diff −1 → weight 1), y_1 = 1 (last slot; diff 2 →
+    // weight δ). L = (1·1 + 0.25·4)/2 = 1; ∂L/∂Q_G = 2·w·diff/2 = [−1, 0.5].
+    let out = bs.loss_and_grads(&[1.0, 1.0], &batches).unwrap();
+    assert!((out.loss - 1.0).abs() < 1e-12, "{}", out.loss);
+    assert!((out.dq[0][0] + 1.0).abs() < 1e-12);
+    assert!((out.dq[0][1] - 0.5).abs() < 1e-12);
+    assert!((out.mean_target - 1.5).abs() < 1e-12);
+}
+
+#[test]
+fn bad_agent_tensors_are_refused() {
+    let (mut agents, mut bs, ids, rewards) = setup(Algo::Ar);
+    let tensors: Vec<_> = agents
+        .iter_mut()
+        .map(|a| a.update_forward(&ids).unwrap())
+        .collect();
+    let mut batches: Vec<AgentBatch<'_, f64>> = tensors
+        .iter()
+        .map(|t| AgentBatch {
+            q_taken: &t.q_taken,
+            chi: &t.chi,
+            q_target: &t.q_target,
+            chi_target: &t.chi_target,
+        })
+        .collect();
+    let short = vec![0.0; 3];
+    batches[2].q_taken = &short;
+    let err = bs.loss_and_grads(&rewards, &batches).unwrap_err();
+    assert!(
+        err.to_string().contains("agent 2") && err.to_string().contains("expected 8"),
+        "{err}"
+    );
+    let nan = vec![f64::NAN; tensors[1].chi.len()];
+    batches[2].q_taken = &tensors[2].q_taken;
+    batches[1].chi = &nan;
+    assert!(
+        bs.loss_and_grads(&rewards, &batches)
+            .unwrap_err()
+            .to_string()
+            .contains("not finite")
+    );
+    assert!(bs.loss_and_grads(&rewards, &batches[..4]).is_err());
+}
