@@ -9,7 +9,7 @@ use std::path::Path;
 use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Real};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::Algo;
+use armarl_protocol::config::{Algo, QHead};
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::motion::ActionSpace;
 use armarl_sim_world::observe::ObservationLayout;
@@ -18,7 +18,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::memory::{EpisodeMemory, EpisodeRecord};
-use crate::network::{NetKind, QNet, Unroll};
+use crate::network::{Head, NetKind, QNet, Unroll};
 
 /// Domains of the agents' random streams.
 const INIT_DOMAIN: u64 = 0x4147_4E54_494E_4954;
@@ -31,8 +31,8 @@ pub struct AgentConfig {
     pub index: usize,
     pub kind: NetKind,
     pub obs_dim: usize,
-    /// Size of the action set the network chooses from.
-    pub net_actions: usize,
+    /// How the network scores the actions it chooses from.
+    pub head: Head,
     /// With `no_fas`, a passive agent learns only its movement and its port is drawn
     /// uniformly from this many ports each slot.
     pub random_ports: Option<usize>,
@@ -57,6 +57,21 @@ impl AgentConfig {
         let space = ActionSpace::new(&c.motion, c.fas.ports);
         let no_fas = c.learning.algo == Algo::NoFas && index > 0;
         let l = &c.learning;
+        let head = if index == 0 || no_fas {
+            Head::Joint {
+                actions: space.movements(),
+            }
+        } else {
+            match l.q_head {
+                QHead::Joint => Head::Joint {
+                    actions: space.count(index),
+                },
+                QHead::Factorised => Head::Factorised {
+                    movements: space.movements(),
+                    ports: space.ports(),
+                },
+            }
+        };
         Self {
             index,
             kind: if l.algo == Algo::NoRnn {
@@ -65,11 +80,7 @@ impl AgentConfig {
                 NetKind::Gru
             },
             obs_dim: layout.len(index),
-            net_actions: if no_fas {
-                space.movements()
-            } else {
-                space.count(index)
-            },
+            head,
             random_ports: no_fas.then_some(c.fas.ports),
             hidden: l.hidden,
             slots: c.motion.episode_slots,
@@ -190,8 +201,8 @@ impl<T: Real> Agent<T> {
         let mut init = stream(config.seed, INIT_DOMAIN, config.index as u64, 0);
         let online = QNet::new(
             config.kind,
+            config.head,
             config.obs_dim,
-            config.net_actions,
             config.hidden,
             &mut init,
         );
@@ -257,9 +268,9 @@ impl<T: Real> Agent<T> {
         let q = self.online.act_step(&x, run.prev, &mut run.chi);
         let action = if run.explore && self.explore_rng.random::<f64>() < eps {
             self.explore_rng
-                .random_range(0..self.config.net_actions as u32)
+                .random_range(0..self.config.head.actions() as u32)
         } else {
-            argmax(&q) as u32
+            self.config.head.greedy(&q)
         };
         if run.explore {
             self.steps += 1;
@@ -332,7 +343,7 @@ impl<T: Real> Agent<T> {
         let online = self.online.unroll(x.clone(), prev.clone(), b, t);
         let q_all = self.online.all_q(&online);
         let target = self.target.unroll(x, prev, b, t);
-        let a = self.config.net_actions;
+        let (head, a) = (self.config.head, self.online.outputs);
         let mut out = AgentTensors {
             q_taken: vec![T::zero(); b * t],
             chi: vec![T::zero(); b * t * h],
@@ -344,8 +355,8 @@ impl<T: Real> Agent<T> {
                 let row = s * b + bi;
                 let dst = bi * t + s;
                 let q_row = &q_all[row * a..(row + 1) * a];
-                out.q_taken[dst] = q_row[taken[row] as usize];
-                let best = argmax(q_row);
+                out.q_taken[dst] = head.value(q_row, taken[row]);
+                let best = head.greedy(q_row);
                 out.q_target[dst] = self.target.q_of(target.chi_at(s, bi), best);
                 out.chi[dst * h..(dst + 1) * h].copy_from_slice(online.chi_at(s, bi));
                 out.chi_target[dst * h..(dst + 1) * h].copy_from_slice(target.chi_at(s, bi));
@@ -362,10 +373,9 @@ impl<T: Real> Agent<T> {
     /// every online parameter, from the BS's `∂L/∂Q_k` `[B, T]` and `∂L/∂χ_k` `[B, T, H]`.
     pub fn backward(&mut self, dq: &[T], dchi: &[T]) -> Result<AgentUpdateStats, AgentError> {
         let agent = self.config.index;
-        let pending = self
-            .pending
-            .as_mut()
-            .ok_or(AgentError::NoPendingUpdate { agent })?;
+        let Some(pending) = &self.pending else {
+            return Err(AgentError::NoPendingUpdate { agent });
+        };
         let (b, t, h) = (
             pending.unroll.batch,
             pending.unroll.slots,
@@ -382,11 +392,11 @@ impl<T: Real> Agent<T> {
                 dchi_tm[dst * h..(dst + 1) * h].copy_from_slice(&dchi[src * h..(src + 1) * h]);
             }
         }
+        // Checked above; a refused gradient leaves the pending update for a valid one.
+        let Some(mut pending) = self.pending.take() else {
+            return Err(AgentError::NoPendingUpdate { agent });
+        };
         self.online.zero_grad();
-        let mut pending = self
-            .pending
-            .take()
-            .ok_or(AgentError::NoPendingUpdate { agent })?;
         self.online
             .backward(&mut pending.unroll, &pending.taken, &dq_tm, &dchi_tm);
         Ok(AgentUpdateStats {
@@ -482,15 +492,4 @@ fn check_gradient<T: Real>(
         return Err(AgentError::GradientNotFinite { agent, what, index });
     }
     Ok(())
-}
-
-/// Index of the largest value (the first on ties).
-pub fn argmax<T: Real>(v: &[T]) -> usize {
-    let mut best = 0;
-    for (i, &x) in v.iter().enumerate() {
-        if x > v[best] {
-            best = i;
-        }
-    }
-    best
 }

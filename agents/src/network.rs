@@ -5,6 +5,11 @@
 //! The first layer's input is the observation and the one-hot of the agent's previous
 //! action; the one-hot enters as a column gather of the weight (no product with a mostly
 //! zero vector), and is absent at t = 0.
+//!
+//! The head scores the joint actions `a = m·N + n` either with one output each
+//! ([`Head::Joint`]) or as `Q(m, n) = Q_move(m) + Q_port(n)` ([`Head::Factorised`]), whose
+//! greedy action is the best movement with the best port. A factorised head's previous
+//! action enters as the two one-hots of its movement and port.
 
 use armarl_nn::gru::{GruCache, GruCell};
 use armarl_nn::linear::{Linear, relu, relu_backward};
@@ -20,11 +25,82 @@ pub enum NetKind {
     Mlp,
 }
 
+/// How the output layer scores the joint actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Head {
+    /// One output per action.
+    Joint { actions: usize },
+    /// One output per movement, then one per port: `Q(m·N + n) = out[m] + out[M + n]`.
+    Factorised { movements: usize, ports: usize },
+}
+
+impl Head {
+    /// Number of joint actions.
+    pub fn actions(&self) -> usize {
+        match *self {
+            Self::Joint { actions } => actions,
+            Self::Factorised { movements, ports } => movements * ports,
+        }
+    }
+
+    /// Number of outputs (and of previous-action input columns).
+    pub fn outputs(&self) -> usize {
+        match *self {
+            Self::Joint { actions } => actions,
+            Self::Factorised { movements, ports } => movements + ports,
+        }
+    }
+
+    /// The output rows whose sum is action `a`'s value.
+    pub fn rows(&self, a: u32) -> (usize, Option<usize>) {
+        match *self {
+            Self::Joint { .. } => (a as usize, None),
+            Self::Factorised { movements, ports } => {
+                let a = a as usize;
+                (a / ports, Some(movements + a % ports))
+            }
+        }
+    }
+
+    /// The value of action `a` from the outputs.
+    pub fn value<T: Real>(&self, out: &[T], a: u32) -> T {
+        match self.rows(a) {
+            (r, None) => out[r],
+            (r, Some(p)) => out[r] + out[p],
+        }
+    }
+
+    /// The greedy action (the first of equal values).
+    pub fn greedy<T: Real>(&self, out: &[T]) -> u32 {
+        match *self {
+            Self::Joint { actions } => argmax(&out[..actions]) as u32,
+            Self::Factorised { movements, ports } => {
+                let m = argmax(&out[..movements]);
+                let n = argmax(&out[movements..movements + ports]);
+                (m * ports + n) as u32
+            }
+        }
+    }
+}
+
+/// Index of the largest value (the first on ties).
+pub fn argmax<T: Real>(v: &[T]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct QNet<T> {
     pub kind: NetKind,
+    pub head: Head,
     pub obs_dim: usize,
-    pub actions: usize,
+    /// Number of outputs of the head.
+    pub outputs: usize,
     pub hidden: usize,
     pub fc1: Linear<T>,
     pub rnn: Option<GruCell<T>>,
@@ -61,21 +137,23 @@ impl<T> Unroll<T> {
 impl<T: Real> QNet<T> {
     pub fn new<R: Rng>(
         kind: NetKind,
+        head: Head,
         obs_dim: usize,
-        actions: usize,
         hidden: usize,
         rng: &mut R,
     ) -> Self {
-        let fc1 = Linear::new("agent.fc1", obs_dim + actions, hidden, rng);
+        let outputs = head.outputs();
+        let fc1 = Linear::new("agent.fc1", obs_dim + outputs, hidden, rng);
         let (rnn, mid) = match kind {
             NetKind::Gru => (Some(GruCell::new("agent.rnn", hidden, hidden, rng)), None),
             NetKind::Mlp => (None, Some(Linear::new("agent.mid", hidden, hidden, rng))),
         };
-        let out = Linear::new("agent.out", hidden, actions, rng);
+        let out = Linear::new("agent.out", hidden, outputs, rng);
         Self {
             kind,
+            head,
             obs_dim,
-            actions,
+            outputs,
             hidden,
             fc1,
             rnn,
@@ -88,12 +166,15 @@ impl<T: Real> QNet<T> {
     fn first_layer(&self, x: &[T], prev: &[Option<u32>], rows: usize, h1: &mut [T]) {
         let h = self.hidden;
         self.fc1.forward_cols(x, rows, self.obs_dim, h1);
-        let stride = self.obs_dim + self.actions;
+        let stride = self.obs_dim + self.outputs;
         for (r, p) in prev.iter().enumerate().take(rows) {
             if let Some(a) = *p {
-                let col = self.obs_dim + a as usize;
-                for j in 0..h {
-                    h1[r * h + j] += self.fc1.weight.value[j * stride + col];
+                let (c1, c2) = self.head.rows(a);
+                for col in std::iter::once(c1).chain(c2) {
+                    let col = self.obs_dim + col;
+                    for j in 0..h {
+                        h1[r * h + j] += self.fc1.weight.value[j * stride + col];
+                    }
                 }
             }
         }
@@ -108,8 +189,8 @@ impl<T: Real> QNet<T> {
         }
     }
 
-    /// One acting step for one agent: returns every action's Q value and updates the
-    /// carried state `chi` (`[H]`, zeros at the episode start).
+    /// One acting step for one agent: returns the head's outputs (see [`Head::value`]) and
+    /// updates the carried state `chi` (`[H]`, zeros at the episode start).
     pub fn act_step(&self, obs: &[T], prev: Option<u32>, chi: &mut [T]) -> Vec<T> {
         let h = self.hidden;
         let mut h1 = vec![T::zero(); h];
@@ -120,7 +201,7 @@ impl<T: Real> QNet<T> {
             None => self.mid_layer(&h1, 1, &mut next),
         }
         chi.copy_from_slice(&next);
-        let mut q = vec![T::zero(); self.actions];
+        let mut q = vec![T::zero(); self.outputs];
         self.out.forward(chi, 1, &mut q);
         q
     }
@@ -166,21 +247,27 @@ impl<T: Real> QNet<T> {
         }
     }
 
-    /// Q values of every action for every row `[T·B, A]` (time-major).
+    /// The head's outputs for every row `[T·B, outputs]` (time-major).
     pub fn all_q(&self, u: &Unroll<T>) -> Vec<T> {
         let rows = u.batch * u.slots;
-        let mut q = vec![T::zero(); rows * self.actions];
+        let mut q = vec![T::zero(); rows * self.outputs];
         self.out
             .forward(&u.chi[u.batch * self.hidden..], rows, &mut q);
         q
     }
 
-    /// The Q value of action `a` at χ (one output row, a gather).
-    pub fn q_of(&self, chi: &[T], a: usize) -> T {
-        let w = &self.out.weight.value[a * self.hidden..(a + 1) * self.hidden];
-        w.iter()
-            .zip(chi)
-            .fold(self.out.bias.value[a], |s, (&w, &x)| s + w * x)
+    /// The Q value of action `a` at χ (one or two output rows, a gather).
+    pub fn q_of(&self, chi: &[T], a: u32) -> T {
+        let row = |r: usize| {
+            let w = &self.out.weight.value[r * self.hidden..(r + 1) * self.hidden];
+            w.iter()
+                .zip(chi)
+                .fold(self.out.bias.value[r], |s, (&w, &x)| s + w * x)
+        };
+        match self.head.rows(a) {
+            (r, None) => row(r),
+            (r, Some(p)) => row(r) + row(p),
+        }
     }
 
     /// Backward through the unroll from `∂L/∂Q(taken)` (`dq[t·B + b]`, with the taken
@@ -192,15 +279,18 @@ impl<T: Real> QNet<T> {
         // is a gather on the taken actions.
         let mut d_chi = dchi[..rows * h].to_vec();
         for r in 0..rows {
-            let (a, g) = (taken[r] as usize, dq[r]);
+            let g = dq[r];
             if g == T::zero() {
                 continue;
             }
             let chi = &u.chi[(b + r) * h..(b + r + 1) * h];
-            self.out.bias.grad[a] += g;
-            for j in 0..h {
-                self.out.weight.grad[a * h + j] += g * chi[j];
-                d_chi[r * h + j] += g * self.out.weight.value[a * h + j];
+            let (a1, a2) = self.head.rows(taken[r]);
+            for a in std::iter::once(a1).chain(a2) {
+                self.out.bias.grad[a] += g;
+                for j in 0..h {
+                    self.out.weight.grad[a * h + j] += g * chi[j];
+                    d_chi[r * h + j] += g * self.out.weight.value[a * h + j];
+                }
             }
         }
         let mut d_h1 = vec![T::zero(); rows * h];
@@ -240,12 +330,15 @@ impl<T: Real> QNet<T> {
         relu_backward(&u.h1, &mut d_h1);
         self.fc1
             .backward_cols(&u.x, &d_h1, rows, self.obs_dim, None);
-        let stride = self.obs_dim + self.actions;
+        let stride = self.obs_dim + self.outputs;
         for (r, p) in u.prev.iter().enumerate() {
             if let Some(a) = *p {
-                let col = self.obs_dim + a as usize;
-                for j in 0..h {
-                    self.fc1.weight.grad[j * stride + col] += d_h1[r * h + j];
+                let (c1, c2) = self.head.rows(a);
+                for col in std::iter::once(c1).chain(c2) {
+                    let col = self.obs_dim + col;
+                    for j in 0..h {
+                        self.fc1.weight.grad[j * stride + col] += d_h1[r * h + j];
+                    }
                 }
             }
         }

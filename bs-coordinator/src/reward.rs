@@ -4,9 +4,14 @@ use armarl_protocol::config::{PenaltyMode, Reward};
 
 /// `R_t` for positioning error `xi_m` (m) and `violations` constraint violations:
 /// `add`: `−ξ/ξ_scale − penalty·violations`; `replace`: `−ξ/ξ_scale` without violation,
-/// else `−penalty`.
+/// else `−penalty`; with `xi_clip_m > 0`, ξ is first capped at it.
 pub fn reward(cfg: &Reward, xi_m: f64, violations: u32) -> f64 {
-    let error_term = -xi_m / cfg.xi_scale_m;
+    let xi = if cfg.xi_clip_m > 0.0 {
+        xi_m.min(cfg.xi_clip_m)
+    } else {
+        xi_m
+    };
+    let error_term = -xi / cfg.xi_scale_m;
     match cfg.penalty_mode {
         PenaltyMode::Add => error_term - cfg.penalty * f64::from(violations),
         PenaltyMode::Replace if violations == 0 => error_term,
@@ -24,6 +29,14 @@ mod tests {
         let r = RunConfig::default_preset().reward;
         assert_eq!(reward(&r, 25.0, 0), -2.5);
         assert_eq!(reward(&r, 25.0, 2), -2.5 - 20.0);
+    }
+
+    #[test]
+    fn clipping_caps_the_error_term() {
+        let mut r = RunConfig::default_preset().reward;
+        r.xi_clip_m = 50.0;
+        assert_eq!(reward(&r, 25.0, 0), -2.5);
+        assert_eq!(reward(&r, 400.0, 1), -5.0 - 10.0);
     }
 
     #[test]

@@ -398,3 +398,65 @@ fn bad_agent_tensors_are_refused() {
     );
     assert!(bs.loss_and_grads(&rewards, &batches[..4]).is_err());
 }
+
+#[test]
+fn checkpoints_restore_agents_and_the_bs_exactly() {
+    let (mut agents, mut bs, ids, rewards) = setup(Algo::Ar);
+    let dir = std::env::temp_dir().join(format!("armarl-bs-ck-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // One real update so that the optimizer states are not trivial.
+    let tensors: Vec<_> = agents
+        .iter_mut()
+        .map(|a| a.update_forward(&ids).unwrap())
+        .collect();
+    let batches: Vec<AgentBatch<'_, f64>> = tensors
+        .iter()
+        .map(|t| AgentBatch {
+            q_taken: &t.q_taken,
+            chi: &t.chi,
+            q_target: &t.q_target,
+            chi_target: &t.chi_target,
+        })
+        .collect();
+    let up = bs.update(&ids, &batches).unwrap();
+    agents[1]
+        .update_backward(&up.output.dq[1], &up.output.dchi[1])
+        .unwrap();
+    let agent_path = dir.join("agent1.safetensors");
+    let bs_path = dir.join("bs.safetensors");
+    agents[1].save(&agent_path).unwrap();
+    bs.save(&bs_path).unwrap();
+
+    let (mut fresh_agents, mut fresh_bs, _, _) = setup(Algo::Ar);
+    // A different initialisation, so that a no-op load would be caught.
+    let shifted: Vec<f64> = fresh_agents[1]
+        .online
+        .flat_values()
+        .iter()
+        .map(|x| x + 0.5)
+        .collect();
+    fresh_agents[1].online.set_flat_values(&shifted);
+    fresh_agents[1].load(&agent_path).unwrap();
+    fresh_bs.load(&bs_path).unwrap();
+    assert_eq!(
+        fresh_agents[1].online.flat_values(),
+        agents[1].online.flat_values()
+    );
+    assert_eq!(
+        fresh_agents[1].target.flat_values(),
+        agents[1].target.flat_values()
+    );
+    assert_eq!(fresh_agents[1].adam, agents[1].adam);
+    assert_eq!(fresh_bs.online.flat_values(), bs.online.flat_values());
+    assert_eq!(fresh_bs.adam, bs.adam);
+    assert_eq!(fresh_bs.updates, 1);
+    let _ = rewards;
+
+    // An agent of another index refuses a passive agent's checkpoint: the shapes differ.
+    let err = fresh_agents[0].load(&agent_path).unwrap_err();
+    assert!(err.to_string().contains("agent.fc1.weight"), "{err}");
+    // A vd learner refuses an ar checkpoint.
+    let (_, mut vd, _, _) = setup(Algo::Vd);
+    assert!(vd.load(&bs_path).unwrap_err().to_string().contains("algo"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

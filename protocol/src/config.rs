@@ -207,6 +207,10 @@ pub struct Reward {
     pub penalty_mode: PenaltyMode,
     pub xi_scale_m: f64,
     pub penalty: f64,
+    /// The error term saturates at this many metres (reward clipping); 0 leaves it
+    /// unbounded. A slot whose estimate was extrapolated over several missed reports can be
+    /// hundreds of metres off; unclipped, such slots dominate the TD loss.
+    pub xi_clip_m: f64,
 }
 
 /// The BS's positioning solver.
@@ -235,10 +239,22 @@ impl Algo {
     pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic";
 }
 
+/// How a passive agent's Q network scores its joint (movement, port) actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QHead {
+    /// One output per joint action `a = m·N + n` (the paper's).
+    Joint,
+    /// `Q(m, n) = Q_move(m) + Q_port(n)`: one output per movement and one per port.
+    Factorised,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Learning {
     pub algo: Algo,
+    /// The passive agents' Q head (the action on the wire is the joint index either way).
+    pub q_head: QHead,
     /// Width of the local Q network's hidden layer and GRU state (= χ size).
     pub hidden: usize,
     pub coordinator_heads: usize,
@@ -349,6 +365,7 @@ impl RunConfig {
                 penalty_mode: PenaltyMode::Add,
                 xi_scale_m: 10.0,
                 penalty: 10.0,
+                xi_clip_m: 0.0,
             },
             estimator: Estimator {
                 max_iterations: 20,
@@ -356,6 +373,7 @@ impl RunConfig {
             },
             learning: Learning {
                 algo: Algo::Ar,
+                q_head: QHead::Factorised,
                 hidden: 64,
                 coordinator_heads: 4,
                 coordinator_dim: 64,
@@ -385,8 +403,8 @@ impl RunConfig {
     }
 
     /// The paper's literal choices where the system model departs: ranging `σ² = 1/γ` with
-    /// no processing gain, AoD-only state, shadowing drawn afresh every slot, and the
-    /// replace-mode penalty of 1e6 with `ξ_scale = 1`.
+    /// no processing gain, AoD-only state, shadowing drawn afresh every slot, a joint Q head,
+    /// and the replace-mode penalty of 1e6 with `ξ_scale = 1`.
     pub fn paper_preset() -> Self {
         let mut c = Self::default_preset();
         c.preset = Preset::Paper;
@@ -394,6 +412,7 @@ impl RunConfig {
         c.sensing.processing_gain = 1.0;
         c.report.shadowing_corr_m = 0.0;
         c.fas.csi = Csi::Aod;
+        c.learning.q_head = QHead::Joint;
         c.reward.penalty_mode = PenaltyMode::Replace;
         c.reward.penalty = 1e6;
         c.reward.xi_scale_m = 1.0;
@@ -615,6 +634,7 @@ impl RunConfig {
         let w = &self.reward;
         v.positive("reward.xi_scale_m", w.xi_scale_m);
         v.range("reward.penalty", w.penalty, 0.0, f64::MAX);
+        v.range("reward.xi_clip_m", w.xi_clip_m, 0.0, f64::MAX);
 
         let e = &self.estimator;
         v.count("estimator.max_iterations", e.max_iterations, 1, 1000);

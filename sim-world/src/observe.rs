@@ -6,7 +6,10 @@
 //! - passive UAVs then: `cos φ_i` of the I angles of departure (I), the previous slot's
 //!   ranging estimate `m̂_{k,t−1} / 1000 m` (1), whether the previous report arrived (1),
 //!   and the channel knowledge of `fas.csi`:
-//!   - `ports`: every port's gain `(|g(n)|²_dB + 100)/10` (N), floored at −200 dB;
+//!   - `ports`: every port's gain relative to the mean over its ports,
+//!     `(|g(n)|²_dB − mean_dB)/6` (N), then the mean level `(mean_dB + 100)/10` (1); gains are
+//!     floored at −200 dB. The relative form puts the port choice's contrast on one scale
+//!     whatever the UAV's distance and shadowing;
 //!   - `paths`: every path's fading `√I·ε_i` as re, im (2I) and `(L^B − 100)/10` (1);
 //!   - `aod`: nothing more.
 
@@ -19,6 +22,8 @@ use crate::units::to_db;
 /// Offset (dB) and scale (dB) of the gain and loss features.
 pub const GAIN_REF_DB: f64 = 100.0;
 pub const GAIN_SCALE_DB: f64 = 10.0;
+/// Scale (dB) of a port's gain relative to the mean over ports (about one Rayleigh spread).
+pub const PORT_CONTRAST_DB: f64 = 6.0;
 /// Floor of a port gain in dB, so that a zero gain stays finite.
 pub const GAIN_FLOOR_DB: f64 = -200.0;
 /// Scale of the ranging estimate feature (m).
@@ -45,7 +50,7 @@ impl ObservationLayout {
 
     pub fn csi_len(&self) -> usize {
         match self.csi {
-            Csi::Ports => self.ports,
+            Csi::Ports => self.ports + 1,
             Csi::Paths => 2 * self.paths + 1,
             Csi::Aod => 0,
         }
@@ -96,10 +101,13 @@ impl ObservationLayout {
         i += 2;
         match self.csi {
             Csi::Ports => {
+                let n = channel.port_gain.len() as f64;
+                let mean_db = channel.port_gain.iter().map(|&g| gain_db(g)).sum::<f64>() / n;
                 for &g in &channel.port_gain {
-                    out[i] = gain_feature(g);
+                    out[i] = ((gain_db(g) - mean_db) / PORT_CONTRAST_DB) as f32;
                     i += 1;
                 }
+                out[i] = ((mean_db + GAIN_REF_DB) / GAIN_SCALE_DB) as f32;
             }
             Csi::Paths => {
                 let scale = (self.paths as f64).sqrt();
@@ -115,7 +123,7 @@ impl ObservationLayout {
     }
 }
 
-/// The normalised feature of a linear power gain.
-pub fn gain_feature(gain: f64) -> f32 {
-    ((to_db(gain).max(GAIN_FLOOR_DB) + GAIN_REF_DB) / GAIN_SCALE_DB) as f32
+/// A linear power gain in dB, floored so that a zero gain stays finite.
+pub fn gain_db(gain: f64) -> f64 {
+    to_db(gain).max(GAIN_FLOOR_DB)
 }

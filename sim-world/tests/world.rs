@@ -3,7 +3,7 @@
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Csi;
 use armarl_protocol::ids::EpisodeId;
-use armarl_sim_world::observe::gain_feature;
+use armarl_sim_world::observe::gain_db;
 use armarl_sim_world::{SlotOutcome, StepError, World, WorldParams};
 use rand::{Rng, SeedableRng};
 
@@ -194,7 +194,7 @@ fn reports_follow_the_slot_channel_and_ranging_model() {
 
 #[test]
 fn observations_in_every_csi_mode() {
-    for (csi, extra) in [(Csi::Ports, 32), (Csi::Paths, 11), (Csi::Aod, 0)] {
+    for (csi, extra) in [(Csi::Ports, 33), (Csi::Paths, 11), (Csi::Aod, 0)] {
         let mut c = RunConfig::default_preset();
         c.fas.csi = csi;
         let p = params(&c);
@@ -225,9 +225,19 @@ fn observations_in_every_csi_mode() {
         }
         match csi {
             Csi::Ports => {
+                let mean = ch.port_gain.iter().map(|&g| gain_db(g)).sum::<f64>() / 32.0;
                 for n in 0..32 {
-                    assert_eq!(o[1][13 + n], gain_feature(ch.port_gain[n]));
+                    let expect = (gain_db(ch.port_gain[n]) - mean) / 6.0;
+                    assert!((f64::from(o[1][13 + n]) - expect).abs() < 1e-5);
                 }
+                let rel_sum: f32 = o[1][13..45].iter().sum();
+                assert!(rel_sum.abs() < 1e-4, "relative gains average to zero");
+                assert!((f64::from(o[1][45]) - (mean + 100.0) / 10.0).abs() < 1e-5);
+                // The best port has the largest feature.
+                let best = (0..32)
+                    .max_by(|&a, &b| o[1][13 + a].total_cmp(&o[1][13 + b]))
+                    .unwrap();
+                assert_eq!(best, ch.best_port());
             }
             Csi::Paths => {
                 let s5 = 5f64.sqrt();

@@ -11,6 +11,9 @@ pub mod coordinator;
 pub mod mixer;
 pub mod replay;
 
+use std::path::Path;
+
+use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Param, Real};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
@@ -480,5 +483,52 @@ impl<T: Real> BsLearner<T> {
             sync_targets,
             grad_norm,
         })
+    }
+
+    /// Saves the online and target coordinator and mixer and the optimizer state.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let mut set = TensorSet::new();
+        set.add_module(&self.online);
+        let mut target = self.target.clone();
+        target.visit_mut(&mut |p| p.name = format!("target.{}", p.name));
+        set.add_module(&target);
+        set.add_adam(&self.online, &self.adam, "adam");
+        set.add_metadata("updates", &self.updates.to_string());
+        set.add_metadata("algo", &format!("{:?}", self.config.algo));
+        set.save(path)
+    }
+
+    /// Loads what [`Self::save`] wrote; on error nothing changes.
+    pub fn load(&mut self, path: &Path) -> Result<(), CheckpointError> {
+        let ck = Checkpoint::open(path)?;
+        let algo = format!("{:?}", self.config.algo);
+        if ck.metadata("algo").as_deref() != Some(algo.as_str()) {
+            return Err(CheckpointError::Metadata {
+                path: path.display().to_string(),
+                key: "algo".into(),
+                found: ck.metadata("algo"),
+            });
+        }
+        let mut online = self.online.clone();
+        ck.load_module(&mut online)?;
+        let mut target = self.target.clone();
+        target.visit_mut(&mut |p| p.name = format!("target.{}", p.name));
+        ck.load_module(&mut target)?;
+        target.visit_mut(&mut |p| p.name = p.name.trim_start_matches("target.").to_string());
+        let mut adam = self.adam.clone();
+        ck.load_adam(&online, &mut adam, "adam")?;
+        let updates = ck
+            .metadata("updates")
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| CheckpointError::Metadata {
+                path: path.display().to_string(),
+                key: "updates".into(),
+                found: ck.metadata("updates"),
+            })?;
+        self.online = online;
+        self.target = target;
+        self.adam = adam;
+        self.updates = updates;
+        Ok(())
     }
 }

@@ -1,0 +1,158 @@
+//! The agent's acting, memory and update halves as a user of the crate sees them.
+
+use armarl_agents::network::Head;
+use armarl_agents::{Agent, AgentConfig, AgentError};
+use armarl_protocol::RunConfig;
+use armarl_protocol::config::{Algo, QHead};
+use armarl_protocol::ids::EpisodeId;
+
+fn obs(n: usize, s: usize) -> Vec<f32> {
+    (0..n).map(|i| ((i + 3 * s) as f32 * 0.41).sin()).collect()
+}
+
+fn play(agent: &mut Agent<f32>, id: EpisodeId, explore: bool) -> Vec<u64> {
+    agent.begin_episode(id, explore);
+    let actions = (0..agent.config.slots)
+        .map(|s| agent.act(&obs(agent.config.obs_dim, s)).unwrap())
+        .collect();
+    agent.end_episode().unwrap();
+    actions
+}
+
+#[test]
+fn heads_follow_the_config() {
+    let mut c = RunConfig::default_preset();
+    assert_eq!(
+        AgentConfig::from_run(&c, 0).head,
+        Head::Joint { actions: 25 }
+    );
+    assert_eq!(
+        AgentConfig::from_run(&c, 1).head,
+        Head::Factorised {
+            movements: 25,
+            ports: 32
+        }
+    );
+    c.learning.q_head = QHead::Joint;
+    assert_eq!(
+        AgentConfig::from_run(&c, 1).head,
+        Head::Joint { actions: 800 }
+    );
+    c.learning.algo = Algo::NoFas;
+    let nf = AgentConfig::from_run(&c, 2);
+    assert_eq!(nf.head, Head::Joint { actions: 25 });
+    assert_eq!(nf.random_ports, Some(32));
+}
+
+#[test]
+fn factorised_head_scores_movement_plus_port() {
+    let h = Head::Factorised {
+        movements: 3,
+        ports: 2,
+    };
+    let out = [1.0f64, 5.0, 2.0, 0.5, -1.0];
+    // a = m·2 + n: a = 3 is m = 1, n = 1 → 5 + (−1).
+    assert_eq!(h.value(&out, 3), 4.0);
+    assert_eq!(h.greedy(&out), 2, "best movement 1 with best port 0");
+    assert_eq!(h.rows(5), (2, Some(4)));
+}
+
+#[test]
+fn greedy_acting_is_repeatable_and_exploration_follows_epsilon() {
+    let c = RunConfig::default_preset();
+    let mut a = Agent::<f32>::new(AgentConfig::from_run(&c, 1));
+    let mut b = Agent::<f32>::new(AgentConfig::from_run(&c, 1));
+    assert_eq!(
+        play(&mut a, EpisodeId::eval(0), false),
+        play(&mut b, EpisodeId::eval(0), false)
+    );
+    assert_eq!(a.steps, 0, "evaluation does not advance ε");
+    assert!(a.memory.is_empty(), "evaluation episodes are not stored");
+    // ε = 1 at the start: training actions spread over the whole set.
+    let acts = play(&mut a, EpisodeId::train(0), true);
+    assert_eq!(a.steps, 25);
+    assert_eq!(a.memory.len(), 1);
+    let distinct: std::collections::HashSet<_> = acts.iter().collect();
+    assert!(distinct.len() > 15, "{distinct:?}");
+    assert!(acts.iter().all(|&x| x < 800));
+    let cfg = &a.config;
+    assert!((cfg.epsilon(0) - 1.0).abs() < 1e-12);
+    assert!((cfg.epsilon(25_000) - 0.525).abs() < 1e-12);
+    assert_eq!(cfg.epsilon(10_000_000), 0.05);
+}
+
+#[test]
+fn bad_inputs_are_refused_with_the_reason() {
+    let c = RunConfig::default_preset();
+    let mut a = Agent::<f32>::new(AgentConfig::from_run(&c, 2));
+    let n = a.config.obs_dim;
+    assert_eq!(a.act(&obs(n, 0)), Err(AgentError::NoEpisode { agent: 2 }));
+    a.begin_episode(EpisodeId::train(0), true);
+    assert_eq!(
+        a.act(&obs(n - 1, 0)),
+        Err(AgentError::ObservationLength {
+            agent: 2,
+            got: n - 1,
+            expected: n
+        })
+    );
+    let mut bad = obs(n, 0);
+    bad[4] = f32::NAN;
+    assert!(matches!(
+        a.act(&bad),
+        Err(AgentError::ObservationNotFinite { index: 4, .. })
+    ));
+    a.act(&obs(n, 0)).unwrap();
+    assert!(matches!(
+        a.end_episode(),
+        Err(AgentError::EpisodeLength {
+            got: 1,
+            expected: 25,
+            ..
+        })
+    ));
+    assert!(matches!(
+        a.update_forward(&[EpisodeId::train(9)]),
+        Err(AgentError::UnknownEpisode { .. })
+    ));
+    assert_eq!(
+        a.backward(&[], &[]),
+        Err(AgentError::NoPendingUpdate { agent: 2 })
+    );
+    play(&mut a, EpisodeId::train(1), true);
+    let t = a.update_forward(&[EpisodeId::train(1)]).unwrap();
+    assert_eq!((t.q_taken.len(), t.chi.len()), (25, 25 * 64));
+    let err = a.backward(&[0.0; 3], &vec![0.0; 25 * 64]).unwrap_err();
+    assert!(
+        err.to_string().contains("dL/dQ has 3 values, expected 25"),
+        "{err}"
+    );
+    let mut nan = vec![0.0; 25];
+    nan[7] = f32::INFINITY;
+    assert!(matches!(
+        a.backward(&nan, &vec![0.0; 25 * 64]),
+        Err(AgentError::GradientNotFinite { index: 7, .. })
+    ));
+    // After refusals the update can still be completed with valid gradients.
+    a.update_backward(&vec![1e-3; 25], &vec![0.0; 25 * 64])
+        .unwrap();
+}
+
+#[test]
+fn an_update_moves_q_against_the_gradient() {
+    // ∂L/∂Q > 0 on every taken action: one step lowers those Q values.
+    let c = RunConfig::default_preset();
+    let mut a = Agent::<f32>::new(AgentConfig::from_run(&c, 1));
+    play(&mut a, EpisodeId::train(0), true);
+    let ids = [EpisodeId::train(0)];
+    let before = a.update_forward(&ids).unwrap();
+    a.update_backward(&vec![1.0; 25], &vec![0.0; 25 * 64])
+        .unwrap();
+    let after = a.update_forward(&ids).unwrap();
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+    assert!(mean(&after.q_taken) < mean(&before.q_taken));
+    // The target network does not move until it is synced.
+    assert_ne!(a.target.fc1.weight.value, a.online.fc1.weight.value);
+    a.sync_target();
+    assert_eq!(a.target.fc1.weight.value, a.online.fc1.weight.value);
+}
