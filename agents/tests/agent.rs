@@ -134,8 +134,7 @@ fn bad_inputs_are_refused_with_the_reason() {
         Err(AgentError::GradientNotFinite { index: 7, .. })
     ));
     // After refusals the update can still be completed with valid gradients.
-    a.update_backward(&vec![1e-3; 25], &vec![0.0; 25 * 64])
-        .unwrap();
+    a.update_backward(&[1e-3; 25], &vec![0.0; 25 * 64]).unwrap();
 }
 
 #[test]
@@ -146,8 +145,7 @@ fn an_update_moves_q_against_the_gradient() {
     play(&mut a, EpisodeId::train(0), true);
     let ids = [EpisodeId::train(0)];
     let before = a.update_forward(&ids).unwrap();
-    a.update_backward(&vec![1.0; 25], &vec![0.0; 25 * 64])
-        .unwrap();
+    a.update_backward(&[1.0; 25], &vec![0.0; 25 * 64]).unwrap();
     let after = a.update_forward(&ids).unwrap();
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
     assert!(mean(&after.q_taken) < mean(&before.q_taken));
