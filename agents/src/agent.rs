@@ -430,9 +430,7 @@ impl<T: Real> Agent<T> {
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let mut set = TensorSet::new();
         set.add_module(&self.online);
-        let mut target = self.target.clone();
-        rename(&mut target, "target.");
-        set.add_module(&target);
+        set.add_module_prefixed(&self.target, TARGET_PREFIX);
         set.add_adam(&self.online, &self.adam, "adam");
         set.add_metadata("agent_index", &self.config.index.to_string());
         set.add_metadata("steps", &self.steps.to_string());
@@ -445,19 +443,10 @@ impl<T: Real> Agent<T> {
         let mut online = self.online.clone();
         ck.load_module(&mut online)?;
         let mut target = self.target.clone();
-        rename(&mut target, "target.");
-        ck.load_module(&mut target)?;
-        rename_back(&mut target, "target.");
+        ck.load_module_prefixed(&mut target, TARGET_PREFIX)?;
         let mut adam = self.adam.clone();
         ck.load_adam(&online, &mut adam, "adam")?;
-        let steps = ck
-            .metadata("steps")
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| CheckpointError::Metadata {
-                path: path.display().to_string(),
-                key: "steps".into(),
-                found: ck.metadata("steps"),
-            })?;
+        let steps = ck.metadata_number("steps")?;
         self.online = online;
         self.target = target;
         self.adam = adam;
@@ -466,13 +455,8 @@ impl<T: Real> Agent<T> {
     }
 }
 
-fn rename<T: Real, M: Module<T>>(m: &mut M, prefix: &str) {
-    m.visit_mut(&mut |p| p.name = format!("{prefix}{}", p.name));
-}
-
-fn rename_back<T: Real, M: Module<T>>(m: &mut M, prefix: &str) {
-    m.visit_mut(&mut |p| p.name = p.name.trim_start_matches(prefix).to_string());
-}
+/// Checkpoint key prefix of the target network's copy.
+const TARGET_PREFIX: &str = "target.";
 
 fn check_gradient<T: Real>(
     agent: usize,

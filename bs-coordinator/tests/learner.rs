@@ -1,40 +1,18 @@
 //! The BS learner: the mixer against the reference, finite-difference checks of the
 //! coordinator and each mixer, the weighted loss, and the exactness of the training split.
 
+mod common;
+
 use armarl_agents::{Agent, AgentConfig};
 use armarl_bs_coordinator::learner::coordinator::{Coordinator, CoordinatorCache};
 use armarl_bs_coordinator::learner::mixer::{Mixer, MixerCache};
 use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner, Mixing};
-use armarl_nn::gradcheck::{max_relative_error, max_relative_error_input};
+use armarl_nn::gradcheck::{assert_close, max_relative_error, max_relative_error_input, reference};
 use armarl_nn::{Module, Param};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Algo, Csi};
 use armarl_protocol::ids::EpisodeId;
 use rand::SeedableRng;
-use serde_json::Value;
-
-fn reference() -> Value {
-    serde_json::from_str(include_str!("../../nn/reference/reference.json")).expect("reference JSON")
-}
-
-fn arr(r: &Value, key: &str) -> Vec<f64> {
-    r[key]
-        .as_array()
-        .unwrap_or_else(|| panic!("reference has {key}"))
-        .iter()
-        .map(|v| v.as_f64().expect("number"))
-        .collect()
-}
-
-fn assert_close(got: &[f64], want: &[f64], what: &str) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!(
-            (g - w).abs() <= 1e-10 * w.abs().max(1.0),
-            "{what}[{i}]: {g} vs reference {w}"
-        );
-    }
-}
 
 fn set(p: &mut Param<f64>, v: Vec<f64>) {
     assert_eq!(p.value.len(), v.len(), "{}", p.name);
@@ -57,7 +35,6 @@ fn weighted_sum(y: &[f64], g: &[f64]) -> f64 {
 
 #[test]
 fn mixer_matches_the_reference() {
-    let r = reference();
     let mut m = Mixer::<f64>::new("mixer", 3, 4, 2, &mut rng());
     for (layer, name) in [
         (&mut m.hyper_w1, "hyper_w1"),
@@ -66,20 +43,27 @@ fn mixer_matches_the_reference() {
         (&mut m.v1, "v1"),
         (&mut m.v2, "v2"),
     ] {
-        set(&mut layer.weight, arr(&r, &format!("mixer.{name}.weight")));
-        set(&mut layer.bias, arr(&r, &format!("mixer.{name}.bias")));
+        set(
+            &mut layer.weight,
+            reference(&format!("mixer.{name}.weight")),
+        );
+        set(&mut layer.bias, reference(&format!("mixer.{name}.bias")));
     }
-    let (q, s, g) = (arr(&r, "mixer.q"), arr(&r, "mixer.s"), arr(&r, "mixer.g"));
+    let (q, s, g) = (
+        reference("mixer.q"),
+        reference("mixer.s"),
+        reference("mixer.g"),
+    );
     let mut cache = MixerCache::default();
     let q_tot = m.forward(&q, &s, 2, &mut cache);
-    assert_close(&q_tot, &arr(&r, "mixer.q_tot"), "q_tot");
+    assert_close(&q_tot, &reference("mixer.q_tot"), "q_tot");
     m.zero_grad();
     let (dq, ds) = m.backward(&q, &s, &cache, &g);
-    assert_close(&dq, &arr(&r, "mixer.grad.q"), "dq");
-    assert_close(&ds, &arr(&r, "mixer.grad.s"), "ds");
+    assert_close(&dq, &reference("mixer.grad.q"), "dq");
+    assert_close(&ds, &reference("mixer.grad.s"), "ds");
     m.visit(&mut |p| {
         let key = format!("mixer.grad.{}", p.name.trim_start_matches("mixer."));
-        assert_close(&p.grad, &arr(&r, &key), &key);
+        assert_close(&p.grad, &reference(&key), &key);
     });
 }
 
@@ -199,15 +183,7 @@ fn composed_loss(
         .iter_mut()
         .map(|a| a.update_forward(ids).unwrap())
         .collect();
-    let batches: Vec<AgentBatch<'_, f64>> = tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t.q_taken,
-            chi: &t.chi,
-            q_target: &t.q_target,
-            chi_target: &t.chi_target,
-        })
-        .collect();
+    let batches = common::batches(&tensors);
     bs.loss_and_grads(rewards, &batches).unwrap().loss
 }
 
@@ -267,15 +243,7 @@ fn the_split_is_exact() {
             .iter_mut()
             .map(|a| a.update_forward(&ids).unwrap())
             .collect();
-        let batches: Vec<AgentBatch<'_, f64>> = tensors
-            .iter()
-            .map(|t| AgentBatch {
-                q_taken: &t.q_taken,
-                chi: &t.chi,
-                q_target: &t.q_target,
-                chi_target: &t.chi_target,
-            })
-            .collect();
+        let batches = common::batches(&tensors);
         let out = bs.loss_and_grads(&rewards, &batches).unwrap();
         let bs_grads = bs.online.flat_grads();
         let mut agent_grads = Vec::new();
@@ -312,15 +280,7 @@ fn vd_gives_every_agent_the_same_dq() {
         .iter_mut()
         .map(|a| a.update_forward(&ids).unwrap())
         .collect();
-    let batches: Vec<AgentBatch<'_, f64>> = tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t.q_taken,
-            chi: &t.chi,
-            q_target: &t.q_target,
-            chi_target: &t.chi_target,
-        })
-        .collect();
+    let batches = common::batches(&tensors);
     let out = bs.loss_and_grads(&rewards, &batches).unwrap();
     for dq in &out.dq[1..] {
         assert_eq!(dq, &out.dq[0]);
@@ -371,15 +331,7 @@ fn bad_agent_tensors_are_refused() {
         .iter_mut()
         .map(|a| a.update_forward(&ids).unwrap())
         .collect();
-    let mut batches: Vec<AgentBatch<'_, f64>> = tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t.q_taken,
-            chi: &t.chi,
-            q_target: &t.q_target,
-            chi_target: &t.chi_target,
-        })
-        .collect();
+    let mut batches = common::batches(&tensors);
     let short = vec![0.0; 3];
     batches[2].q_taken = &short;
     let err = bs.loss_and_grads(&rewards, &batches).unwrap_err();
@@ -409,15 +361,7 @@ fn checkpoints_restore_agents_and_the_bs_exactly() {
         .iter_mut()
         .map(|a| a.update_forward(&ids).unwrap())
         .collect();
-    let batches: Vec<AgentBatch<'_, f64>> = tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t.q_taken,
-            chi: &t.chi,
-            q_target: &t.q_target,
-            chi_target: &t.chi_target,
-        })
-        .collect();
+    let batches = common::batches(&tensors);
     let up = bs.update(&ids, &batches).unwrap();
     agents[1]
         .update_backward(&up.output.dq[1], &up.output.dchi[1])

@@ -3,9 +3,11 @@
 //! the evaluation episodes is at most 0.8× the random policy's on the same episodes, for each
 //! of three seeds. The loop uses only the crates' public functions.
 
+mod common;
+
 use armarl_agents::policy::RandomPolicy;
 use armarl_agents::{Agent, AgentConfig};
-use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner};
+use armarl_bs_coordinator::learner::{BsConfig, BsLearner};
 use armarl_bs_coordinator::positioning::{Positioner, SolveOptions};
 use armarl_bs_coordinator::reward::reward;
 use armarl_protocol::RunConfig;
@@ -100,15 +102,7 @@ fn update(agents: &mut [Agent<f32>], bs: &mut BsLearner<f32>, ids: &[EpisodeId])
         .iter_mut()
         .map(|a| a.update_forward(ids).expect("the agents hold the batch"))
         .collect();
-    let batches: Vec<AgentBatch<'_, f32>> = tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t.q_taken,
-            chi: &t.chi,
-            q_target: &t.q_target,
-            chi_target: &t.chi_target,
-        })
-        .collect();
+    let batches = common::batches(&tensors);
     let update = bs.update(ids, &batches).expect("a finite update");
     for (a, (dq, dchi)) in agents
         .iter_mut()

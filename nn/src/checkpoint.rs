@@ -87,9 +87,15 @@ impl TensorSet {
 
     /// Adds every parameter of a module under its name.
     pub fn add_module<T: Real, M: Module<T>>(&mut self, module: &M) {
+        self.add_module_prefixed(module, "");
+    }
+
+    /// Adds every parameter of a module under `prefix` + its name (a target network's
+    /// copy, say).
+    pub fn add_module_prefixed<T: Real, M: Module<T>>(&mut self, module: &M, prefix: &str) {
         module.visit(&mut |p: &Param<T>| {
             self.tensors.push((
-                p.name.clone(),
+                format!("{prefix}{}", p.name),
                 p.shape.clone(),
                 to_bytes(&p.value),
                 dtype::<T>(),
@@ -185,6 +191,19 @@ impl Checkpoint {
         })
     }
 
+    /// A metadata value that must be a non-negative integer.
+    pub fn metadata_number(&self, key: &str) -> Result<u64, CheckpointError> {
+        let found = self.metadata(key);
+        found
+            .as_deref()
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| CheckpointError::Metadata {
+                path: self.path.clone(),
+                key: key.to_string(),
+                found: found.clone(),
+            })
+    }
+
     pub fn metadata(&self, key: &str) -> Option<String> {
         let (_, meta) = safetensors::SafeTensors::read_metadata(&self.bytes).ok()?;
         meta.metadata().as_ref()?.get(key).cloned()
@@ -212,14 +231,25 @@ impl Checkpoint {
         &self,
         module: &mut M,
     ) -> Result<(), CheckpointError> {
+        self.load_module_prefixed(module, "")
+    }
+
+    /// Loads every parameter of `module` from `prefix` + its name.
+    pub fn load_module_prefixed<T: Real, M: Module<T>>(
+        &self,
+        module: &mut M,
+        prefix: &str,
+    ) -> Result<(), CheckpointError> {
         let mut values = Vec::new();
         let mut err = None;
-        module.visit(&mut |p| match self.read::<T>(&p.name, &p.shape) {
-            Ok(v) => values.push(v),
-            Err(e) => {
-                err.get_or_insert(e);
-            }
-        });
+        module.visit(
+            &mut |p| match self.read::<T>(&format!("{prefix}{}", p.name), &p.shape) {
+                Ok(v) => values.push(v),
+                Err(e) => {
+                    err.get_or_insert(e);
+                }
+            },
+        );
         if let Some(e) = err {
             return Err(e);
         }
@@ -238,16 +268,7 @@ impl Checkpoint {
         adam: &mut Adam<T>,
         prefix: &str,
     ) -> Result<(), CheckpointError> {
-        let key = format!("{prefix}.step");
-        let found = self.metadata(&key);
-        let step = found
-            .as_deref()
-            .and_then(|s| s.parse::<u64>().ok())
-            .ok_or_else(|| CheckpointError::Metadata {
-                path: self.path.clone(),
-                key: key.clone(),
-                found: found.clone(),
-            })?;
+        let step = self.metadata_number(&format!("{prefix}.step"))?;
         let mut m = Vec::new();
         let mut v = Vec::new();
         let mut err = None;

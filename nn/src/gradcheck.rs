@@ -58,3 +58,36 @@ pub fn max_relative_error_input(
     }
     worst
 }
+
+/// The reference values computed independently of this crate (numpy + autograd, see
+/// `nn/reference/`), as a JSON object of flat arrays.
+pub const REFERENCE_JSON: &str = include_str!("../reference/reference.json");
+
+/// One array of the reference values.
+///
+/// # Panics
+/// If the key is missing: a test's programming error.
+pub fn reference(key: &str) -> Vec<f64> {
+    let all: serde_json::Value =
+        serde_json::from_str(REFERENCE_JSON).expect("the reference file is JSON");
+    all[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("the reference has no array {key}"))
+        .iter()
+        .map(|v| v.as_f64().expect("reference values are numbers"))
+        .collect()
+}
+
+/// Asserts `got` equals `want` to 1e-10 relative (absolute below 1).
+///
+/// # Panics
+/// On the first element that differs, naming it.
+pub fn assert_close(got: &[f64], want: &[f64], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (g - w).abs() <= 1e-10 * w.abs().max(1.0),
+            "{what}[{i}]: {g} vs reference {w}"
+        );
+    }
+}

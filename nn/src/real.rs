@@ -39,73 +39,45 @@ pub trait Real:
     );
 }
 
-impl Real for f32 {
-    const DTYPE: &'static str = "F32";
+/// Implements [`Real`] for a float type with its matrixmultiply kernel.
+macro_rules! impl_real {
+    ($t:ty, $dtype:literal, $gemm:path) => {
+        impl Real for $t {
+            const DTYPE: &'static str = $dtype;
 
-    fn of(x: f64) -> Self {
-        x as f32
-    }
+            fn of(x: f64) -> Self {
+                x as $t
+            }
 
-    fn as_f64(self) -> f64 {
-        f64::from(self)
-    }
+            fn as_f64(self) -> f64 {
+                f64::from(self)
+            }
 
-    unsafe fn gemm_raw(
-        m: usize,
-        k: usize,
-        n: usize,
-        alpha: Self,
-        a: *const Self,
-        rsa: isize,
-        csa: isize,
-        b: *const Self,
-        rsb: isize,
-        csb: isize,
-        beta: Self,
-        c: *mut Self,
-        rsc: isize,
-        csc: isize,
-    ) {
-        // SAFETY: forwarded from the caller's contract.
-        unsafe {
-            matrixmultiply::sgemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
+            unsafe fn gemm_raw(
+                m: usize,
+                k: usize,
+                n: usize,
+                alpha: Self,
+                a: *const Self,
+                rsa: isize,
+                csa: isize,
+                b: *const Self,
+                rsb: isize,
+                csb: isize,
+                beta: Self,
+                c: *mut Self,
+                rsc: isize,
+                csc: isize,
+            ) {
+                // SAFETY: forwarded from the caller's contract.
+                unsafe { $gemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+            }
         }
-    }
+    };
 }
 
-impl Real for f64 {
-    const DTYPE: &'static str = "F64";
-
-    fn of(x: f64) -> Self {
-        x
-    }
-
-    fn as_f64(self) -> f64 {
-        self
-    }
-
-    unsafe fn gemm_raw(
-        m: usize,
-        k: usize,
-        n: usize,
-        alpha: Self,
-        a: *const Self,
-        rsa: isize,
-        csa: isize,
-        b: *const Self,
-        rsb: isize,
-        csb: isize,
-        beta: Self,
-        c: *mut Self,
-        rsc: isize,
-        csc: isize,
-    ) {
-        // SAFETY: forwarded from the caller's contract.
-        unsafe {
-            matrixmultiply::dgemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
-        }
-    }
-}
+impl_real!(f32, "F32", matrixmultiply::sgemm);
+impl_real!(f64, "F64", matrixmultiply::dgemm);
 
 /// A read-only strided view of a row-major matrix: `rows × cols` with the given strides.
 #[derive(Debug, Clone, Copy)]

@@ -2,34 +2,12 @@
 //! `nn/reference/`), and finite-difference checks of every backward pass.
 
 use armarl_nn::attention::{AttentionCache, BandAttention, TokenShape};
-use armarl_nn::gradcheck::{max_relative_error, max_relative_error_input};
+use armarl_nn::gradcheck::{assert_close, max_relative_error, max_relative_error_input, reference};
 use armarl_nn::gru::{GruCache, GruCell};
 use armarl_nn::layer_norm::{LayerNorm, LayerNormCache};
 use armarl_nn::linear::Linear;
 use armarl_nn::{Module, Param};
 use rand::SeedableRng;
-use serde_json::Value;
-
-fn reference() -> Value {
-    serde_json::from_str(include_str!("../reference/reference.json")).expect("reference JSON")
-}
-
-fn arr(r: &Value, key: &str) -> Vec<f64> {
-    r[key]
-        .as_array()
-        .unwrap_or_else(|| panic!("reference has {key}"))
-        .iter()
-        .map(|v| v.as_f64().expect("number"))
-        .collect()
-}
-
-fn assert_close(got: &[f64], want: &[f64], what: &str) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        let tol = 1e-10 * w.abs().max(1.0);
-        assert!((g - w).abs() <= tol, "{what}[{i}]: {g} vs reference {w}");
-    }
-}
 
 fn set(p: &mut Param<f64>, v: Vec<f64>) {
     assert_eq!(p.value.len(), v.len(), "{}", p.name);
@@ -42,59 +20,57 @@ fn rng() -> rand_chacha::ChaCha8Rng {
 
 #[test]
 fn gru_cell_matches_the_reference() {
-    let r = reference();
     let mut cell = GruCell::<f64>::new("gru", 3, 4, &mut rng());
-    set(&mut cell.w_ih, arr(&r, "gru.w_ih"));
-    set(&mut cell.w_hh, arr(&r, "gru.w_hh"));
-    set(&mut cell.b_ih, arr(&r, "gru.b_ih"));
-    set(&mut cell.b_hh, arr(&r, "gru.b_hh"));
-    let (x, h, g) = (arr(&r, "gru.x"), arr(&r, "gru.h"), arr(&r, "gru.G"));
+    set(&mut cell.w_ih, reference("gru.w_ih"));
+    set(&mut cell.w_hh, reference("gru.w_hh"));
+    set(&mut cell.b_ih, reference("gru.b_ih"));
+    set(&mut cell.b_hh, reference("gru.b_hh"));
+    let (x, h, g) = (reference("gru.x"), reference("gru.h"), reference("gru.G"));
     let mut cache = GruCache::default();
     let mut h_new = vec![0.0; 8];
     cell.step(&x, &h, 2, &mut cache, &mut h_new);
-    assert_close(&h_new, &arr(&r, "gru.h_new"), "h_new");
+    assert_close(&h_new, &reference("gru.h_new"), "h_new");
     let mut dh = vec![0.0; 8];
     let mut dx = vec![0.0; 6];
     cell.zero_grad();
     cell.backward_step(&h, &g, 2, &mut cache, &mut dh, Some(&mut dx));
     let (d_gi, d_gh) = (cache.d_gi.clone(), cache.d_gh.clone());
     cell.accumulate_weight_grads(&x, &h, &d_gi, &d_gh, 2);
-    assert_close(&dx, &arr(&r, "gru.grad.x"), "dx");
-    assert_close(&dh, &arr(&r, "gru.grad.h"), "dh");
-    assert_close(&cell.w_ih.grad, &arr(&r, "gru.grad.w_ih"), "dW_ih");
-    assert_close(&cell.w_hh.grad, &arr(&r, "gru.grad.w_hh"), "dW_hh");
-    assert_close(&cell.b_ih.grad, &arr(&r, "gru.grad.b_ih"), "db_ih");
-    assert_close(&cell.b_hh.grad, &arr(&r, "gru.grad.b_hh"), "db_hh");
+    assert_close(&dx, &reference("gru.grad.x"), "dx");
+    assert_close(&dh, &reference("gru.grad.h"), "dh");
+    assert_close(&cell.w_ih.grad, &reference("gru.grad.w_ih"), "dW_ih");
+    assert_close(&cell.w_hh.grad, &reference("gru.grad.w_hh"), "dW_hh");
+    assert_close(&cell.b_ih.grad, &reference("gru.grad.b_ih"), "db_ih");
+    assert_close(&cell.b_hh.grad, &reference("gru.grad.b_hh"), "db_hh");
 }
 
-fn set_linear(l: &mut Linear<f64>, r: &Value, w: &str, b: &str) {
-    set(&mut l.weight, arr(r, w));
-    set(&mut l.bias, arr(r, b));
+fn set_linear(l: &mut Linear<f64>, w: &str, b: &str) {
+    set(&mut l.weight, reference(w));
+    set(&mut l.bias, reference(b));
 }
 
 #[test]
 fn band_attention_matches_the_reference() {
-    let r = reference();
     let mut att = BandAttention::<f64>::new("att", 4, 2, 2, &mut rng());
-    set_linear(&mut att.q, &r, "attention.wq", "attention.bq");
-    set_linear(&mut att.k, &r, "attention.wk", "attention.bk");
-    set_linear(&mut att.v, &r, "attention.wv", "attention.bv");
-    set_linear(&mut att.out, &r, "attention.wo", "attention.bo");
+    set_linear(&mut att.q, "attention.wq", "attention.bq");
+    set_linear(&mut att.k, "attention.wk", "attention.bk");
+    set_linear(&mut att.v, "attention.wv", "attention.bv");
+    set_linear(&mut att.out, "attention.wo", "attention.bo");
     let shape = TokenShape {
         batch: 1,
         slots: 3,
         agents: 2,
     };
-    let x = arr(&r, "attention.x");
-    let g = arr(&r, "attention.G");
+    let x = reference("attention.x");
+    let g = reference("attention.G");
     let mut cache = AttentionCache::default();
     let mut y = vec![0.0; 24];
     att.forward(&x, shape, &mut cache, &mut y);
-    assert_close(&y, &arr(&r, "attention.y"), "y");
+    assert_close(&y, &reference("attention.y"), "y");
     att.zero_grad();
     let mut dx = vec![0.0; 24];
     att.backward(&x, shape, &cache, &g, &mut dx);
-    assert_close(&dx, &arr(&r, "attention.grad.x"), "dx");
+    assert_close(&dx, &reference("attention.grad.x"), "dx");
     for (p, key) in [
         (&att.q.weight, "wq"),
         (&att.q.bias, "bq"),
@@ -104,7 +80,7 @@ fn band_attention_matches_the_reference() {
         (&att.out.weight, "wo"),
         (&att.out.bias, "bo"),
     ] {
-        assert_close(&p.grad, &arr(&r, &format!("attention.grad.{key}")), key);
+        assert_close(&p.grad, &reference(&format!("attention.grad.{key}")), key);
     }
     // A bias added to every key shifts all scores of a query alike: its gradient is 0.
     assert!(att.k.bias.grad.iter().all(|g| g.abs() < 1e-12));

@@ -489,9 +489,7 @@ impl<T: Real> BsLearner<T> {
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let mut set = TensorSet::new();
         set.add_module(&self.online);
-        let mut target = self.target.clone();
-        target.visit_mut(&mut |p| p.name = format!("target.{}", p.name));
-        set.add_module(&target);
+        set.add_module_prefixed(&self.target, "target.");
         set.add_adam(&self.online, &self.adam, "adam");
         set.add_metadata("updates", &self.updates.to_string());
         set.add_metadata("algo", &format!("{:?}", self.config.algo));
@@ -512,19 +510,10 @@ impl<T: Real> BsLearner<T> {
         let mut online = self.online.clone();
         ck.load_module(&mut online)?;
         let mut target = self.target.clone();
-        target.visit_mut(&mut |p| p.name = format!("target.{}", p.name));
-        ck.load_module(&mut target)?;
-        target.visit_mut(&mut |p| p.name = p.name.trim_start_matches("target.").to_string());
+        ck.load_module_prefixed(&mut target, "target.")?;
         let mut adam = self.adam.clone();
         ck.load_adam(&online, &mut adam, "adam")?;
-        let updates = ck
-            .metadata("updates")
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| CheckpointError::Metadata {
-                path: path.display().to_string(),
-                key: "updates".into(),
-                found: ck.metadata("updates"),
-            })?;
+        let updates = ck.metadata_number("updates")?;
         self.online = online;
         self.target = target;
         self.adam = adam;
