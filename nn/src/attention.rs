@@ -10,7 +10,7 @@ use rand::Rng;
 
 use crate::linear::Linear;
 use crate::param::{Module, Param};
-use crate::real::Real;
+use crate::real::{Mat, Real, matmul, matmul_strided};
 
 /// The shape of a token batch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,7 +45,7 @@ pub struct AttentionCache<T> {
     pub v: Vec<T>,
     /// Heads' outputs, concatenated `[N, D]` (the output projection's input).
     pub o: Vec<T>,
-    /// Attention weights `[N, U, K·T_H]` (only the first `L` of each row are used).
+    /// Attention weights `[B, U, L, L]` with `L = T·K` (zero outside the band).
     pub p: Vec<T>,
 }
 
@@ -72,56 +72,57 @@ impl<T: Real> BandAttention<T> {
     }
 
     /// `y[N, D]` for tokens `x[N, D]`.
+    ///
+    /// Per episode and head, the scores of all its `L = T·K` tokens are one `L×L` product
+    /// and the band is applied in the softmax (weights outside it are exactly 0), so that the
+    /// work runs in matrix products rather than in per-token loops.
     pub fn forward(&self, x: &[T], shape: TokenShape, cache: &mut AttentionCache<T>, y: &mut [T]) {
         let n = shape.tokens();
-        let (d, dh, u_count) = (self.dim, self.head_dim(), self.heads);
-        let lmax = shape.agents * self.band;
+        let (d, dh) = (self.dim, self.head_dim());
+        let l = shape.slots * shape.agents;
         cache.q.resize(n * d, T::zero());
         cache.k.resize(n * d, T::zero());
         cache.v.resize(n * d, T::zero());
         cache.o.resize(n * d, T::zero());
-        cache.p.resize(n * u_count * lmax, T::zero());
+        cache.p.resize(shape.batch * self.heads * l * l, T::zero());
         self.q.forward(x, n, &mut cache.q);
         self.k.forward(x, n, &mut cache.k);
         self.v.forward(x, n, &mut cache.v);
         let scale = T::of(1.0 / (dh as f64).sqrt());
-        let mut scores = vec![T::zero(); lmax];
         for b in 0..shape.batch {
-            for t in 0..shape.slots {
-                let s0 = self.window_start(t);
-                let base = (b * shape.slots + s0) * shape.agents;
-                let l = (t - s0 + 1) * shape.agents;
-                for a in 0..shape.agents {
-                    let qi = (b * shape.slots + t) * shape.agents + a;
-                    for u in 0..u_count {
-                        let off = u * dh;
-                        let q = &cache.q[qi * d + off..qi * d + off + dh];
-                        let mut max = T::neg_infinity();
-                        for (j, s) in scores[..l].iter_mut().enumerate() {
-                            let kr = &cache.k[(base + j) * d + off..(base + j) * d + off + dh];
-                            *s = dot(q, kr) * scale;
-                            max = max.max(*s);
-                        }
-                        let mut sum = T::zero();
-                        for s in &mut scores[..l] {
-                            *s = (*s - max).exp();
-                            sum += *s;
-                        }
-                        let p = &mut cache.p[(qi * u_count + u) * lmax..][..l];
-                        let o = &mut cache.o[qi * d + off..qi * d + off + dh];
-                        o.iter_mut().for_each(|x| *x = T::zero());
-                        for (j, (pj, &s)) in p.iter_mut().zip(&scores[..l]).enumerate() {
-                            *pj = s / sum;
-                            let vr = &cache.v[(base + j) * d + off..(base + j) * d + off + dh];
-                            for (oo, &vv) in o.iter_mut().zip(vr) {
-                                *oo += *pj * vv;
-                            }
-                        }
+            for u in 0..self.heads {
+                let off = b * l * d + u * dh;
+                let p = &mut cache.p[(b * self.heads + u) * l * l..][..l * l];
+                let q = Mat::columns(&cache.q[off..], l, dh, d);
+                let k = Mat::columns(&cache.k[off..], l, dh, d);
+                matmul(p, q, k.t(), false);
+                for (i, row) in p.chunks_exact_mut(l).enumerate() {
+                    let (lo, hi) = self.window(i / shape.agents, shape.agents);
+                    let mut max = T::neg_infinity();
+                    for s in &mut row[lo..hi] {
+                        *s *= scale;
+                        max = max.max(*s);
                     }
+                    let mut sum = T::zero();
+                    for s in &mut row[lo..hi] {
+                        *s = (*s - max).exp();
+                        sum += *s;
+                    }
+                    let inv = T::one() / sum;
+                    row[..lo].iter_mut().for_each(|s| *s = T::zero());
+                    row[lo..hi].iter_mut().for_each(|s| *s *= inv);
+                    row[hi..].iter_mut().for_each(|s| *s = T::zero());
                 }
+                let v = Mat::columns(&cache.v[off..], l, dh, d);
+                matmul_strided(&mut cache.o[off..], d, Mat::new(p, l, l), v, false);
             }
         }
         self.out.forward(&cache.o, n, y);
+    }
+
+    /// Key columns `[lo, hi)` a query at slot `t` may attend to, in token order.
+    fn window(&self, t: usize, agents: usize) -> (usize, usize) {
+        (self.window_start(t) * agents, (t + 1) * agents)
     }
 
     /// Accumulates every parameter gradient and writes `dx[N, D]` from `dy[N, D]`.
@@ -134,46 +135,41 @@ impl<T: Real> BandAttention<T> {
         dx: &mut [T],
     ) {
         let n = shape.tokens();
-        let (d, dh, u_count) = (self.dim, self.head_dim(), self.heads);
-        let lmax = shape.agents * self.band;
+        let (d, dh) = (self.dim, self.head_dim());
+        let l = shape.slots * shape.agents;
         let mut d_o = vec![T::zero(); n * d];
         self.out.backward(&cache.o, dy, n, Some(&mut d_o));
         let mut dq = vec![T::zero(); n * d];
         let mut dk = vec![T::zero(); n * d];
         let mut dv = vec![T::zero(); n * d];
         let scale = T::of(1.0 / (dh as f64).sqrt());
-        let mut dp = vec![T::zero(); lmax];
+        let mut ds = vec![T::zero(); l * l];
         for b in 0..shape.batch {
-            for t in 0..shape.slots {
-                let s0 = self.window_start(t);
-                let base = (b * shape.slots + s0) * shape.agents;
-                let l = (t - s0 + 1) * shape.agents;
-                for a in 0..shape.agents {
-                    let qi = (b * shape.slots + t) * shape.agents + a;
-                    for u in 0..u_count {
-                        let off = u * dh;
-                        let p = &cache.p[(qi * u_count + u) * lmax..][..l];
-                        let go = &d_o[qi * d + off..qi * d + off + dh];
-                        let mut pdp = T::zero();
-                        for (j, dpj) in dp[..l].iter_mut().enumerate() {
-                            let row = (base + j) * d + off;
-                            *dpj = dot(go, &cache.v[row..row + dh]);
-                            pdp += p[j] * *dpj;
-                            for (g, &o) in dv[row..row + dh].iter_mut().zip(go) {
-                                *g += p[j] * o;
-                            }
-                        }
-                        let q = &cache.q[qi * d + off..qi * d + off + dh];
-                        for j in 0..l {
-                            let ds = p[j] * (dp[j] - pdp) * scale;
-                            let row = (base + j) * d + off;
-                            for c in 0..dh {
-                                dq[qi * d + off + c] += ds * cache.k[row + c];
-                                dk[row + c] += ds * q[c];
-                            }
-                        }
+            for u in 0..self.heads {
+                let off = b * l * d + u * dh;
+                let p = &cache.p[(b * self.heads + u) * l * l..][..l * l];
+                let go = Mat::columns(&d_o[off..], l, dh, d);
+                let v = Mat::columns(&cache.v[off..], l, dh, d);
+                // dP = dO·Vᵀ, then the softmax's backward within the band, times the scale.
+                matmul(&mut ds, go, v.t(), false);
+                for (i, (row, prow)) in ds.chunks_exact_mut(l).zip(p.chunks_exact(l)).enumerate() {
+                    let (lo, hi) = self.window(i / shape.agents, shape.agents);
+                    let pdp = row[lo..hi]
+                        .iter()
+                        .zip(&prow[lo..hi])
+                        .fold(T::zero(), |s, (&g, &p)| s + g * p);
+                    row[..lo].iter_mut().for_each(|s| *s = T::zero());
+                    for (g, &p) in row[lo..hi].iter_mut().zip(&prow[lo..hi]) {
+                        *g = p * (*g - pdp) * scale;
                     }
+                    row[hi..].iter_mut().for_each(|s| *s = T::zero());
                 }
+                let q = Mat::columns(&cache.q[off..], l, dh, d);
+                let k = Mat::columns(&cache.k[off..], l, dh, d);
+                let ds_m = Mat::new(&ds, l, l);
+                matmul_strided(&mut dq[off..], d, ds_m, k, false);
+                matmul_strided(&mut dk[off..], d, ds_m.t(), q, false);
+                matmul_strided(&mut dv[off..], d, Mat::new(p, l, l).t(), go, false);
             }
         }
         let mut tmp = vec![T::zero(); n * d];
@@ -183,10 +179,6 @@ impl<T: Real> BandAttention<T> {
         self.v.backward(x, &dv, n, Some(&mut tmp));
         add_into(dx, &tmp);
     }
-}
-
-fn dot<T: Real>(a: &[T], b: &[T]) -> T {
-    a.iter().zip(b).fold(T::zero(), |s, (&x, &y)| s + x * y)
 }
 
 /// `a += b` elementwise.

@@ -138,13 +138,32 @@ impl<'a, T> Mat<'a, T> {
 /// If the shapes do not agree or a view reaches past its slice: a programming error,
 /// never reachable from input.
 pub fn matmul<T: Real>(out: &mut [T], a: Mat<'_, T>, b: Mat<'_, T>, accumulate: bool) {
+    matmul_strided(out, b.cols, a, b, accumulate);
+}
+
+/// [`matmul`] into rows of `out` that are `out_row_stride` apart (a column block of a
+/// wider matrix, say).
+///
+/// # Panics
+/// As [`matmul`].
+pub fn matmul_strided<T: Real>(
+    out: &mut [T],
+    out_row_stride: usize,
+    a: Mat<'_, T>,
+    b: Mat<'_, T>,
+    accumulate: bool,
+) {
     assert_eq!(a.cols, b.rows, "matmul: inner dimensions differ");
     assert!(a.last_index() <= a.data.len(), "matmul: a out of bounds");
     assert!(b.last_index() <= b.data.len(), "matmul: b out of bounds");
-    assert!(out.len() >= a.rows * b.cols, "matmul: out too small");
     if a.rows == 0 || b.cols == 0 {
         return;
     }
+    assert!(b.cols <= out_row_stride, "matmul: output rows overlap");
+    assert!(
+        out.len() >= (a.rows - 1) * out_row_stride + b.cols,
+        "matmul: out too small"
+    );
     let beta = if accumulate { T::one() } else { T::zero() };
     // SAFETY: bounds checked above; matrixmultiply does not read C when beta = 0.
     unsafe {
@@ -161,7 +180,7 @@ pub fn matmul<T: Real>(out: &mut [T], a: Mat<'_, T>, b: Mat<'_, T>, accumulate: 
             b.col_stride as isize,
             beta,
             out.as_mut_ptr(),
-            b.cols as isize,
+            out_row_stride as isize,
             1,
         );
     }

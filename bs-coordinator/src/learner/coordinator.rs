@@ -47,6 +47,12 @@ pub struct CoordinatorCache<T> {
     r1: Vec<T>,
 }
 
+/// Sets `v` to `n` zeros, reusing its allocation.
+fn zeroed<T: Real>(v: &mut Vec<T>, n: usize) {
+    v.clear();
+    v.resize(n, T::zero());
+}
+
 /// Width of the feed-forward block relative to the model dimension.
 pub const FFN_MULT: usize = 2;
 
@@ -104,7 +110,7 @@ impl<T: Real> Coordinator<T> {
         let (d, k, t) = (self.dim, self.agents, self.slots);
         let n = batch * t * k;
         c.batch = batch;
-        c.x0 = vec![T::zero(); n * d];
+        zeroed(&mut c.x0, n * d);
         self.input.forward(chi, n, &mut c.x0);
         for (i, row) in c.x0.chunks_exact_mut(d).enumerate() {
             let (a, s) = (i % k, (i / k) % t);
@@ -113,24 +119,26 @@ impl<T: Real> Coordinator<T> {
                     self.agent_embedding.value[a * d + j] + self.slot_embedding.value[s * d + j];
             }
         }
-        c.a = vec![T::zero(); n * d];
+        zeroed(&mut c.a, n * d);
         self.ln1.forward(&c.x0, n, &mut c.ln1, &mut c.a);
         let mut att = vec![T::zero(); n * d];
         self.attention
             .forward(&c.a, self.shape(batch), &mut c.att, &mut att);
-        c.x1 = c.x0.clone();
+        c.x1.clear();
+        c.x1.extend_from_slice(&c.x0);
         add_into(&mut c.x1, &att);
-        c.l2 = vec![T::zero(); n * d];
+        zeroed(&mut c.l2, n * d);
         self.ln2.forward(&c.x1, n, &mut c.ln2, &mut c.l2);
-        c.f1 = vec![T::zero(); n * FFN_MULT * d];
+        zeroed(&mut c.f1, n * FFN_MULT * d);
         self.ffn1.forward(&c.l2, n, &mut c.f1);
         relu(&mut c.f1);
-        c.x2 = c.x1.clone();
+        c.x2.clear();
+        c.x2.extend_from_slice(&c.x1);
         let mut f2 = vec![T::zero(); n * d];
         self.ffn2.forward(&c.f1, n, &mut f2);
         add_into(&mut c.x2, &f2);
         let rows = batch * t;
-        c.r1 = vec![T::zero(); rows * d];
+        zeroed(&mut c.r1, rows * d);
         self.readout1.forward(&c.x2, rows, &mut c.r1);
         relu(&mut c.r1);
         let mut omega = vec![T::zero(); rows * d];

@@ -74,10 +74,14 @@ impl<T: Real> Mixer<T> {
     pub fn forward(&self, q: &[T], s: &[T], rows: usize, cache: &mut MixerCache<T>) -> Vec<T> {
         let (k, e) = (self.agents, self.embed);
         cache.rows = rows;
-        cache.w1_pre = vec![T::zero(); rows * k * e];
-        cache.b1 = vec![T::zero(); rows * e];
-        cache.w2_pre = vec![T::zero(); rows * e];
-        cache.v1_out = vec![T::zero(); rows * e];
+        cache.w1_pre.clear();
+        cache.w1_pre.resize(rows * k * e, T::zero());
+        cache.b1.clear();
+        cache.b1.resize(rows * e, T::zero());
+        cache.w2_pre.clear();
+        cache.w2_pre.resize(rows * e, T::zero());
+        cache.v1_out.clear();
+        cache.v1_out.resize(rows * e, T::zero());
         self.hyper_w1.forward(s, rows, &mut cache.w1_pre);
         self.hyper_b1.forward(s, rows, &mut cache.b1);
         self.hyper_w2.forward(s, rows, &mut cache.w2_pre);

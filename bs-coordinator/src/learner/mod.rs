@@ -211,6 +211,16 @@ pub struct BsLearner<T: Real> {
     sampler: ChaCha8Rng,
     /// Updates applied so far.
     pub updates: u64,
+    /// Forward caches kept between updates so that their buffers are reused.
+    caches: Caches<T>,
+}
+
+#[derive(Default)]
+struct Caches<T> {
+    coordinator: CoordinatorCache<T>,
+    coordinator_target: CoordinatorCache<T>,
+    mixer: MixerCache<T>,
+    mixer_target: MixerCache<T>,
 }
 
 /// `[N, K, width]` from K sources of `[N, width]`.
@@ -244,6 +254,7 @@ impl<T: Real> BsLearner<T> {
             target,
             adam,
             updates: 0,
+            caches: Caches::default(),
         }
     }
 
@@ -359,8 +370,7 @@ impl<T: Real> BsLearner<T> {
             h,
         );
         // Q_G online and target.
-        let mut mixer_cache = MixerCache::default();
-        let mut coord_cache = CoordinatorCache::default();
+        let caches = &mut self.caches;
         let mut omega = Vec::new();
         let (q_g, q_g_t) = match (&self.online, &self.target) {
             (
@@ -370,17 +380,17 @@ impl<T: Real> BsLearner<T> {
                     mixer: tm,
                 },
             ) => {
-                omega = coordinator.forward(&tokens, batch, &mut coord_cache);
-                let q_g = mixer.forward(&q, &omega, rows, &mut mixer_cache);
-                let omega_t = tc.forward(&tokens_t, batch, &mut CoordinatorCache::default());
+                omega = coordinator.forward(&tokens, batch, &mut caches.coordinator);
+                let q_g = mixer.forward(&q, &omega, rows, &mut caches.mixer);
+                let omega_t = tc.forward(&tokens_t, batch, &mut caches.coordinator_target);
                 (
                     q_g,
-                    tm.forward(&qt, &omega_t, rows, &mut MixerCache::default()),
+                    tm.forward(&qt, &omega_t, rows, &mut caches.mixer_target),
                 )
             }
             (Mixing::Concat { mixer }, Mixing::Concat { mixer: tm }) => (
-                mixer.forward(&q, &tokens, rows, &mut mixer_cache),
-                tm.forward(&qt, &tokens_t, rows, &mut MixerCache::default()),
+                mixer.forward(&q, &tokens, rows, &mut caches.mixer),
+                tm.forward(&qt, &tokens_t, rows, &mut caches.mixer_target),
             ),
             _ => {
                 let sum = |v: &[T]| -> Vec<T> {
@@ -406,10 +416,13 @@ impl<T: Real> BsLearner<T> {
         // Back to the agents.
         let (dq_flat, dchi_flat) = match &mut self.online {
             Mixing::Attention { coordinator, mixer } => {
-                let (dq, d_omega) = mixer.backward(&q, &omega, &mixer_cache, &d_qg);
-                (dq, coordinator.backward(&tokens, &coord_cache, &d_omega))
+                let (dq, d_omega) = mixer.backward(&q, &omega, &self.caches.mixer, &d_qg);
+                (
+                    dq,
+                    coordinator.backward(&tokens, &self.caches.coordinator, &d_omega),
+                )
             }
-            Mixing::Concat { mixer } => mixer.backward(&q, &tokens, &mixer_cache, &d_qg),
+            Mixing::Concat { mixer } => mixer.backward(&q, &tokens, &self.caches.mixer, &d_qg),
             _ => {
                 let dq: Vec<T> = d_qg
                     .iter()
