@@ -17,7 +17,7 @@ use armarl_sim_world::sensing::SensingModel;
 use armarl_sim_world::{Vec3, World, WorldParams};
 
 /// Training episodes per seed.
-const EPISODES: u64 = 1500;
+const EPISODES: u64 = 2000;
 
 /// A reduced config that trains in a CI-friendly time: 3 movements (heading −30°, 0, +30°,
 /// level) and 4 ports, 10-slot episodes, a 2000-bit report (the deadline threshold rises to
@@ -39,7 +39,7 @@ fn reduced(seed: u64) -> RunConfig {
     l.coordinator_dim = 32;
     l.mixer_embed = 16;
     l.batch_episodes = 16;
-    l.lr = 2e-3;
+    l.lr = 1e-3;
     l.eps_anneal_steps = 5_000;
     l.target_sync_updates = 100;
     c.epochs.eval_episodes = 40;

@@ -10,7 +10,7 @@ use rand::Rng;
 
 use crate::linear::Linear;
 use crate::param::{Module, Param};
-use crate::real::{Mat, Real, matmul, matmul_strided};
+use crate::real::{Mat, Real, matmul_strided};
 
 /// The shape of a token batch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,7 +45,8 @@ pub struct AttentionCache<T> {
     pub v: Vec<T>,
     /// Heads' outputs, concatenated `[N, D]` (the output projection's input).
     pub o: Vec<T>,
-    /// Attention weights `[B, U, L, L]` with `L = T·K` (zero outside the band).
+    /// Attention weights `[B, U, L, (2·T_H − 1)·K]` with `L = T·K`: each query's row holds its
+    /// chunk's keys (zero outside the band).
     pub p: Vec<T>,
 }
 
@@ -71,20 +72,37 @@ impl<T: Real> BandAttention<T> {
         (t + 1).saturating_sub(self.band)
     }
 
+    /// Slot chunks of the queries: `(t0, t1, k0)` — queries of slots `t0..t1` see keys of
+    /// slots `k0..t1`.
+    fn chunks(&self, slots: usize) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        (0..slots)
+            .step_by(self.band)
+            .map(move |t0| (t0, (t0 + self.band).min(slots), self.window_start(t0)))
+    }
+
+    /// Width of a stored row of attention weights: the keys of one chunk.
+    fn key_span(&self, agents: usize) -> usize {
+        (2 * self.band - 1) * agents
+    }
+
     /// `y[N, D]` for tokens `x[N, D]`.
     ///
-    /// Per episode and head, the scores of all its `L = T·K` tokens are one `L×L` product
-    /// and the band is applied in the softmax (weights outside it are exactly 0), so that the
-    /// work runs in matrix products rather than in per-token loops.
+    /// Queries are taken `T_H` slots at a time; a chunk's scores against the keys its band
+    /// can reach are one matrix product, and the band is applied in the softmax (weights
+    /// outside it are exactly 0). Every weight is computed once per query and key pair
+    /// that can interact, give or take a chunk's triangle.
     pub fn forward(&self, x: &[T], shape: TokenShape, cache: &mut AttentionCache<T>, y: &mut [T]) {
         let n = shape.tokens();
-        let (d, dh) = (self.dim, self.head_dim());
-        let l = shape.slots * shape.agents;
+        let (d, dh, a) = (self.dim, self.head_dim(), shape.agents);
+        let l = shape.slots * a;
+        let span = self.key_span(a);
         cache.q.resize(n * d, T::zero());
         cache.k.resize(n * d, T::zero());
         cache.v.resize(n * d, T::zero());
         cache.o.resize(n * d, T::zero());
-        cache.p.resize(shape.batch * self.heads * l * l, T::zero());
+        cache
+            .p
+            .resize(shape.batch * self.heads * l * span, T::zero());
         self.q.forward(x, n, &mut cache.q);
         self.k.forward(x, n, &mut cache.k);
         self.v.forward(x, n, &mut cache.v);
@@ -92,29 +110,35 @@ impl<T: Real> BandAttention<T> {
         for b in 0..shape.batch {
             for u in 0..self.heads {
                 let off = b * l * d + u * dh;
-                let p = &mut cache.p[(b * self.heads + u) * l * l..][..l * l];
-                let q = Mat::columns(&cache.q[off..], l, dh, d);
-                let k = Mat::columns(&cache.k[off..], l, dh, d);
-                matmul(p, q, k.t(), false);
-                for (i, row) in p.chunks_exact_mut(l).enumerate() {
-                    let (lo, hi) = self.window(i / shape.agents, shape.agents);
-                    let mut max = T::neg_infinity();
-                    for s in &mut row[lo..hi] {
-                        *s *= scale;
-                        max = max.max(*s);
+                let p_head = &mut cache.p[(b * self.heads + u) * l * span..][..l * span];
+                for (t0, t1, k0) in self.chunks(shape.slots) {
+                    let (rq, rk) = ((t1 - t0) * a, (t1 - k0) * a);
+                    let p = &mut p_head[t0 * a * span..];
+                    let q = Mat::columns(&cache.q[off + t0 * a * d..], rq, dh, d);
+                    let k = Mat::columns(&cache.k[off + k0 * a * d..], rk, dh, d);
+                    matmul_strided(p, span, q, k.t(), false);
+                    for (i, row) in p.chunks_mut(span).take(rq).enumerate() {
+                        let (lo, hi) = self.window(t0 + i / a, a);
+                        let (lo, hi) = (lo - k0 * a, hi - k0 * a);
+                        let mut max = T::neg_infinity();
+                        for s in &mut row[lo..hi] {
+                            *s *= scale;
+                            max = max.max(*s);
+                        }
+                        let mut sum = T::zero();
+                        for s in &mut row[lo..hi] {
+                            *s = (*s - max).exp();
+                            sum += *s;
+                        }
+                        let inv = T::one() / sum;
+                        row[..lo].iter_mut().for_each(|s| *s = T::zero());
+                        row[lo..hi].iter_mut().for_each(|s| *s *= inv);
+                        row[hi..].iter_mut().for_each(|s| *s = T::zero());
                     }
-                    let mut sum = T::zero();
-                    for s in &mut row[lo..hi] {
-                        *s = (*s - max).exp();
-                        sum += *s;
-                    }
-                    let inv = T::one() / sum;
-                    row[..lo].iter_mut().for_each(|s| *s = T::zero());
-                    row[lo..hi].iter_mut().for_each(|s| *s *= inv);
-                    row[hi..].iter_mut().for_each(|s| *s = T::zero());
+                    let v = Mat::columns(&cache.v[off + k0 * a * d..], rk, dh, d);
+                    let pm = Mat::columns(p, rq, rk, span);
+                    matmul_strided(&mut cache.o[off + t0 * a * d..], d, pm, v, false);
                 }
-                let v = Mat::columns(&cache.v[off..], l, dh, d);
-                matmul_strided(&mut cache.o[off..], d, Mat::new(p, l, l), v, false);
             }
         }
         self.out.forward(&cache.o, n, y);
@@ -135,41 +159,51 @@ impl<T: Real> BandAttention<T> {
         dx: &mut [T],
     ) {
         let n = shape.tokens();
-        let (d, dh) = (self.dim, self.head_dim());
-        let l = shape.slots * shape.agents;
+        let (d, dh, a) = (self.dim, self.head_dim(), shape.agents);
+        let l = shape.slots * a;
+        let span = self.key_span(a);
         let mut d_o = vec![T::zero(); n * d];
         self.out.backward(&cache.o, dy, n, Some(&mut d_o));
         let mut dq = vec![T::zero(); n * d];
         let mut dk = vec![T::zero(); n * d];
         let mut dv = vec![T::zero(); n * d];
         let scale = T::of(1.0 / (dh as f64).sqrt());
-        let mut ds = vec![T::zero(); l * l];
+        let mut ds = vec![T::zero(); self.band * a * span];
         for b in 0..shape.batch {
             for u in 0..self.heads {
                 let off = b * l * d + u * dh;
-                let p = &cache.p[(b * self.heads + u) * l * l..][..l * l];
-                let go = Mat::columns(&d_o[off..], l, dh, d);
-                let v = Mat::columns(&cache.v[off..], l, dh, d);
-                // dP = dO·Vᵀ, then the softmax's backward within the band, times the scale.
-                matmul(&mut ds, go, v.t(), false);
-                for (i, (row, prow)) in ds.chunks_exact_mut(l).zip(p.chunks_exact(l)).enumerate() {
-                    let (lo, hi) = self.window(i / shape.agents, shape.agents);
-                    let pdp = row[lo..hi]
-                        .iter()
-                        .zip(&prow[lo..hi])
-                        .fold(T::zero(), |s, (&g, &p)| s + g * p);
-                    row[..lo].iter_mut().for_each(|s| *s = T::zero());
-                    for (g, &p) in row[lo..hi].iter_mut().zip(&prow[lo..hi]) {
-                        *g = p * (*g - pdp) * scale;
+                let p_head = &cache.p[(b * self.heads + u) * l * span..][..l * span];
+                for (t0, t1, k0) in self.chunks(shape.slots) {
+                    let (rq, rk) = ((t1 - t0) * a, (t1 - k0) * a);
+                    let p = &p_head[t0 * a * span..];
+                    let go = Mat::columns(&d_o[off + t0 * a * d..], rq, dh, d);
+                    let v = Mat::columns(&cache.v[off + k0 * a * d..], rk, dh, d);
+                    // dP = dO·Vᵀ, then the softmax's backward within the band, times the scale.
+                    matmul_strided(&mut ds, span, go, v.t(), false);
+                    for (i, (row, prow)) in
+                        ds.chunks_mut(span).zip(p.chunks(span)).take(rq).enumerate()
+                    {
+                        let (lo, hi) = self.window(t0 + i / a, a);
+                        let (lo, hi) = (lo - k0 * a, hi - k0 * a);
+                        let pdp = row[lo..hi]
+                            .iter()
+                            .zip(&prow[lo..hi])
+                            .fold(T::zero(), |s, (&g, &p)| s + g * p);
+                        row[..lo].iter_mut().for_each(|s| *s = T::zero());
+                        for (g, &p) in row[lo..hi].iter_mut().zip(&prow[lo..hi]) {
+                            *g = p * (*g - pdp) * scale;
+                        }
+                        row[hi..rk].iter_mut().for_each(|s| *s = T::zero());
                     }
-                    row[hi..].iter_mut().for_each(|s| *s = T::zero());
+                    let q = Mat::columns(&cache.q[off + t0 * a * d..], rq, dh, d);
+                    let k = Mat::columns(&cache.k[off + k0 * a * d..], rk, dh, d);
+                    let ds_m = Mat::columns(&ds, rq, rk, span);
+                    let pm = Mat::columns(p, rq, rk, span);
+                    matmul_strided(&mut dq[off + t0 * a * d..], d, ds_m, k, false);
+                    // Keys serve several chunks: their gradients accumulate.
+                    matmul_strided(&mut dk[off + k0 * a * d..], d, ds_m.t(), q, true);
+                    matmul_strided(&mut dv[off + k0 * a * d..], d, pm.t(), go, true);
                 }
-                let q = Mat::columns(&cache.q[off..], l, dh, d);
-                let k = Mat::columns(&cache.k[off..], l, dh, d);
-                let ds_m = Mat::new(&ds, l, l);
-                matmul_strided(&mut dq[off..], d, ds_m, k, false);
-                matmul_strided(&mut dk[off..], d, ds_m.t(), q, false);
-                matmul_strided(&mut dv[off..], d, Mat::new(p, l, l).t(), go, false);
             }
         }
         let mut tmp = vec![T::zero(); n * d];
