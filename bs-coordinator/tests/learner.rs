@@ -179,10 +179,7 @@ fn composed_loss(
     ids: &[EpisodeId],
     rewards: &[f64],
 ) -> f64 {
-    let tensors: Vec<_> = agents
-        .iter_mut()
-        .map(|a| a.update_forward(ids).unwrap())
-        .collect();
+    let tensors = common::forward_all(agents, ids);
     let batches = common::batches(&tensors);
     bs.loss_and_grads(rewards, &batches).unwrap().loss
 }
@@ -239,10 +236,7 @@ fn the_split_is_exact() {
             a.target.set_flat_values(&v);
         }
         // The split: the BS's gradients, then each agent's own backward.
-        let tensors: Vec<_> = agents
-            .iter_mut()
-            .map(|a| a.update_forward(&ids).unwrap())
-            .collect();
+        let tensors = common::forward_all(&mut agents, &ids);
         let batches = common::batches(&tensors);
         let out = bs.loss_and_grads(&rewards, &batches).unwrap();
         let bs_grads = bs.online.flat_grads();
@@ -276,10 +270,7 @@ fn the_split_is_exact() {
 #[test]
 fn vd_gives_every_agent_the_same_dq() {
     let (mut agents, mut bs, ids, rewards) = setup(Algo::Vd);
-    let tensors: Vec<_> = agents
-        .iter_mut()
-        .map(|a| a.update_forward(&ids).unwrap())
-        .collect();
+    let tensors = common::forward_all(&mut agents, &ids);
     let batches = common::batches(&tensors);
     let out = bs.loss_and_grads(&rewards, &batches).unwrap();
     for dq in &out.dq[1..] {
@@ -327,10 +318,7 @@ fn weighted_loss_uses_one_below_the_target_and_delta_above() {
 #[test]
 fn bad_agent_tensors_are_refused() {
     let (mut agents, mut bs, ids, rewards) = setup(Algo::Ar);
-    let tensors: Vec<_> = agents
-        .iter_mut()
-        .map(|a| a.update_forward(&ids).unwrap())
-        .collect();
+    let tensors = common::forward_all(&mut agents, &ids);
     let mut batches = common::batches(&tensors);
     let short = vec![0.0; 3];
     batches[2].q_taken = &short;
@@ -357,10 +345,7 @@ fn checkpoints_restore_agents_and_the_bs_exactly() {
     let dir = std::env::temp_dir().join(format!("armarl-bs-ck-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     // One real update so that the optimizer states are not trivial.
-    let tensors: Vec<_> = agents
-        .iter_mut()
-        .map(|a| a.update_forward(&ids).unwrap())
-        .collect();
+    let tensors = common::forward_all(&mut agents, &ids);
     let batches = common::batches(&tensors);
     let up = bs.update(&ids, &batches).unwrap();
     agents[1]

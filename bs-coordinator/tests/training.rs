@@ -98,10 +98,7 @@ fn evaluate(
 
 /// One update: the agents' forward halves, the BS's update, the agents' backward halves.
 fn update(agents: &mut [Agent<f32>], bs: &mut BsLearner<f32>, ids: &[EpisodeId]) {
-    let tensors: Vec<_> = agents
-        .iter_mut()
-        .map(|a| a.update_forward(ids).expect("the agents hold the batch"))
-        .collect();
+    let tensors = common::forward_all(agents, ids);
     let batches = common::batches(&tensors);
     let update = bs.update(ids, &batches).expect("a finite update");
     for (a, (dq, dchi)) in agents
