@@ -4,10 +4,12 @@
 //! Modules:
 //! - [`config`]: the TOML run config, its `default` and `paper` presets, and validation.
 //! - [`ids`]: newtypes for run ids, agent indices, episode ids and update numbers.
+//! - [`episodes`]: per-episode data keyed by episode id, with a capacity.
 //!
 //! The wire messages (headers and service names) join this crate with the training cluster.
 
 pub mod config;
+pub mod episodes;
 pub mod ids;
 
 pub use config::{ConfigLoadError, RunConfig};

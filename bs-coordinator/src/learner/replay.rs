@@ -2,44 +2,33 @@
 //! update batches from a seeded stream. It holds the same episodes as every agent's
 //! memory (same capacity, same insertion order).
 
-use std::collections::{HashMap, VecDeque};
-
+use armarl_protocol::episodes::EpisodeStore;
 use armarl_protocol::ids::EpisodeId;
 use rand::Rng;
 
+/// Each stored episode's rewards `[T]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Replay {
-    capacity: usize,
-    order: VecDeque<EpisodeId>,
-    rewards: HashMap<EpisodeId, Vec<f32>>,
+    rewards: EpisodeStore<Vec<f32>>,
 }
 
 impl Replay {
     pub fn new(capacity: usize) -> Self {
         Self {
-            capacity: capacity.max(1),
-            order: VecDeque::new(),
-            rewards: HashMap::new(),
+            rewards: EpisodeStore::new(capacity),
         }
     }
 
     pub fn insert(&mut self, id: EpisodeId, rewards: Vec<f32>) {
-        if self.rewards.insert(id, rewards).is_none() {
-            self.order.push_back(id);
-        }
-        while self.order.len() > self.capacity {
-            if let Some(old) = self.order.pop_front() {
-                self.rewards.remove(&old);
-            }
-        }
+        self.rewards.insert(id, rewards);
     }
 
     pub fn len(&self) -> usize {
-        self.order.len()
+        self.rewards.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.order.is_empty()
+        self.rewards.is_empty()
     }
 
     pub fn rewards(&self, id: &EpisodeId) -> Option<&[f32]> {
@@ -49,15 +38,16 @@ impl Replay {
     /// `batch` distinct episode ids drawn uniformly (a partial Fisher–Yates shuffle of the
     /// stored order), or `None` while fewer are stored.
     pub fn sample<R: Rng>(&self, batch: usize, rng: &mut R) -> Option<Vec<EpisodeId>> {
-        if batch == 0 || self.order.len() < batch {
+        let order = self.rewards.ids();
+        if batch == 0 || order.len() < batch {
             return None;
         }
-        let mut idx: Vec<usize> = (0..self.order.len()).collect();
+        let mut idx: Vec<usize> = (0..order.len()).collect();
         for i in 0..batch {
             let j = rng.random_range(i..idx.len());
             idx.swap(i, j);
         }
-        Some(idx[..batch].iter().map(|&i| self.order[i]).collect())
+        Some(idx[..batch].iter().map(|&i| order[i]).collect())
     }
 }
 
