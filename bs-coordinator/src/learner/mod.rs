@@ -240,6 +240,53 @@ fn weight<T: Real>(diff: T, delta: T) -> T {
     if diff < T::zero() { T::one() } else { delta }
 }
 
+/// The weighted TD loss of eq. loss_updated over rows `b·T + t`, averaged over the rows.
+struct Td<T> {
+    loss: f64,
+    /// `∂loss/∂q` per row.
+    grad: Vec<T>,
+    mean_q: f64,
+    mean_target: f64,
+}
+
+/// `mean_n w_n (q_n − y_n)²` with `y = r + γ·q_next_target` within an episode (the last slot
+/// is terminal) and `w = 1` where `q − y < 0`, else `δ`.
+fn weighted_td<T: Real>(
+    q: &[T],
+    q_target: &[T],
+    rewards: &[T],
+    slots: usize,
+    gamma: T,
+    delta: T,
+) -> Td<T> {
+    let rows = q.len();
+    let scale = T::of(2.0 / rows as f64);
+    let mut td = Td {
+        loss: 0.0,
+        grad: vec![T::zero(); rows],
+        mean_q: 0.0,
+        mean_target: 0.0,
+    };
+    for n in 0..rows {
+        let y = if (n % slots) + 1 < slots {
+            rewards[n] + gamma * q_target[n + 1]
+        } else {
+            rewards[n]
+        };
+        let diff = q[n] - y;
+        let w = weight(diff, delta);
+        td.loss += (w * diff * diff).as_f64();
+        td.grad[n] = scale * w * diff;
+        td.mean_q += q[n].as_f64();
+        td.mean_target += y.as_f64();
+    }
+    let n = rows as f64;
+    td.loss /= n;
+    td.mean_q /= n;
+    td.mean_target /= n;
+    td
+}
+
 impl<T: Real> BsLearner<T> {
     pub fn new(config: BsConfig) -> Self {
         let mut rng = stream(config.seed, INIT_DOMAIN, 0, 0);
@@ -313,15 +360,6 @@ impl<T: Real> BsLearner<T> {
         let batch = rows / t;
         let gamma = T::of(self.config.gamma);
         let delta = T::of(self.config.delta);
-        let scale = T::of(2.0 / rows as f64);
-        // Next slot's value within the episode; none after the last slot.
-        let target_of = |v: &[T], n: usize| -> T {
-            if (n % t) + 1 < t {
-                rewards[n] + gamma * v[n + 1]
-            } else {
-                rewards[n]
-            }
-        };
         let q = interleave(
             &agents.iter().map(|a| a.q_taken).collect::<Vec<_>>(),
             rows,
@@ -336,31 +374,25 @@ impl<T: Real> BsLearner<T> {
 
         if let Mixing::Independent = self.online {
             // Each agent's own TD loss on the shared reward, averaged over agents.
-            let mut dq = vec![vec![T::zero(); rows]; k];
-            let mut loss = 0.0;
-            let (mut mean_q, mut mean_target) = (0.0, 0.0);
-            let per_agent_scale = scale / T::of(k as f64);
-            for (a, dq_a) in dq.iter_mut().enumerate() {
+            let mut out = LossOutput {
+                loss: 0.0,
+                dq: Vec::with_capacity(k),
+                dchi: vec![vec![T::zero(); rows * h]; k],
+                mean_q: 0.0,
+                mean_target: 0.0,
+            };
+            let share = T::of(1.0 / k as f64);
+            for a in 0..k {
                 let qa: Vec<T> = (0..rows).map(|n| q[n * k + a]).collect();
                 let qta: Vec<T> = (0..rows).map(|n| qt[n * k + a]).collect();
-                for n in 0..rows {
-                    let y = target_of(&qta, n);
-                    let diff = qa[n] - y;
-                    let w = weight(diff, delta);
-                    loss += (w * diff * diff).as_f64();
-                    dq_a[n] = per_agent_scale * w * diff;
-                    mean_q += qa[n].as_f64();
-                    mean_target += y.as_f64();
-                }
+                let td = weighted_td(&qa, &qta, rewards, t, gamma, delta);
+                out.loss += td.loss / k as f64;
+                out.mean_q += td.mean_q / k as f64;
+                out.mean_target += td.mean_target / k as f64;
+                out.dq
+                    .push(td.grad.into_iter().map(|g| g * share).collect());
             }
-            let denom = (rows * k) as f64;
-            return Ok(LossOutput {
-                loss: loss / denom,
-                dq,
-                dchi: vec![vec![T::zero(); rows * h]; k],
-                mean_q: mean_q / denom,
-                mean_target: mean_target / denom,
-            });
+            return Ok(out);
         }
 
         let tokens = interleave(&agents.iter().map(|a| a.chi).collect::<Vec<_>>(), rows, h);
@@ -401,18 +433,8 @@ impl<T: Real> BsLearner<T> {
                 (sum(&q), sum(&qt))
             }
         };
-        let mut d_qg = vec![T::zero(); rows];
-        let mut loss = 0.0;
-        let mut mean_target = 0.0;
-        for n in 0..rows {
-            let y = target_of(&q_g_t, n);
-            let diff = q_g[n] - y;
-            let w = weight(diff, delta);
-            loss += (w * diff * diff).as_f64();
-            d_qg[n] = scale * w * diff;
-            mean_target += y.as_f64();
-        }
-        let mean_q = q_g.iter().map(|x| x.as_f64()).sum::<f64>() / rows as f64;
+        let td = weighted_td(&q_g, &q_g_t, rewards, t, gamma, delta);
+        let d_qg = td.grad;
         // Back to the agents.
         let (dq_flat, dchi_flat) = match &mut self.online {
             Mixing::Attention { coordinator, mixer } => {
@@ -441,11 +463,11 @@ impl<T: Real> BsLearner<T> {
             }
         }
         Ok(LossOutput {
-            loss: loss / rows as f64,
+            loss: td.loss,
             dq,
             dchi,
-            mean_q,
-            mean_target: mean_target / rows as f64,
+            mean_q: td.mean_q,
+            mean_target: td.mean_target,
         })
     }
 
