@@ -156,7 +156,8 @@ impl LinkModel {
     }
 }
 
-/// Upper bound on the number of paths (the config allows 1..=64).
+/// Upper bound on the number of paths: the config's validation allows `report.paths` in
+/// 1..=64, and the port-gain recurrence keeps one rotation per path on the stack.
 pub const MAX_PATHS: usize = 64;
 
 /// One slot's report channel of one passive UAV.
@@ -310,6 +311,15 @@ mod tests {
         assert!(m.meets_deadline(m.threshold_sinr));
         assert!(!m.meets_deadline(m.threshold_sinr * 0.999));
         assert!(m.latency(0.0).is_infinite());
+    }
+
+    #[test]
+    fn the_config_never_allows_more_paths_than_the_recurrence_holds() {
+        let mut c = RunConfig::default_preset();
+        c.report.paths = MAX_PATHS;
+        assert!(c.validate().is_ok());
+        c.report.paths = MAX_PATHS + 1;
+        assert!(c.validate().is_err());
     }
 
     #[test]

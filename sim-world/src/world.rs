@@ -11,7 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::constraints::{ConstraintSet, Violations};
-use crate::link::{LinkModel, MAX_PATHS, SlotChannel, shadowing_correlation};
+use crate::link::{LinkModel, SlotChannel, shadowing_correlation};
 use crate::motion::{ActionError, ActionSpace, UavState, Vec3};
 use crate::observe::ObservationLayout;
 use crate::sensing::SensingModel;
@@ -44,12 +44,6 @@ impl WorldParams {
     pub fn new(c: &RunConfig) -> Result<Self, WorldConfigError> {
         c.validate()
             .map_err(|v| WorldConfigError(v.iter().map(|v| v.to_string()).collect()))?;
-        if c.report.paths > MAX_PATHS {
-            return Err(WorldConfigError(vec![format!(
-                "report.paths = {} exceeds {MAX_PATHS}",
-                c.report.paths
-            )]));
-        }
         let g = &c.geometry;
         Ok(Self {
             actions: ActionSpace::new(&c.motion, c.fas.ports),
