@@ -1,5 +1,11 @@
-//! Policies that need no learning.
+//! Policies that need no learning: the uniformly random reference, and the classical
+//! heuristic every learned scheme must beat.
 
+use armarl_protocol::RunConfig;
+use armarl_sim_world::Vec3;
+use armarl_sim_world::link::LinkModel;
+use armarl_sim_world::motion::{Action, ActionSpace};
+use armarl_sim_world::observe::ObservationLayout;
 use armarl_sim_world::streams::stream;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -29,6 +35,126 @@ impl RandomPolicy {
     }
 }
 
+/// Domain of the heuristic's port draws (used only when it sees no channel gains).
+const HEURISTIC_DOMAIN: u64 = 0x4845_5552_4953_5443;
+
+/// How far from the target the heuristic's formation holds each UAV, in units of `L_min`.
+/// Prop. 1 favours `L_min` itself; the margin keeps the UAVs clear of it while the BS's
+/// estimate is metres off.
+pub const FORMATION_MARGIN: f64 = 3.0;
+
+/// MODEL.md's `heuristic`: every UAV flies toward its place in a formation around the BS's
+/// latest estimate of the target — the passive UAVs on the vertices of a regular
+/// tetrahedron (or spread evenly on a sphere when there are not four), the active UAV on
+/// its own bearing — at `FORMATION_MARGIN · L_min`, choosing each slot the movement that
+/// brings it closest; a passive UAV takes its own strongest port.
+#[derive(Debug, Clone)]
+pub struct HeuristicPolicy {
+    index: usize,
+    passive: usize,
+    actions: ActionSpace,
+    layout: ObservationLayout,
+    link: LinkModel,
+    box_min: Vec3,
+    box_max: Vec3,
+    speed: f64,
+    dt: f64,
+    radius: f64,
+    rng: ChaCha8Rng,
+}
+
+impl HeuristicPolicy {
+    pub fn new(c: &RunConfig, index: usize) -> Self {
+        Self {
+            index,
+            passive: c.geometry.passive_start.len(),
+            actions: ActionSpace::new(&c.motion, c.fas.ports),
+            layout: ObservationLayout {
+                csi: c.fas.csi,
+                paths: c.report.paths,
+                ports: c.fas.ports,
+            },
+            link: LinkModel::new(&c.report, &c.fas),
+            box_min: Vec3::from(c.geometry.box_min),
+            box_max: Vec3::from(c.geometry.box_max),
+            speed: c.motion.uav_speed_mps,
+            dt: c.motion.slot_s,
+            radius: FORMATION_MARGIN * c.constraints.l_min_m,
+            rng: stream(c.seeds.seed, HEURISTIC_DOMAIN, index as u64, 0),
+        }
+    }
+
+    /// Where this UAV's place in the formation around `estimate` is, seen from `own`.
+    pub fn formation_point(&self, estimate: Vec3, own: Vec3) -> Vec3 {
+        let dir = if self.index == 0 {
+            let d = own - estimate;
+            if d.norm() > 0.0 {
+                d.normalize()
+            } else {
+                Vec3::new(1.0, 0.0, 0.0)
+            }
+        } else {
+            formation_direction(self.index - 1, self.passive)
+        };
+        let margin = Vec3::repeat(1.0);
+        (estimate + self.radius * dir)
+            .sup(&(self.box_min + margin))
+            .inf(&(self.box_max - margin))
+    }
+
+    /// The action for this slot's observation, given the BS's latest target estimate.
+    pub fn act(&mut self, obs: &[f32], estimate: Vec3) -> u64 {
+        let size = self.box_max - self.box_min;
+        let me = self.layout.read_kinematics(obs, self.box_min, size);
+        let goal = self.formation_point(estimate, me.position);
+        let mut best = (f64::INFINITY, 0, 0);
+        for h in 0..self.actions.heading_changes().len() {
+            for c in 0..self.actions.climbs().len() {
+                let a = Action {
+                    heading_change: h,
+                    climb: c,
+                    port: None,
+                };
+                let next = self.actions.apply(&me, a, self.speed, self.dt);
+                let d = (next.position - goal).norm();
+                if d < best.0 {
+                    best = (d, h, c);
+                }
+            }
+        }
+        let port = if self.index == 0 {
+            None
+        } else {
+            let seen = self.layout.best_port(obs, &self.link);
+            Some(seen.unwrap_or_else(|| self.rng.random_range(0..self.actions.ports())))
+        };
+        self.actions.encode(Action {
+            heading_change: best.1,
+            climb: best.2,
+            port,
+        })
+    }
+}
+
+/// Unit direction of passive UAV `i` of `n` in the formation.
+fn formation_direction(i: usize, n: usize) -> Vec3 {
+    if n == 4 {
+        let s = 1.0 / 3f64.sqrt();
+        let v = [
+            [1.0, 1.0, 1.0],
+            [1.0, -1.0, -1.0],
+            [-1.0, 1.0, -1.0],
+            [-1.0, -1.0, 1.0],
+        ][i];
+        return Vec3::new(v[0] * s, v[1] * s, v[2] * s);
+    }
+    // A Fibonacci sphere: n nearly even points.
+    let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+    let r = (1.0 - z * z).sqrt();
+    let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -52,5 +178,49 @@ mod tests {
         let mut other_agent = RandomPolicy::new(3, 2, 800);
         let other: Vec<u64> = (0..20).map(|_| other_agent.act()).collect();
         assert_ne!(other, draws[..20]);
+    }
+
+    #[test]
+    fn heuristic_flies_toward_its_formation_place_and_takes_its_best_port() {
+        use armarl_protocol::ids::EpisodeId;
+        use armarl_sim_world::{World, WorldParams};
+        let c = RunConfig::default_preset();
+        let world = World::new(WorldParams::new(&c).unwrap(), 1, EpisodeId::train(0));
+        let obs = world.observations();
+        let estimate = Vec3::from(c.geometry.target_start);
+        for k in 0..5 {
+            let mut h = HeuristicPolicy::new(&c, k);
+            let a = h.act(&obs[k], estimate);
+            let space = &world.params().actions;
+            let decoded = space.decode(k, a).unwrap();
+            let me = world.state().uavs[k];
+            let next = space.apply(&me, decoded, 5.0, 1.0);
+            let goal = h.formation_point(estimate, me.position);
+            // No movement of the set gets closer to the goal than the chosen one.
+            for m in 0..space.movements() as u64 {
+                let other = space.apply(&me, space.decode(0, m).unwrap(), 5.0, 1.0);
+                assert!((next.position - goal).norm() <= (other.position - goal).norm() + 1e-9);
+            }
+            if k > 0 {
+                assert_eq!(
+                    decoded.port,
+                    Some(world.state().channels[k - 1].best_port())
+                );
+                assert!(((goal - estimate).norm() - 60.0).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn formation_places_are_apart() {
+        for n in [3usize, 4, 6] {
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = (formation_direction(i, n) - formation_direction(j, n)).norm();
+                    assert!(d > 1.0, "n={n}: {i} and {j} are {d} apart");
+                }
+                assert!((formation_direction(i, n).norm() - 1.0).abs() < 1e-12);
+            }
+        }
     }
 }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use armarl_agents::policy::RandomPolicy;
+use armarl_agents::policy::{HeuristicPolicy, RandomPolicy};
 use armarl_agents::{Agent, AgentConfig};
 use armarl_bs_coordinator::learner::{BsConfig, BsLearner};
 use armarl_bs_coordinator::positioning::{Positioner, SolveOptions};
@@ -47,14 +47,14 @@ fn reduced(seed: u64) -> RunConfig {
     c
 }
 
-/// Plays one episode with `choose(k, obs)` as agent k's policy; returns the rewards and
-/// the mean positioning error (m).
+/// Plays one episode with `choose(k, obs, û)` as agent k's policy (`û` the BS's latest
+/// estimate); returns the rewards and the mean positioning error (m).
 fn play(
     c: &RunConfig,
     params: &WorldParams,
     seed: u64,
     id: EpisodeId,
-    mut choose: impl FnMut(usize, &[f32]) -> u64,
+    mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
 ) -> (Vec<f32>, f64) {
     let mut world = World::new(params.clone(), seed, id);
     let passive = &world.state().uavs[1..];
@@ -68,7 +68,12 @@ fn play(
     let mut error = 0.0;
     while !world.is_done() {
         let obs = world.observations();
-        let actions: Vec<u64> = obs.iter().enumerate().map(|(k, o)| choose(k, o)).collect();
+        let estimate = positioner.previous();
+        let actions: Vec<u64> = obs
+            .iter()
+            .enumerate()
+            .map(|(k, o)| choose(k, o, estimate))
+            .collect();
         let out = world.step(&actions).expect("agents choose valid actions");
         let delivered = out.delivered().map(|r| (r.position, r.estimate_m));
         let estimate = positioner.estimate(out.active_position, delivered);
@@ -84,7 +89,7 @@ fn evaluate(
     c: &RunConfig,
     params: &WorldParams,
     mut begin: impl FnMut(EpisodeId),
-    mut choose: impl FnMut(usize, &[f32]) -> u64,
+    mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
 ) -> f64 {
     let n = c.epochs.eval_episodes as u64;
     let mut total = 0.0;
@@ -122,7 +127,7 @@ fn train_and_evaluate(c: &RunConfig) -> f64 {
     for e in 0..EPISODES {
         let id = EpisodeId::train(e);
         agents.iter_mut().for_each(|a| a.begin_episode(id, true));
-        let (rewards, _) = play(c, &params, c.seeds.seed, id, |k, o| {
+        let (rewards, _) = play(c, &params, c.seeds.seed, id, |k, o, _| {
             agents[k].act(o).expect("valid observation")
         });
         for a in agents.iter_mut() {
@@ -142,7 +147,7 @@ fn train_and_evaluate(c: &RunConfig) -> f64 {
                 a.begin_episode(id, false);
             }
         },
-        |k, o| agents.borrow_mut()[k].act(o).expect("valid observation"),
+        |k, o, _| agents.borrow_mut()[k].act(o).expect("valid observation"),
     )
 }
 
@@ -151,7 +156,35 @@ fn random_error(c: &RunConfig) -> f64 {
     let mut policies: Vec<RandomPolicy> = (0..c.uav_count())
         .map(|k| RandomPolicy::new(c.seeds.seed, k, params.actions.count(k)))
         .collect();
-    evaluate(c, &params, |_| {}, |k, _| policies[k].act())
+    evaluate(c, &params, |_| {}, |k, _, _| policies[k].act())
+}
+
+fn heuristic_error(c: &RunConfig) -> f64 {
+    let params = WorldParams::new(c).expect("valid config");
+    let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
+        .map(|k| HeuristicPolicy::new(c, k))
+        .collect();
+    evaluate(c, &params, |_| {}, |k, o, u| policies[k].act(o, u))
+}
+
+#[test]
+fn the_heuristic_beats_the_random_policy_on_the_default_config() {
+    // The classical baseline: fly a formation around the BS's estimate, take the best port.
+    for seed in [1, 2] {
+        let mut c = RunConfig::default_preset();
+        c.seeds.seed = seed;
+        c.epochs.eval_episodes = 40;
+        let random = random_error(&c);
+        let heuristic = heuristic_error(&c);
+        eprintln!(
+            "seed {seed}: random {random:.3} m, heuristic {heuristic:.3} m ({:.3}×)",
+            heuristic / random
+        );
+        assert!(
+            heuristic <= 0.8 * random,
+            "seed {seed}: {heuristic} m vs {random} m"
+        );
+    }
 }
 
 #[test]

@@ -83,6 +83,48 @@ impl ObservationLayout {
         Self::KINEMATICS
     }
 
+    /// The UAV state written by [`Self::write_kinematics`] (what an agent knows of itself).
+    pub fn read_kinematics(&self, obs: &[f32], box_min: Vec3, box_size: Vec3) -> UavState {
+        let p = Vec3::new(f64::from(obs[0]), f64::from(obs[1]), f64::from(obs[2]));
+        UavState {
+            position: box_min + p.component_mul(&box_size),
+            heading: f64::from(obs[4]).atan2(f64::from(obs[3])),
+            climb: f64::from(obs[5]) * std::f64::consts::FRAC_PI_2,
+        }
+    }
+
+    /// A passive UAV's strongest port as its observation shows it: the largest relative gain
+    /// (`ports`), or the gains recomputed from the per-path fading (`paths`); `None` when the
+    /// observation carries no channel gains (`aod`).
+    pub fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize> {
+        let start = Self::KINEMATICS + self.paths + 2;
+        match self.csi {
+            Csi::Ports => {
+                let gains = &obs[start..start + self.ports];
+                let mut best = 0;
+                for (n, &g) in gains.iter().enumerate() {
+                    if g > gains[best] {
+                        best = n;
+                    }
+                }
+                Some(best)
+            }
+            Csi::Paths => {
+                let scale = 1.0 / (self.paths as f64).sqrt();
+                let mut ch = SlotChannel::new(self.paths, self.ports);
+                for i in 0..self.paths {
+                    ch.cos_aod[i] = f64::from(obs[Self::KINEMATICS + i]);
+                    let (re, im) = (obs[start + 2 * i], obs[start + 2 * i + 1]);
+                    ch.fading[i] =
+                        crate::link::C64::new(scale * f64::from(re), scale * f64::from(im));
+                }
+                link.fill_port_gains(&mut ch);
+                Some(ch.best_port())
+            }
+            Csi::Aod => None,
+        }
+    }
+
     /// Writes a passive UAV's features after its kinematics.
     pub fn write_passive(
         &self,
