@@ -6,8 +6,8 @@
 //! - [`memory`]: the agent's own episode memory, keyed by episode id.
 //! - [`agent`]: ε-greedy acting with the hidden state carried, and the agent's half of an
 //!   update.
-//! - [`policy`]: the uniformly random policy, the reference every learned scheme is
-//!   measured against.
+//! - [`policy`]: the policies that need no learning: the uniformly random reference and
+//!   the formation heuristic every learned scheme must beat.
 
 // Numeric kernels index several parallel arrays with one counter; iterator chains would hide
 // the formula.
