@@ -83,16 +83,7 @@ impl Head {
     }
 }
 
-/// Index of the largest value (the first on ties).
-pub fn argmax<T: Real>(v: &[T]) -> usize {
-    let mut best = 0;
-    for (i, &x) in v.iter().enumerate() {
-        if x > v[best] {
-            best = i;
-        }
-    }
-    best
-}
+pub use armarl_sim_world::argmax;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct QNet<T> {

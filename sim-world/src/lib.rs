@@ -22,4 +22,16 @@ pub mod units;
 pub mod world;
 
 pub use motion::Vec3;
+
+/// Index of the largest value, the first of equal ones (0 for an empty slice). Every
+/// argmax of the project — strongest port, greedy action — is this one.
+pub fn argmax<T: PartialOrd>(v: &[T]) -> usize {
+    let mut best = 0;
+    for (i, x) in v.iter().enumerate() {
+        if *x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
 pub use world::{Report, SlotOutcome, StepError, World, WorldParams, WorldState};

@@ -185,13 +185,7 @@ impl SlotChannel {
 
     /// The port with the largest gain.
     pub fn best_port(&self) -> usize {
-        let mut best = 0;
-        for (n, &g) in self.port_gain.iter().enumerate() {
-            if g > self.port_gain[best] {
-                best = n;
-            }
-        }
-        best
+        crate::argmax(&self.port_gain)
     }
 }
 

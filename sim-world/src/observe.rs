@@ -99,16 +99,7 @@ impl ObservationLayout {
     pub fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize> {
         let start = Self::KINEMATICS + self.paths + 2;
         match self.csi {
-            Csi::Ports => {
-                let gains = &obs[start..start + self.ports];
-                let mut best = 0;
-                for (n, &g) in gains.iter().enumerate() {
-                    if g > gains[best] {
-                        best = n;
-                    }
-                }
-                Some(best)
-            }
+            Csi::Ports => Some(crate::argmax(&obs[start..start + self.ports])),
             Csi::Paths => {
                 let scale = 1.0 / (self.paths as f64).sqrt();
                 let mut ch = SlotChannel::new(self.paths, self.ports);
