@@ -8,6 +8,7 @@
 //!   update.
 //! - [`policy`]: the policies that need no learning: the uniformly random reference and
 //!   the formation heuristic every learned scheme must beat.
+//! - [`role`]: the `agent` process: acting in lockstep and its half of every update.
 
 // Numeric kernels index several parallel arrays with one counter; iterator chains would hide
 // the formula.
@@ -17,5 +18,6 @@ pub mod agent;
 pub mod memory;
 pub mod network;
 pub mod policy;
+pub mod role;
 
 pub use agent::{Agent, AgentConfig, AgentError, AgentTensors};

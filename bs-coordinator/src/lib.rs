@@ -3,15 +3,19 @@
 //! that couple the agents, returning each agent's gradients.
 //!
 //! Modules:
+//! - [`episode`]: one episode's estimates, errors, rewards and tallies.
 //! - [`learner`]: the coordinator, the mixers, the weighted TD loss and the BS's update.
 //! - [`positioning`]: the weighted Gauss–Newton/LM solver, the per-slot estimator with its
 //!   constant-velocity fallback, and Theorem 1 / Proposition 1.
 //! - [`reward`]: the shared reward of a slot.
+//! - [`role`]: the `bs` process: admission, the schedule, updates, metrics and checkpoints.
 
 // Numeric kernels index several parallel arrays with one counter; iterator chains would hide
 // the formula.
 #![allow(clippy::needless_range_loop)]
 
+pub mod episode;
 pub mod learner;
 pub mod positioning;
 pub mod reward;
+pub mod role;

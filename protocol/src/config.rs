@@ -58,6 +58,7 @@ pub struct RunConfig {
     pub learning: Learning,
     pub epochs: Epochs,
     pub seeds: Seeds,
+    pub cluster: Cluster,
 }
 
 /// Start positions, the BS and the world box (m).
@@ -275,6 +276,16 @@ pub struct Learning {
     pub eps_anneal_steps: u64,
 }
 
+/// How the processes of a training cluster wait for each other.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cluster {
+    /// How long the BS waits for every role's hello, and a role for the BS's answer (s).
+    pub hello_timeout_s: f64,
+    /// How long any role waits for a peer's next message before it fails the run (s).
+    pub peer_timeout_s: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Epochs {
@@ -394,6 +405,10 @@ impl RunConfig {
                 count: 200,
                 train_episodes: 20,
                 eval_episodes: 10,
+            },
+            cluster: Cluster {
+                hello_timeout_s: 60.0,
+                peer_timeout_s: 60.0,
             },
             seeds: Seeds {
                 seed: 1,
@@ -692,6 +707,10 @@ impl RunConfig {
         v.count("epochs.count", p.count, 1, 1_000_000);
         v.count("epochs.train_episodes", p.train_episodes, 1, 1_000_000);
         v.count("epochs.eval_episodes", p.eval_episodes, 1, 1_000_000);
+
+        let k = &self.cluster;
+        v.range("cluster.hello_timeout_s", k.hello_timeout_s, 0.1, 86_400.0);
+        v.range("cluster.peer_timeout_s", k.peer_timeout_s, 0.1, 86_400.0);
 
         v.finish()
     }

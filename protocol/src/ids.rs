@@ -54,3 +54,44 @@ impl EpisodeId {
 /// Number of a learning update, counted from 0 over the whole run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct UpdateNo(pub u64);
+
+/// One training run; names its services and its shared-memory files, so that any number of
+/// clusters share one machine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct RunId(pub u64);
+
+impl RunId {
+    /// A fresh id from the clock and the process id (not from the run's seed: two runs of
+    /// one seed at once must still not share services).
+    pub fn fresh() -> Self {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let pid = u64::from(std::process::id());
+        // splitmix64 of the two, so that ids started close together differ in every digit
+        let mut z = nanos ^ pid.rotate_left(32);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        Self(z ^ (z >> 31))
+    }
+
+    /// The iceoryx2 file prefix of this run: every shared-memory file it creates starts
+    /// with it.
+    pub fn shm_prefix(self) -> String {
+        format!("armarl_{self}_")
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        (s.len() == 16)
+            .then(|| u64::from_str_radix(s, 16).ok())
+            .flatten()
+            .map(Self)
+    }
+}
+
+impl std::fmt::Display for RunId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:016x}", self.0)
+    }
+}

@@ -5,12 +5,16 @@
 //! - [`config`]: the TOML run config, its `default` and `paper` presets, and validation.
 //! - [`ids`]: newtypes for run ids, agent indices, episode ids and update numbers.
 //! - [`episodes`]: per-episode data keyed by episode id, with a capacity.
-//!
-//! The wire messages (headers and service names) join this crate with the training cluster.
+//! - [`wire`]: every message header, the service names and the receiver's checks.
+//! - [`join`]: a role's hello to the BS and the answer.
+//! - [`transport`]: iceoryx2 services, WaitSet waiting and send counts, over any service type.
 
 pub mod config;
 pub mod episodes;
 pub mod ids;
+pub mod join;
+pub mod transport;
+pub mod wire;
 
 pub use config::{ConfigLoadError, RunConfig};
 

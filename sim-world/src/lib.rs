@@ -10,11 +10,13 @@
 //! - [`constraints`]: the distance, box and deadline constraints.
 //! - [`observe`]: each agent's normalised local observation.
 //! - [`world`]: one episode, slot by slot.
+//! - [`role`]: the `world` process: episodes in lockstep with the agents and the BS.
 
 pub mod constraints;
 pub mod link;
 pub mod motion;
 pub mod observe;
+pub mod role;
 pub mod sensing;
 pub mod streams;
 pub mod trajectory;

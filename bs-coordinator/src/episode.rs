@@ -1,0 +1,146 @@
+//! What the BS makes of one episode, slot by slot: the estimate from the reports that
+//! arrived, the positioning error against the truth, the reward, and the tallies of the
+//! epoch's metrics. The BS role feeds it from the wire; [`play`] feeds it from an
+//! in-memory world, for the reference policies and the learner's tests.
+
+use armarl_protocol::RunConfig;
+use armarl_protocol::ids::{EpisodeId, EpisodeKind};
+use armarl_sim_world::sensing::SensingModel;
+use armarl_sim_world::{Vec3, World, WorldParams};
+
+use armarl_agents::policy::RandomPolicy;
+use armarl_sim_world::StepError;
+use armarl_sim_world::world::WorldConfigError;
+
+use crate::positioning::{Positioner, SolveOptions};
+use crate::reward::reward;
+
+/// One episode's running score.
+#[derive(Debug, Clone)]
+pub struct EpisodeScore {
+    positioner: Positioner,
+    reward_config: armarl_protocol::config::Reward,
+    pub rewards: Vec<f32>,
+    pub error_sum_m: f64,
+    pub sq_error_sum_m2: f64,
+    pub slots: u64,
+    /// Reports that missed their deadline, and reports sent.
+    pub missed: u64,
+    pub reports: u64,
+    pub violations: u64,
+}
+
+impl EpisodeScore {
+    /// An episode whose first estimate starts from `initial`.
+    pub fn new(c: &RunConfig, initial: Vec3) -> Self {
+        Self {
+            positioner: Positioner::new(
+                SensingModel::new(&c.sensing),
+                SolveOptions::from(&c.estimator),
+                initial,
+            ),
+            reward_config: c.reward.clone(),
+            rewards: Vec::with_capacity(c.motion.episode_slots),
+            error_sum_m: 0.0,
+            sq_error_sum_m2: 0.0,
+            slots: 0,
+            missed: 0,
+            reports: 0,
+            violations: 0,
+        }
+    }
+
+    /// The estimate the next slot's agents act on.
+    pub fn estimate(&self) -> Vec3 {
+        self.positioner.previous()
+    }
+
+    /// Scores one slot; returns the new estimate.
+    pub fn slot(
+        &mut self,
+        active: Vec3,
+        delivered: impl IntoIterator<Item = (Vec3, f64)>,
+        truth: Vec3,
+        sent: u64,
+        missed: u64,
+        violations: u32,
+    ) -> Vec3 {
+        let estimate = self.positioner.estimate(active, delivered).position;
+        let xi = (estimate - truth).norm();
+        self.error_sum_m += xi;
+        self.sq_error_sum_m2 += xi * xi;
+        self.slots += 1;
+        self.reports += sent;
+        self.missed += missed;
+        self.violations += u64::from(violations);
+        self.rewards
+            .push(reward(&self.reward_config, xi, violations) as f32);
+        estimate
+    }
+
+    pub fn mean_error_m(&self) -> f64 {
+        self.error_sum_m / self.slots.max(1) as f64
+    }
+}
+
+/// The BS's starting guess for an episode: the centroid of the passive UAVs' start.
+pub fn initial_guess(world: &World) -> Vec3 {
+    let passive = &world.state().uavs[1..];
+    passive.iter().fold(Vec3::zeros(), |s, u| s + u.position) / passive.len() as f64
+}
+
+/// The seed an episode's world is drawn from.
+pub fn episode_seed(c: &RunConfig, id: EpisodeId) -> u64 {
+    match id.kind {
+        EpisodeKind::Train => c.seeds.seed,
+        EpisodeKind::Eval => c.seeds.eval_seed,
+    }
+}
+
+/// Plays one episode on an in-memory world with `choose(k, obs, û)` as agent k's policy
+/// (`û` the BS's latest estimate).
+pub fn play(
+    c: &RunConfig,
+    params: &WorldParams,
+    id: EpisodeId,
+    mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
+) -> Result<EpisodeScore, StepError> {
+    let mut world = World::new(params.clone(), episode_seed(c, id), id);
+    let mut score = EpisodeScore::new(c, initial_guess(&world));
+    while !world.is_done() {
+        let obs = world.observations();
+        let estimate = score.estimate();
+        let actions: Vec<u64> = obs
+            .iter()
+            .enumerate()
+            .map(|(k, o)| choose(k, o, estimate))
+            .collect();
+        let out = world.step(&actions)?;
+        score.slot(
+            out.active_position,
+            out.delivered().map(|r| (r.position, r.estimate_m)),
+            out.truth,
+            out.reports.len() as u64,
+            u64::from(out.violations.deadline),
+            out.violations.total(),
+        );
+    }
+    Ok(score)
+}
+
+/// Mean positioning error (m) of the uniformly random policy over the run's evaluation
+/// episodes: the reference a learned scheme is measured against.
+pub fn random_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
+    let params = WorldParams::new(c)?;
+    let mut policies: Vec<RandomPolicy> = (0..c.uav_count())
+        .map(|k| RandomPolicy::new(c.seeds.seed, k, params.actions.count(k)))
+        .collect();
+    let n = c.epochs.eval_episodes as u64;
+    let mut total = 0.0;
+    for e in 0..n {
+        let score = play(c, &params, EpisodeId::eval(e), |k, _, _| policies[k].act())
+            .expect("the random policy draws from each agent's own action count");
+        total += score.mean_error_m();
+    }
+    Ok(total / n as f64)
+}

@@ -1,0 +1,56 @@
+//! `comm.csv`: every service's messages and bytes, per direction, from every role's send
+//! counts, with the time the same bytes would take over the paper's UAV–BS link.
+
+use std::path::Path;
+
+use anyhow::Context;
+use armarl_protocol::RunConfig;
+use armarl_protocol::transport::CommRow;
+
+use crate::roles::read_comm_parts;
+
+pub const COMM_HEADER: &str =
+    "service,from,to,messages,header_bytes,payload_bytes,total_bytes,link_s";
+
+/// The rate of the report link at its deadline (bit/s): `D` bits in `ζ` seconds, i.e.
+/// `B log2(1 + γ_th)` at the threshold SINR, the slowest link that still delivers a report.
+pub fn link_rate_bps(c: &RunConfig) -> f64 {
+    c.report.payload_bits / c.report.deadline_s
+}
+
+/// The service name without its `armarl/<run id>/` prefix, so that runs compare.
+pub fn short_service(name: &str) -> &str {
+    let mut parts = name.splitn(3, '/');
+    match (parts.next(), parts.next(), parts.next()) {
+        (Some("armarl"), Some(_run), Some(rest)) => rest,
+        _ => name,
+    }
+}
+
+pub fn comm_row_csv(r: &CommRow, rate_bps: f64) -> String {
+    let total = r.header_bytes + r.payload_bytes;
+    format!(
+        "{},{},{},{},{},{},{},{}",
+        short_service(&r.service),
+        r.from,
+        r.to,
+        r.messages,
+        r.header_bytes,
+        r.payload_bytes,
+        total,
+        total as f64 * 8.0 / rate_bps
+    )
+}
+
+/// Merges `comm/*.csv` of a finished run into `comm.csv`.
+pub fn write_comm_csv(dir: &Path, c: &RunConfig) -> anyhow::Result<()> {
+    let rows = read_comm_parts(dir)?;
+    let rate = link_rate_bps(c);
+    let mut text = format!("{COMM_HEADER}\n");
+    for r in &rows {
+        text.push_str(&comm_row_csv(r, rate));
+        text.push('\n');
+    }
+    let path = dir.join("comm.csv");
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+}

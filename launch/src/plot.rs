@@ -1,0 +1,95 @@
+//! The run's plot: the evaluation's mean positioning error per epoch, as PNG and SVG.
+
+use std::path::Path;
+
+use anyhow::{Context, anyhow};
+use plotters::prelude::*;
+
+/// `(epoch, mean_error_m)` of every row of `metrics.csv`.
+pub fn read_errors(dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
+    let path = dir.join("metrics.csv");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "mean_error_m")
+        .ok_or_else(|| anyhow!("{} has no mean_error_m column", path.display()))?;
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let parse = |i: usize| -> anyhow::Result<f64> {
+                f.get(i)
+                    .and_then(|v| v.parse().ok())
+                    .ok_or_else(|| anyhow!("{}: bad row `{l}`", path.display()))
+            };
+            Ok((parse(0)? + 1.0, parse(col)?))
+        })
+        .collect()
+}
+
+/// Writes `error_per_epoch.png` and `.svg` into the run folder.
+pub fn plot_errors(dir: &Path) -> anyhow::Result<()> {
+    let points = read_errors(dir)?;
+    let png = dir.join("error_per_epoch.png");
+    let svg = dir.join("error_per_epoch.svg");
+    draw(
+        BitMapBackend::new(&png, (800, 500)).into_drawing_area(),
+        &points,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    draw(
+        SVGBackend::new(&svg, (800, 500)).into_drawing_area(),
+        &points,
+    )
+    .with_context(|| format!("drawing {}", svg.display()))?;
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(
+    area: DrawingArea<DB, plotters::coord::Shift>,
+    points: &[(f64, f64)],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
+    area.fill(&WHITE).map_err(err)?;
+    let x_max = points.iter().map(|p| p.0).fold(1.0, f64::max);
+    let y_max = points
+        .iter()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(1.0, f64::max)
+        * 1.1;
+    let mut chart = ChartBuilder::on(&area)
+        .caption("Positioning error per epoch", ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..x_max.max(1.0) + 0.5, 0.0..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("Epoch")
+        .y_desc("Mean positioning error (m)")
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series(LineSeries::new(points.iter().copied(), &BLUE))
+        .map_err(err)?
+        .label("evaluation")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .draw_series(points.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+        .map_err(err)?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    area.present().map_err(err)?;
+    Ok(())
+}

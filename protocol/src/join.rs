@@ -1,0 +1,113 @@
+//! Joining a run: a role's hello to the BS and the BS's answer, the same for the world and
+//! every agent.
+
+use std::time::Duration;
+
+use crate::ids::RunId;
+use crate::transport::{
+    Inbox, Outbox, Shutdown, Transport, TransportError, await_subscriber, wait_for,
+};
+use crate::wire::membership::{Control, Status, command, refusal, status};
+use crate::wire::{Sender, Stamp, WireError, names};
+
+#[derive(Debug, thiserror::Error)]
+pub enum JoinError {
+    #[error("the BS refused this {role}: {what} {got} where the BS expects {expected}")]
+    Refused {
+        role: String,
+        what: &'static str,
+        got: u64,
+        expected: u64,
+    },
+    #[error("the BS answered the hello with command {0}, neither accept nor refuse")]
+    Unexpected(u32),
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+}
+
+/// A role's two membership ports: its status messages to the BS and the BS's control
+/// messages to it.
+pub struct Membership<S: Transport> {
+    pub role: String,
+    pub sender: Sender,
+    pub status: Outbox<S, u8, Status>,
+    pub control: Inbox<S, u8, Control>,
+}
+
+impl<S: Transport> Membership<S> {
+    pub fn open(
+        wire: &crate::transport::Wire<S>,
+        role: &str,
+        sender: Sender,
+    ) -> Result<Self, TransportError> {
+        let run = wire.run();
+        Ok(Self {
+            role: role.into(),
+            sender,
+            status: wire.outbox(&names::status(run, role), 0, role, "bs")?,
+            control: wire.inbox(&names::control(run, role))?,
+        })
+    }
+
+    /// The next control message from the BS, checked.
+    pub fn poll(&self, run: RunId) -> Result<Option<Control>, JoinError> {
+        match self.control.try_recv()? {
+            None => Ok(None),
+            Some(sample) => {
+                let c = *sample.user_header();
+                c.stamp.check(self.control.name(), run, Sender::Bs)?;
+                Ok(Some(c))
+            }
+        }
+    }
+
+    pub fn send_status(&self, mut s: Status, run: RunId) -> Result<(), TransportError> {
+        if s.stamp == Stamp::default() {
+            s.stamp = Stamp::new(run, self.sender);
+        }
+        self.status.send(s, &[])
+    }
+
+    /// Says hello and waits for the answer; `waitset` must have this membership's control
+    /// listener attached.
+    pub fn hello(
+        &self,
+        run: RunId,
+        hello: Status,
+        waitset: &iceoryx2::prelude::WaitSet<S>,
+        shutdown: &Shutdown,
+        timeout: Duration,
+    ) -> Result<(), JoinError> {
+        debug_assert_eq!(hello.what, status::HELLO);
+        await_subscriber(&self.status, shutdown, timeout)?;
+        self.send_status(hello, run)?;
+        let answer = wait_for(
+            waitset,
+            &[self.control.listener()],
+            shutdown,
+            timeout,
+            || format!("the BS's answer to the hello of {}", self.role),
+            || {
+                self.poll(run).map_err(|e| match e {
+                    JoinError::Transport(t) => t,
+                    other => TransportError::Service {
+                        service: self.control.name().into(),
+                        what: other.to_string(),
+                    },
+                })
+            },
+        )?;
+        match answer.command {
+            command::ACCEPT => Ok(()),
+            command::REFUSE => Err(JoinError::Refused {
+                role: self.role.clone(),
+                what: refusal::what(answer.reason),
+                got: answer.got,
+                expected: answer.expected,
+            }),
+            other => Err(JoinError::Unexpected(other)),
+        }
+    }
+}

@@ -1,0 +1,469 @@
+//! The transport under every role: iceoryx2 publish-subscribe services with slice payloads
+//! written in place into loaned shared memory, each paired with an event service; waiting
+//! in a WaitSet with a deadline; a count of every message and byte sent, per service.
+//!
+//! Generic over the iceoryx2 service type: `ipc::Service` between processes,
+//! `local::Service` between the threads of one process — the roles do not know which.
+
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+use std::fmt::Debug;
+use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::waitset::WaitSetAttachmentError;
+use serde::{Deserialize, Serialize};
+
+use crate::ids::RunId;
+
+/// Capacities every service is created and opened with, so that whichever side comes first
+/// creates it with the same settings.
+const MAX_PUBLISHERS: usize = 4;
+const MAX_SUBSCRIBERS: usize = 8;
+const MAX_NODES: usize = 16;
+const BUFFER: usize = 8;
+const MAX_NOTIFIERS: usize = 8;
+const MAX_LISTENERS: usize = 8;
+/// Longest single wait inside a deadline: a stop request is noticed within this.
+const WAIT_SLICE: Duration = Duration::from_millis(200);
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("cannot set up iceoryx2 for run {run}: {what}")]
+    Setup { run: RunId, what: String },
+    #[error("service `{service}`: {what}")]
+    Service { service: String, what: String },
+    #[error("waited {waited:?} for {what} and nothing came")]
+    Timeout { what: String, waited: Duration },
+    #[error("stopped by request")]
+    Stopped,
+}
+
+fn service_error(service: &str, e: impl Debug) -> TransportError {
+    TransportError::Service {
+        service: service.into(),
+        what: format!("{e:?}"),
+    }
+}
+
+/// A stop request shared by the roles of one process (Ctrl-C, or the in-process launcher).
+#[derive(Debug, Clone, Default)]
+pub struct Shutdown(Arc<AtomicBool>);
+
+impl Shutdown {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    pub fn request(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+    pub fn requested(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// Messages and bytes sent on one service.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CommRow {
+    pub service: String,
+    pub from: String,
+    pub to: String,
+    pub messages: u64,
+    pub header_bytes: u64,
+    pub payload_bytes: u64,
+}
+
+/// Everything one role sent, keyed by service name.
+#[derive(Debug, Clone, Default)]
+pub struct CommLog(Rc<RefCell<BTreeMap<String, CommRow>>>);
+
+impl CommLog {
+    fn add(&self, service: &str, from: &str, to: &str, header: usize, payload: usize) {
+        let mut map = self.0.borrow_mut();
+        let row = map.entry(service.to_string()).or_insert_with(|| CommRow {
+            service: service.into(),
+            from: from.into(),
+            to: to.into(),
+            ..CommRow::default()
+        });
+        row.messages += 1;
+        row.header_bytes += header as u64;
+        row.payload_bytes += payload as u64;
+    }
+
+    pub fn rows(&self) -> Vec<CommRow> {
+        self.0.borrow().values().cloned().collect()
+    }
+}
+
+/// One role's connection to the run: its iceoryx2 node, the run id and its send counts.
+pub struct Wire<S: Service> {
+    node: Node<S>,
+    run: RunId,
+    comm: CommLog,
+    shutdown: Shutdown,
+}
+
+impl<S: Service> Wire<S> {
+    /// Opens a node whose shared-memory files all start with the run's prefix.
+    pub fn open(run: RunId, shutdown: Shutdown) -> Result<Self, TransportError> {
+        let setup = |what: String| TransportError::Setup { run, what };
+        let mut config = Config::default();
+        config.global.prefix = FileName::new(run.shm_prefix().as_bytes())
+            .map_err(|e| setup(format!("prefix: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<S>()
+            .map_err(|e| setup(format!("node: {e:?}")))?;
+        Ok(Self {
+            node,
+            run,
+            comm: CommLog::default(),
+            shutdown,
+        })
+    }
+
+    pub fn run(&self) -> RunId {
+        self.run
+    }
+
+    pub fn comm(&self) -> &CommLog {
+        &self.comm
+    }
+
+    pub fn shutdown(&self) -> &Shutdown {
+        &self.shutdown
+    }
+
+    fn pubsub<P, H>(&self, name: &str) -> Result<PubSubFactory<S, [P], H>, TransportError>
+    where
+        P: Debug + Copy + Default + ZeroCopySend + 'static,
+        H: Debug + Copy + Default + ZeroCopySend,
+    {
+        let service_name: ServiceName = name.try_into().map_err(|e| service_error(name, e))?;
+        self.node
+            .service_builder(&service_name)
+            .publish_subscribe::<[P]>()
+            .user_header::<H>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .subscriber_max_buffer_size(BUFFER)
+            .history_size(0)
+            .open_or_create()
+            .map_err(|e| service_error(name, e))
+    }
+
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, TransportError> {
+        let event_name = crate::wire::names::event(name);
+        let service_name: ServiceName = event_name
+            .as_str()
+            .try_into()
+            .map_err(|e| service_error(&event_name, e))?;
+        self.node
+            .service_builder(&service_name)
+            .event()
+            .max_notifiers(MAX_NOTIFIERS)
+            .max_listeners(MAX_LISTENERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| service_error(&event_name, e))
+    }
+
+    /// A sender on `name` whose messages carry up to `max_len` payload values; `from` and
+    /// `to` label its rows in the communication counts.
+    pub fn outbox<P, H>(
+        &self,
+        name: &str,
+        max_len: usize,
+        from: &str,
+        to: &str,
+    ) -> Result<Outbox<S, P, H>, TransportError>
+    where
+        P: Debug + Copy + Default + ZeroCopySend + 'static,
+        H: Debug + Copy + Default + ZeroCopySend,
+    {
+        let factory = self.pubsub::<P, H>(name)?;
+        let publisher = factory
+            .publisher_builder()
+            .initial_max_slice_len(max_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| service_error(name, e))?;
+        let notifier = self
+            .event(name)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| service_error(name, e))?;
+        Ok(Outbox {
+            name: name.into(),
+            from: from.into(),
+            to: to.into(),
+            factory,
+            publisher,
+            notifier,
+            comm: self.comm.clone(),
+        })
+    }
+
+    /// A receiver on `name`.
+    pub fn inbox<P, H>(&self, name: &str) -> Result<Inbox<S, P, H>, TransportError>
+    where
+        P: Debug + Copy + Default + ZeroCopySend + 'static,
+        H: Debug + Copy + Default + ZeroCopySend,
+    {
+        let factory = self.pubsub::<P, H>(name)?;
+        let subscriber = factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| service_error(name, e))?;
+        let listener = self
+            .event(name)?
+            .listener_builder()
+            .create()
+            .map_err(|e| service_error(name, e))?;
+        Ok(Inbox {
+            name: name.into(),
+            subscriber,
+            listener,
+        })
+    }
+
+    /// A WaitSet for this role's inboxes.
+    pub fn waitset(&self) -> Result<WaitSet<S>, TransportError> {
+        WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<S>()
+            .map_err(|e| TransportError::Setup {
+                run: self.run,
+                what: format!("waitset: {e:?}"),
+            })
+    }
+}
+
+/// Sends on one service and notifies its event.
+pub struct Outbox<S: Service, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    name: String,
+    from: String,
+    to: String,
+    factory: PubSubFactory<S, [P], H>,
+    publisher: Publisher<S, [P], H>,
+    notifier: Notifier<S>,
+    comm: CommLog,
+}
+
+impl<S: Service, P, H> Outbox<S, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Sends `header` with the concatenation of `parts` as payload, written straight into
+    /// the loaned shared memory.
+    pub fn send(&self, header: H, parts: &[&[P]]) -> Result<(), TransportError> {
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        let mut sample = self
+            .publisher
+            .loan_slice(len)
+            .map_err(|e| service_error(&self.name, e))?;
+        *sample.user_header_mut() = header;
+        let payload = sample.payload_mut();
+        let mut at = 0;
+        for part in parts {
+            payload[at..at + part.len()].copy_from_slice(part);
+            at += part.len();
+        }
+        sample.send().map_err(|e| service_error(&self.name, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| service_error(&self.name, e))?;
+        self.comm.add(
+            &self.name,
+            &self.from,
+            &self.to,
+            std::mem::size_of::<H>(),
+            len * std::mem::size_of::<P>(),
+        );
+        Ok(())
+    }
+
+    /// Subscribers connected to this service now.
+    pub fn subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// Receives from one service; its listener is what a WaitSet waits on.
+pub struct Inbox<S: Service, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    name: String,
+    subscriber: Subscriber<S, [P], H>,
+    listener: Listener<S>,
+}
+
+impl<S: Service, P, H> Inbox<S, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn listener(&self) -> &Listener<S> {
+        &self.listener
+    }
+
+    /// The oldest unread message, if any.
+    pub fn try_recv(&self) -> Result<Option<Sample<S, [P], H>>, TransportError> {
+        self.subscriber
+            .receive()
+            .map_err(|e| service_error(&self.name, e))
+    }
+}
+
+/// Waits in `waitset` (with `listeners` attached) until `poll` yields something, the
+/// deadline passes, or a stop is requested. `poll` runs first and after every wake-up; every
+/// listener is drained on each wake-up, so a message sent while `poll` ran wakes the next
+/// wait at once.
+pub fn wait_for<S: Service, T>(
+    waitset: &WaitSet<S>,
+    listeners: &[&Listener<S>],
+    shutdown: &Shutdown,
+    timeout: Duration,
+    what: impl Fn() -> String,
+    mut poll: impl FnMut() -> Result<Option<T>, TransportError>,
+) -> Result<T, TransportError> {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = poll()? {
+            return Ok(v);
+        }
+        if shutdown.requested() {
+            return Err(TransportError::Stopped);
+        }
+        let waited = start.elapsed();
+        if waited >= timeout {
+            return Err(TransportError::Timeout {
+                what: what(),
+                waited,
+            });
+        }
+        let slice = (timeout - waited).min(WAIT_SLICE);
+        let result = waitset
+            .wait_and_process_once_with_timeout(
+                |_| {
+                    for l in listeners {
+                        // Drain: the data is in the subscribers, the events only wake us.
+                        let _ = l.try_wait(|_| {});
+                    }
+                    CallbackProgression::Stop
+                },
+                slice,
+            )
+            .map_err(|e| TransportError::Service {
+                service: what(),
+                what: format!("wait: {e:?}"),
+            })?;
+        match result {
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
+                shutdown.request();
+                return Err(TransportError::Stopped);
+            }
+            WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {}
+        }
+    }
+}
+
+/// The iceoryx2 service types a cluster runs over: both can wake a WaitSet.
+pub trait Transport: Service + 'static {
+    fn attach_one<'w, 'a>(
+        waitset: &'w WaitSet<Self>,
+        listener: &'a Listener<Self>,
+    ) -> Result<WaitSetGuard<'w, 'a, Self>, WaitSetAttachmentError>;
+}
+
+macro_rules! transport {
+    ($t:ty) => {
+        impl Transport for $t {
+            fn attach_one<'w, 'a>(
+                waitset: &'w WaitSet<Self>,
+                listener: &'a Listener<Self>,
+            ) -> Result<WaitSetGuard<'w, 'a, Self>, WaitSetAttachmentError> {
+                waitset.attach_notification(listener)
+            }
+        }
+    };
+}
+transport!(iceoryx2::service::ipc::Service);
+transport!(iceoryx2::service::local::Service);
+
+/// Attaches every listener to the waitset; keep the guards alive while waiting.
+pub fn attach<'w, 'a, S: Transport>(
+    waitset: &'w WaitSet<S>,
+    listeners: &[&'a Listener<S>],
+) -> Result<Vec<WaitSetGuard<'w, 'a, S>>, TransportError> {
+    listeners
+        .iter()
+        .map(|l| {
+            S::attach_one(waitset, l).map_err(|e| TransportError::Service {
+                service: "waitset".into(),
+                what: format!("attach: {e:?}"),
+            })
+        })
+        .collect()
+}
+
+pub use iceoryx2::prelude::WaitSet as IoxWaitSet;
+pub use iceoryx2::service::{ipc::Service as Ipc, local::Service as Local};
+pub use iceoryx2::waitset::WaitSetRunResult;
+
+/// Waits (checking every few milliseconds; only while a cluster starts) until `outbox` has a
+/// subscriber, so that a hello is not sent into the void.
+pub fn await_subscriber<S: Service, P, H>(
+    outbox: &Outbox<S, P, H>,
+    shutdown: &Shutdown,
+    timeout: Duration,
+) -> Result<(), TransportError>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    let start = Instant::now();
+    while outbox.subscribers() == 0 {
+        if shutdown.requested() {
+            return Err(TransportError::Stopped);
+        }
+        if start.elapsed() >= timeout {
+            return Err(TransportError::Timeout {
+                what: format!("a subscriber on `{}`", outbox.name()),
+                waited: start.elapsed(),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
+}

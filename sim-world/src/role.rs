@@ -1,0 +1,258 @@
+//! The `world` role: runs the episodes the BS asks for, slot by slot in lockstep — each
+//! agent's own observation out, every agent's action in, one step, the slot's delivered
+//! reports (and, for training and metrics, the truth) to the BS.
+
+use std::time::Duration;
+
+use armarl_protocol::RunConfig;
+use armarl_protocol::ids::{EpisodeKind, RunId};
+use armarl_protocol::join::{JoinError, Membership};
+use armarl_protocol::transport::{
+    Inbox, Outbox, Transport, TransportError, Wire, attach, wait_for,
+};
+use armarl_protocol::wire::agent_to_world::Action;
+use armarl_protocol::wire::membership::{Status, command, kind, status};
+use armarl_protocol::wire::world_to_agent::Observation;
+use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
+use armarl_protocol::wire::{
+    Sender, Stamp, WireError, episode_code, episode_from_code, expect_field, names,
+};
+
+use crate::{Vec3, World, WorldParams};
+
+#[derive(Debug, thiserror::Error)]
+pub enum WorldRoleError {
+    #[error("the config does not make a world: {0}")]
+    Config(#[from] crate::world::WorldConfigError),
+    #[error(transparent)]
+    Join(#[from] JoinError),
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error("the actions for slot {slot}: {source}")]
+    Step {
+        slot: usize,
+        source: crate::StepError,
+    },
+    #[error("the BS sent command {0}, which the world does not know")]
+    Command(u32),
+}
+
+struct Ports<S: Transport> {
+    membership: Membership<S>,
+    obs: Vec<Outbox<S, f32, Observation>>,
+    actions: Vec<Inbox<S, u8, Action>>,
+    reports: Outbox<S, f64, SlotReports>,
+}
+
+/// Runs the world until the BS says stop.
+pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleError> {
+    let params = WorldParams::new(c)?;
+    let run = wire.run();
+    let k = params.uav_count();
+    let ports = Ports {
+        membership: Membership::open(wire, names::WORLD_ROLE, Sender::World)?,
+        obs: (0..k)
+            .map(|i| {
+                wire.outbox(
+                    &names::obs(run, i),
+                    params.layout.len(i),
+                    "world",
+                    &names::agent_role(i),
+                )
+            })
+            .collect::<Result<_, _>>()?,
+        actions: (0..k)
+            .map(|i| wire.inbox(&names::action(run, i)))
+            .collect::<Result<_, _>>()?,
+        reports: wire.outbox(
+            &names::reports(run),
+            params.passive_count() * REPORT_VALUES,
+            "world",
+            "bs",
+        )?,
+    };
+    let waitset = wire.waitset()?;
+    let mut listeners = vec![ports.membership.control.listener()];
+    listeners.extend(ports.actions.iter().map(|a| a.listener()));
+    let _guards = attach(&waitset, &listeners)?;
+    let hello_timeout = Duration::from_secs_f64(c.cluster.hello_timeout_s);
+    let peer_timeout = Duration::from_secs_f64(c.cluster.peer_timeout_s);
+
+    ports.membership.hello(
+        run,
+        Status {
+            what: status::HELLO,
+            kind: kind::WORLD,
+            ..Status::default()
+        },
+        &waitset,
+        wire.shutdown(),
+        hello_timeout,
+    )?;
+    tracing::info!(run = %run, uavs = k, "world joined");
+
+    let mut obs_buf = Vec::new();
+    loop {
+        let control = wait_for(
+            &waitset,
+            &listeners,
+            wire.shutdown(),
+            peer_timeout,
+            || "the BS's next command to the world".into(),
+            || ports.membership.poll(run).map_err(into_transport),
+        )?;
+        match control.command {
+            command::STOP => {
+                tracing::info!("world stopping on the BS's command");
+                return Ok(());
+            }
+            command::RUN_EPISODE => {
+                let id = episode_from_code(control.episode);
+                let seed = match id.kind {
+                    EpisodeKind::Train => c.seeds.seed,
+                    EpisodeKind::Eval => c.seeds.eval_seed,
+                };
+                let mut world = World::new(params.clone(), seed, id);
+                run_episode(
+                    &ports,
+                    &mut world,
+                    run,
+                    control.episode,
+                    &waitset,
+                    &listeners,
+                    wire,
+                    peer_timeout,
+                    &mut obs_buf,
+                )?;
+            }
+            other => return Err(WorldRoleError::Command(other)),
+        }
+    }
+}
+
+fn into_transport(e: JoinError) -> TransportError {
+    match e {
+        JoinError::Transport(t) => t,
+        other => TransportError::Service {
+            service: "control".into(),
+            what: other.to_string(),
+        },
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_episode<S: Transport>(
+    ports: &Ports<S>,
+    world: &mut World,
+    run: RunId,
+    episode: u64,
+    waitset: &iceoryx2::prelude::WaitSet<S>,
+    listeners: &[&iceoryx2::port::listener::Listener<S>],
+    wire: &Wire<S>,
+    timeout: Duration,
+    obs_buf: &mut Vec<f32>,
+) -> Result<(), WorldRoleError> {
+    let stamp = Stamp::new(run, Sender::World);
+    // The BS's starting guess: the centroid of the passive UAVs' start positions.
+    let passive = &world.state().uavs[1..];
+    let centroid = passive.iter().fold(Vec3::zeros(), |s, u| s + u.position) / passive.len() as f64;
+    ports.reports.send(
+        SlotReports {
+            stamp,
+            episode,
+            what: what::BEGIN,
+            active: centroid.into(),
+            ..SlotReports::default()
+        },
+        &[],
+    )?;
+    let k = ports.obs.len();
+    let mut actions = vec![None; k];
+    let mut payload = Vec::new();
+    while !world.is_done() {
+        let slot = world.slot();
+        let last = u32::from(slot + 1 == world.params().episode_slots);
+        for (i, out) in ports.obs.iter().enumerate() {
+            obs_buf.resize(world.observation_len(i), 0.0);
+            world.observe(i, obs_buf);
+            out.send(
+                Observation {
+                    stamp,
+                    episode,
+                    slot: slot as u32,
+                    last,
+                },
+                &[obs_buf],
+            )?;
+        }
+        actions.iter_mut().for_each(|a| *a = None);
+        wait_for(
+            waitset,
+            listeners,
+            wire.shutdown(),
+            timeout,
+            || format!("the agents' actions for slot {slot}"),
+            || {
+                for (i, inbox) in ports.actions.iter().enumerate() {
+                    if actions[i].is_some() {
+                        continue;
+                    }
+                    if let Some(sample) = inbox.try_recv()? {
+                        let a = *sample.user_header();
+                        let checked = a
+                            .stamp
+                            .check(inbox.name(), run, Sender::Agent(i as u32))
+                            .and_then(|_| expect_field(inbox.name(), "episode", a.episode, episode))
+                            .and_then(|_| expect_field(inbox.name(), "slot", a.slot, slot as u32));
+                        match checked {
+                            Ok(()) => actions[i] = Some(a.action),
+                            Err(e) => tracing::warn!("dropped an action: {e}"),
+                        }
+                    }
+                }
+                Ok(actions.iter().all(Option::is_some).then_some(()))
+            },
+        )?;
+        let chosen: Vec<u64> = actions.iter().map(|a| a.unwrap_or_default()).collect();
+        let out = world
+            .step(&chosen)
+            .map_err(|source| WorldRoleError::Step { slot, source })?;
+        payload.clear();
+        let mut delivered = 0;
+        for r in out.delivered() {
+            delivered += 1;
+            payload.extend_from_slice(&[
+                r.agent as f64,
+                r.estimate_m,
+                r.position.x,
+                r.position.y,
+                r.position.z,
+            ]);
+        }
+        ports.reports.send(
+            SlotReports {
+                stamp,
+                episode,
+                slot: slot as u32,
+                what: what::SLOT,
+                delivered,
+                missed: out.violations.deadline,
+                violations: out.violations.total(),
+                done: u32::from(out.done),
+                active: out.active_position.into(),
+                truth: out.truth.into(),
+            },
+            &[&payload],
+        )?;
+    }
+    tracing::debug!(episode = %episode_code_str(episode), "episode done");
+    Ok(())
+}
+
+fn episode_code_str(code: u64) -> String {
+    let id = episode_from_code(code);
+    debug_assert_eq!(episode_code(id), code);
+    format!("{:?} {}", id.kind, id.index)
+}
