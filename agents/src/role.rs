@@ -181,7 +181,7 @@ pub fn run<S: Transport>(
         membership: Membership::open(wire, &role, Sender::Agent(index as u32))?,
         obs: wire.inbox(&names::obs(run, index))?,
         action: wire.outbox(&names::action(run, index), 0, &role, "world")?,
-        update: wire.inbox(&names::update(run))?,
+        update: wire.inbox(&names::update(run, count))?,
         tensors: wire.outbox(
             &names::tensors(run, index),
             tensors_len(b_max, t, h),
@@ -190,7 +190,7 @@ pub fn run<S: Transport>(
         )?,
         grads: wire.inbox(&names::grads(run, index))?,
         estimate: match options.kind {
-            AgentKind::Heuristic => Some(wire.inbox(&names::estimate(run))?),
+            AgentKind::Heuristic => Some(wire.inbox(&names::estimate(run, count))?),
             _ => None,
         },
     };

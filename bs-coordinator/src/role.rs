@@ -235,9 +235,9 @@ pub fn run<S: Transport>(
                 })
             })
             .collect::<Result<_, TransportError>>()?,
-        reports: wire.inbox(&names::reports(run))?,
-        estimate: wire.outbox(&names::estimate(run), 0, "bs", "agents")?,
-        update: wire.outbox(&names::update(run), b, "bs", "agents")?,
+        reports: wire.inbox(&names::reports(run, t))?,
+        estimate: wire.outbox(&names::estimate(run, k), 0, "bs", "agents")?,
+        update: wire.outbox(&names::update(run, k), b, "bs", "agents")?,
         progress: wire.outbox(&names::progress(run), 0, "bs", "launcher")?,
     };
     let waitset = wire.waitset()?;

@@ -82,14 +82,32 @@ pub fn run_role<S: Transport>(
     }
 }
 
-/// Whether an error chain is a requested stop rather than a failure.
+/// Whether a role's error is a requested stop rather than a failure.
 fn is_stop(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| {
-        matches!(
-            c.downcast_ref::<TransportError>(),
-            Some(TransportError::Stopped)
-        )
-    })
+    use armarl_agents::role::AgentRoleError;
+    use armarl_bs_coordinator::role::BsRoleError;
+    use armarl_protocol::join::JoinError;
+    use armarl_sim_world::role::WorldRoleError;
+    let stopped = |t: &TransportError| matches!(t, TransportError::Stopped);
+    let join = |j: &JoinError| matches!(j, JoinError::Transport(t) if stopped(t));
+    if let Some(x) = e.downcast_ref::<AgentRoleError>() {
+        return match x {
+            AgentRoleError::Transport(t) => stopped(t),
+            AgentRoleError::Join(j) => join(j),
+            _ => false,
+        };
+    }
+    if let Some(x) = e.downcast_ref::<WorldRoleError>() {
+        return match x {
+            WorldRoleError::Transport(t) => stopped(t),
+            WorldRoleError::Join(j) => join(j),
+            _ => false,
+        };
+    }
+    if let Some(BsRoleError::Transport(t)) = e.downcast_ref::<BsRoleError>() {
+        return stopped(t);
+    }
+    e.downcast_ref::<TransportError>().is_some_and(stopped)
 }
 
 pub fn comm_dir(out: &Path) -> PathBuf {

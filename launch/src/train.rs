@@ -103,6 +103,9 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
     let dir = &options.out;
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("creating the run folder {}", dir.display()))?;
+    let run_id_path = dir.join("run_id");
+    std::fs::write(&run_id_path, format!("{run}\n"))
+        .with_context(|| format!("writing {}", run_id_path.display()))?;
     let config_path = dir.join("config.toml");
     std::fs::write(&config_path, c.to_toml_string())
         .with_context(|| format!("writing {}", config_path.display()))?;

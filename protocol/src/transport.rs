@@ -24,13 +24,12 @@ use iceoryx2::waitset::WaitSetAttachmentError;
 use serde::{Deserialize, Serialize};
 
 use crate::ids::RunId;
+use crate::wire::{Endpoint, Shape};
 
 /// Capacities every service is created and opened with, so that whichever side comes first
 /// creates it with the same settings.
 const MAX_PUBLISHERS: usize = 4;
-const MAX_SUBSCRIBERS: usize = 8;
-const MAX_NODES: usize = 16;
-const BUFFER: usize = 8;
+const MAX_NODES: usize = 64;
 const MAX_NOTIFIERS: usize = 8;
 const MAX_LISTENERS: usize = 8;
 /// Longest single wait inside a deadline: a stop request is noticed within this.
@@ -145,7 +144,11 @@ impl<S: Service> Wire<S> {
         &self.shutdown
     }
 
-    fn pubsub<P, H>(&self, name: &str) -> Result<PubSubFactory<S, [P], H>, TransportError>
+    fn pubsub<P, H>(
+        &self,
+        name: &str,
+        shape: Shape,
+    ) -> Result<PubSubFactory<S, [P], H>, TransportError>
     where
         P: Debug + Copy + Default + ZeroCopySend + 'static,
         H: Debug + Copy + Default + ZeroCopySend,
@@ -156,9 +159,9 @@ impl<S: Service> Wire<S> {
             .publish_subscribe::<[P]>()
             .user_header::<H>()
             .max_publishers(MAX_PUBLISHERS)
-            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_subscribers(shape.subscribers)
             .max_nodes(MAX_NODES)
-            .subscriber_max_buffer_size(BUFFER)
+            .subscriber_max_buffer_size(shape.depth)
             .history_size(0)
             .open_or_create()
             .map_err(|e| service_error(name, e))
@@ -187,7 +190,7 @@ impl<S: Service> Wire<S> {
     /// `to` label its rows in the communication counts.
     pub fn outbox<P, H>(
         &self,
-        name: &str,
+        endpoint: &Endpoint,
         max_len: usize,
         from: &str,
         to: &str,
@@ -196,7 +199,8 @@ impl<S: Service> Wire<S> {
         P: Debug + Copy + Default + ZeroCopySend + 'static,
         H: Debug + Copy + Default + ZeroCopySend,
     {
-        let factory = self.pubsub::<P, H>(name)?;
+        let name = endpoint.name.as_str();
+        let factory = self.pubsub::<P, H>(name, endpoint.shape)?;
         let publisher = factory
             .publisher_builder()
             .initial_max_slice_len(max_len.max(1))
@@ -220,14 +224,16 @@ impl<S: Service> Wire<S> {
     }
 
     /// A receiver on `name`.
-    pub fn inbox<P, H>(&self, name: &str) -> Result<Inbox<S, P, H>, TransportError>
+    pub fn inbox<P, H>(&self, endpoint: &Endpoint) -> Result<Inbox<S, P, H>, TransportError>
     where
         P: Debug + Copy + Default + ZeroCopySend + 'static,
         H: Debug + Copy + Default + ZeroCopySend,
     {
-        let factory = self.pubsub::<P, H>(name)?;
+        let name = endpoint.name.as_str();
+        let factory = self.pubsub::<P, H>(name, endpoint.shape)?;
         let subscriber = factory
             .subscriber_builder()
+            .buffer_size(endpoint.shape.depth)
             .create()
             .map_err(|e| service_error(name, e))?;
         let listener = self

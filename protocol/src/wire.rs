@@ -214,45 +214,97 @@ pub fn check_payload<P: Copy + Into<f64>>(
     Ok(())
 }
 
-/// Service names, all under `armarl/<run id>/`.
+/// How many subscribers a service admits and how many unread messages each may hold. Both
+/// ends open a service with the same shape, whichever comes first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shape {
+    pub subscribers: usize,
+    pub depth: usize,
+}
+
+/// A service: its name and its shape.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoint {
+    pub name: String,
+    pub shape: Shape,
+}
+
+/// Service names, all under `armarl/<run id>/`, with their shapes. The lockstep bounds
+/// what can be unread: one message per point-to-point service, except the world's reports
+/// (an episode's worth: the world does not wait for the BS within an episode) and progress
+/// (the launcher only displays it).
 pub mod names {
+    use super::{Endpoint, Shape};
     use crate::ids::RunId;
 
-    fn name(run: RunId, tail: &str) -> String {
-        format!("armarl/{run}/{tail}")
+    /// Room for a replacement subscriber beside the current one.
+    const POINT: Shape = Shape {
+        subscribers: 2,
+        depth: 4,
+    };
+
+    fn point(run: RunId, tail: &str) -> Endpoint {
+        Endpoint {
+            name: format!("armarl/{run}/{tail}"),
+            shape: POINT,
+        }
+    }
+
+    /// To every agent (and a replacement for each).
+    fn broadcast(run: RunId, tail: &str, agents: usize) -> Endpoint {
+        Endpoint {
+            shape: Shape {
+                subscribers: 2 * agents,
+                depth: 4,
+            },
+            ..point(run, tail)
+        }
     }
 
     /// A role's hello and acknowledgements to the BS (`world` or `agent/<k>`).
-    pub fn status(run: RunId, role: &str) -> String {
-        name(run, &format!("status/{role}"))
+    pub fn status(run: RunId, role: &str) -> Endpoint {
+        point(run, &format!("status/{role}"))
     }
     /// The BS's answers and commands to one role.
-    pub fn control(run: RunId, role: &str) -> String {
-        name(run, &format!("control/{role}"))
+    pub fn control(run: RunId, role: &str) -> Endpoint {
+        point(run, &format!("control/{role}"))
     }
-    pub fn obs(run: RunId, k: usize) -> String {
-        name(run, &format!("obs/{k}"))
+    pub fn obs(run: RunId, k: usize) -> Endpoint {
+        point(run, &format!("obs/{k}"))
     }
-    pub fn action(run: RunId, k: usize) -> String {
-        name(run, &format!("action/{k}"))
+    pub fn action(run: RunId, k: usize) -> Endpoint {
+        point(run, &format!("action/{k}"))
     }
-    pub fn reports(run: RunId) -> String {
-        name(run, "reports")
+    /// Every slot's reports of an episode may be unread at once.
+    pub fn reports(run: RunId, slots: usize) -> Endpoint {
+        Endpoint {
+            shape: Shape {
+                subscribers: 2,
+                depth: slots + 2,
+            },
+            ..point(run, "reports")
+        }
     }
-    pub fn estimate(run: RunId) -> String {
-        name(run, "estimate")
+    pub fn estimate(run: RunId, agents: usize) -> Endpoint {
+        broadcast(run, "estimate", agents)
     }
-    pub fn update(run: RunId) -> String {
-        name(run, "update")
+    pub fn update(run: RunId, agents: usize) -> Endpoint {
+        broadcast(run, "update", agents)
     }
-    pub fn tensors(run: RunId, k: usize) -> String {
-        name(run, &format!("tensors/{k}"))
+    pub fn tensors(run: RunId, k: usize) -> Endpoint {
+        point(run, &format!("tensors/{k}"))
     }
-    pub fn grads(run: RunId, k: usize) -> String {
-        name(run, &format!("grads/{k}"))
+    pub fn grads(run: RunId, k: usize) -> Endpoint {
+        point(run, &format!("grads/{k}"))
     }
-    pub fn progress(run: RunId) -> String {
-        name(run, "progress")
+    pub fn progress(run: RunId) -> Endpoint {
+        Endpoint {
+            shape: Shape {
+                subscribers: 2,
+                depth: 256,
+            },
+            ..point(run, "progress")
+        }
     }
     /// The event service paired with a data service.
     pub fn event(data: &str) -> String {
@@ -603,8 +655,8 @@ mod tests {
 
     #[test]
     fn service_names_live_under_the_run_id() {
-        let a = names::obs(RunId(1), 3);
-        let b = names::obs(RunId(2), 3);
+        let a = names::obs(RunId(1), 3).name;
+        let b = names::obs(RunId(2), 3).name;
         assert_ne!(a, b);
         assert!(a.starts_with("armarl/"));
         assert_eq!(names::event(&a), format!("{a}/event"));

@@ -67,7 +67,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             .map(|i| wire.inbox(&names::action(run, i)))
             .collect::<Result<_, _>>()?,
         reports: wire.outbox(
-            &names::reports(run),
+            &names::reports(run, params.episode_slots),
             params.passive_count() * REPORT_VALUES,
             "world",
             "bs",

@@ -2,3 +2,4 @@
 
 mod config_errors;
 mod model_report;
+mod train;

@@ -1,0 +1,428 @@
+//! `armarl train`: the real binaries as a cluster — clean exits, no shared memory left,
+//! bit-identical metrics across modes and repetitions, refusals that name both values,
+//! communication counts that match the protocol, and clusters that share a machine.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
+use armarl_protocol::wire::agent_to_world::Action;
+use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest, gradients_len};
+use armarl_protocol::wire::world_to_agent::Observation;
+use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
+use armarl_tests::{TempDir, armarl_bin};
+
+/// Epochs, training and evaluation episodes, batch of the tiny config.
+const EPOCHS: usize = 2;
+const TRAIN: usize = 6;
+const EVAL: usize = 3;
+const BATCH: usize = 4;
+const SLOTS: usize = 10;
+const HIDDEN: usize = 16;
+const PORTS: usize = 4;
+
+fn tiny(ports: usize) -> String {
+    format!(
+        r#"preset = "default"
+[motion]
+episode_slots = {SLOTS}
+heading_changes_deg = [-30.0, 0.0, 30.0]
+climb_angles_deg = [0.0]
+[fas]
+ports = {ports}
+[learning]
+hidden = {HIDDEN}
+coordinator_dim = 16
+mixer_embed = 8
+batch_episodes = {BATCH}
+[epochs]
+count = {EPOCHS}
+train_episodes = {TRAIN}
+eval_episodes = {EVAL}
+[cluster]
+hello_timeout_s = 15.0
+peer_timeout_s = 15.0
+"#
+    )
+}
+
+/// Runs `armarl train` to its end, with a hard deadline.
+fn train(dir: &TempDir, name: &str, extra: &[&str]) -> (Output, PathBuf) {
+    let config = dir.write("tiny.toml", &tiny(PORTS));
+    let out = dir.path().join(name);
+    let mut args = vec![
+        "train".to_string(),
+        "--config".into(),
+        config.display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+        "--quiet".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let child = Command::new(armarl_bin())
+        .args(&args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("armarl starts");
+    (wait_with_deadline(child, Duration::from_secs(180)), out)
+}
+
+fn wait_with_deadline(mut child: Child, deadline: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().expect("the child can be polled").is_some() {
+            return child.wait_with_output().expect("output is readable");
+        }
+        if start.elapsed() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().expect("output is readable");
+            panic!(
+                "still running after {deadline:?}:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "armarl failed:\nstdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Files of the run's prefix in the places iceoryx2 writes to.
+fn leftovers(run_dir: &Path) -> Vec<PathBuf> {
+    let run_id = read(&run_dir.join("run_id")).trim().to_string();
+    let prefix = format!("armarl_{run_id}_");
+    let mut found = Vec::new();
+    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix, found);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(p);
+            }
+        }
+    }
+    for d in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(Path::new(d), &prefix, &mut found);
+    }
+    found
+}
+
+#[test]
+fn two_epochs_of_real_processes_exit_cleanly_and_leave_no_shared_memory() {
+    let dir = TempDir::new("train-clean");
+    let (out, run) = train(&dir, "run", &[]);
+    ok(&out);
+    let metrics = read(&run.join("metrics.csv"));
+    let rows: Vec<&str> = metrics.lines().skip(1).collect();
+    assert_eq!(rows.len(), EPOCHS, "{metrics}");
+    assert!(rows[0].starts_with("0,6,"), "{metrics}");
+    assert!(rows[1].starts_with("1,12,"), "{metrics}");
+    for role in ["bs", "world", "agent-0", "agent-4"] {
+        let log = read(&run.join("logs").join(format!("{role}.log")));
+        assert!(!log.contains("ERROR"), "{role}: {log}");
+    }
+    for f in [
+        "comm.csv",
+        "timing.csv",
+        "config.toml",
+        "error_per_epoch.svg",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    let png = std::fs::read(run.join("error_per_epoch.png")).expect("the PNG exists");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let ck = run.join("checkpoints").join("epoch-0001");
+    for f in [
+        "bs.safetensors",
+        "agent-0.safetensors",
+        "agent-4.safetensors",
+    ] {
+        assert!(ck.join(f).is_file(), "{f} missing in {}", ck.display());
+    }
+    let left = leftovers(&run);
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
+
+#[test]
+fn one_seed_gives_identical_metrics_in_processes_threads_and_twice() {
+    let dir = TempDir::new("train-same");
+    let (a, run_a) = train(&dir, "a", &[]);
+    ok(&a);
+    let (b, run_b) = train(&dir, "b", &[]);
+    ok(&b);
+    let (c, run_c) = train(&dir, "c", &["--in-process"]);
+    ok(&c);
+    let ma = read(&run_a.join("metrics.csv"));
+    assert_eq!(ma, read(&run_b.join("metrics.csv")), "processes twice");
+    assert_eq!(ma, read(&run_c.join("metrics.csv")), "processes vs threads");
+    assert!(leftovers(&run_c).is_empty());
+    // and a different seed does differ (the comparison can fail)
+    let (d, run_d) = train(&dir, "d", &["--seed", "7"]);
+    ok(&d);
+    assert_ne!(ma, read(&run_d.join("metrics.csv")));
+}
+
+#[test]
+fn two_clusters_at_once_with_different_seeds_do_not_interfere() {
+    let dir = TempDir::new("train-two");
+    let config = dir.write("tiny.toml", &tiny(PORTS));
+    let start = |name: &str, seed: &str| {
+        Command::new(armarl_bin())
+            .args(["train", "--quiet", "--seed", seed, "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(dir.path().join(name))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("armarl starts")
+    };
+    let x = start("x", "1");
+    let y = start("y", "2");
+    ok(&wait_with_deadline(x, Duration::from_secs(240)));
+    ok(&wait_with_deadline(y, Duration::from_secs(240)));
+    let (solo1, s1) = train(&dir, "solo1", &["--seed", "1"]);
+    ok(&solo1);
+    let (solo2, s2) = train(&dir, "solo2", &["--seed", "2"]);
+    ok(&solo2);
+    let m = |d: &Path| read(&d.join("metrics.csv"));
+    assert_eq!(m(&dir.path().join("x")), m(&s1));
+    assert_eq!(m(&dir.path().join("y")), m(&s2));
+}
+
+#[test]
+fn comm_counts_equal_the_sizes_the_protocol_defines() {
+    let dir = TempDir::new("train-comm");
+    let (out, run) = train(&dir, "run", &[]);
+    ok(&out);
+    let comm = read(&run.join("comm.csv"));
+    let row = |service: &str| -> Vec<u64> {
+        let line = comm
+            .lines()
+            .find(|l| l.split(',').next() == Some(service))
+            .unwrap_or_else(|| panic!("no row {service} in\n{comm}"));
+        line.split(',')
+            .skip(3)
+            .take(4)
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let episodes = EPOCHS * (TRAIN + EVAL);
+    let slots = (episodes * SLOTS) as u64;
+    // one update per training episode once the replay holds a batch
+    let updates = (EPOCHS * TRAIN - BATCH + 1) as u64;
+    let size = std::mem::size_of::<Observation>() as u64;
+    // the active UAV's observation; a passive one adds the port gains
+    let c = armarl_protocol::RunConfig::from_toml_str(&tiny(PORTS)).unwrap();
+    let layout = armarl_sim_world::observe::ObservationLayout {
+        csi: c.fas.csi,
+        paths: c.report.paths,
+        ports: c.fas.ports,
+    };
+    for k in 0..5 {
+        let obs = row(&format!("obs/{k}"));
+        let len = layout.len(k) as u64;
+        assert_eq!(
+            obs,
+            vec![
+                slots,
+                slots * size,
+                slots * len * 4,
+                slots * (size + len * 4)
+            ]
+        );
+        let a = std::mem::size_of::<Action>() as u64;
+        assert_eq!(
+            row(&format!("action/{k}")),
+            vec![slots, slots * a, 0, slots * a]
+        );
+        let th = std::mem::size_of::<Tensors>() as u64;
+        let tp = (tensors_len(BATCH, SLOTS, HIDDEN) * 4) as u64;
+        assert_eq!(
+            row(&format!("tensors/{k}")),
+            vec![updates, updates * th, updates * tp, updates * (th + tp)]
+        );
+        let gh = std::mem::size_of::<Gradients>() as u64;
+        let gp = (gradients_len(BATCH, SLOTS, HIDDEN) * 4) as u64;
+        assert_eq!(
+            row(&format!("grads/{k}")),
+            vec![updates, updates * gh, updates * gp, updates * (gh + gp)]
+        );
+    }
+    let uh = std::mem::size_of::<UpdateRequest>() as u64;
+    assert_eq!(
+        row("update"),
+        vec![
+            updates,
+            updates * uh,
+            updates * BATCH as u64 * 8,
+            updates * (uh + BATCH as u64 * 8)
+        ]
+    );
+    // one begin message per episode, one per slot; payload: the delivered reports
+    let reports = row("reports");
+    let rh = std::mem::size_of::<SlotReports>() as u64;
+    let messages = slots + episodes as u64;
+    assert_eq!(reports[0], messages);
+    assert_eq!(reports[1], messages * rh);
+    assert_eq!(reports[2] % (REPORT_VALUES as u64 * 8), 0);
+    assert!(reports[2] <= slots * 4 * REPORT_VALUES as u64 * 8);
+}
+
+#[test]
+fn a_wrong_protocol_version_or_action_count_is_refused_naming_both_values() {
+    let dir = TempDir::new("train-refuse");
+    let good = dir.write("good.toml", &tiny(PORTS));
+    let bad = dir.write("bad.toml", &tiny(PORTS * 2));
+    let space = |ports: usize| 3 * ports; // 3 movements × ports
+    for (case, agent_config, extra, needles) in [
+        (
+            "version",
+            &good,
+            vec!["--hello-version", "99"],
+            vec![
+                "protocol version 99".to_string(),
+                format!("expects {}", armarl_protocol::PROTOCOL_VERSION),
+            ],
+        ),
+        (
+            "actions",
+            &bad,
+            vec![],
+            vec![
+                format!("action count {}", space(PORTS * 2)),
+                format!("expects {}", space(PORTS)),
+            ],
+        ),
+    ] {
+        let out = dir.path().join(case);
+        std::fs::create_dir_all(&out).unwrap();
+        let run_id = format!(
+            "{:016x}",
+            0xabc0_0000_u64 + case.len() as u64 + std::process::id() as u64
+        );
+        let spawn = |args: Vec<String>, config: &Path| {
+            Command::new(armarl_bin())
+                .args(&args)
+                .args(["--run-id", &run_id, "--out"])
+                .arg(&out)
+                .arg("--config")
+                .arg(config)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("a role starts")
+        };
+        let bs = spawn(vec!["bs".into()], &good);
+        let world = spawn(vec!["world".into()], &good);
+        let mut agents = Vec::new();
+        for k in 0..5 {
+            let mut args: Vec<String> = vec![
+                "agent".into(),
+                "--index".into(),
+                k.to_string(),
+                "--kind".into(),
+                "gru".into(),
+            ];
+            let config = if k == 1 {
+                args.extend(extra.iter().map(|s| s.to_string()));
+                agent_config
+            } else {
+                &good
+            };
+            agents.push(spawn(args, config));
+        }
+        let bs = wait_with_deadline(bs, Duration::from_secs(60));
+        let world = wait_with_deadline(world, Duration::from_secs(60));
+        let agents: Vec<Output> = agents
+            .into_iter()
+            .map(|a| wait_with_deadline(a, Duration::from_secs(60)))
+            .collect();
+        let bs_err = String::from_utf8_lossy(&bs.stderr);
+        let refused = String::from_utf8_lossy(&agents[1].stderr);
+        assert!(!bs.status.success(), "{case}: the BS must fail the run");
+        assert!(
+            !agents[1].status.success(),
+            "{case}: the refused agent must fail"
+        );
+        for n in &needles {
+            assert!(
+                bs_err.contains(n.as_str()),
+                "{case}: BS says\n{bs_err}\nmissing `{n}`"
+            );
+            assert!(
+                refused.contains(n.as_str()),
+                "{case}: agent says\n{refused}\nmissing `{n}`"
+            );
+        }
+        let _ = world;
+    }
+}
+
+#[test]
+fn ctrl_c_stops_every_process_and_leaves_no_shared_memory() {
+    let dir = TempDir::new("train-sigint");
+    let config = dir.write("tiny.toml", &tiny(PORTS));
+    let out = dir.path().join("run");
+    let child = Command::new(armarl_bin())
+        .args(["train", "--quiet", "--epochs", "1000", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("armarl starts");
+    // wait for the first epoch, then interrupt as Ctrl-C would
+    let start = Instant::now();
+    while read_or_empty(&out.join("metrics.csv")).lines().count() < 2 {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no epoch finished"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    unsafe_sigint(child.id());
+    let output = wait_with_deadline(child, Duration::from_secs(60));
+    assert!(!output.status.success());
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(err.contains("interrupted"), "{err}");
+    for role in ["bs", "world", "agent-0", "agent-3"] {
+        let log = read(&out.join("logs").join(format!("{role}.log")));
+        assert!(
+            !log.contains("ERROR"),
+            "{role} did not stop cleanly:\n{log}"
+        );
+    }
+    let left = leftovers(&out);
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
+
+fn read_or_empty(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_default()
+}
+
+fn unsafe_sigint(pid: u32) {
+    let status = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success());
+}
