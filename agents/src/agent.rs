@@ -36,6 +36,9 @@ pub struct AgentConfig {
     /// With `no_fas`, a passive agent learns only its movement and its port is drawn
     /// uniformly from this many ports each slot.
     pub random_ports: Option<usize>,
+    /// Where the port gains start in the observation, when the factorised head adds each
+    /// port's own gain to its value (`learning.shared_port_scorer`).
+    pub port_gain: Option<usize>,
     pub hidden: usize,
     pub slots: usize,
     pub lr: f64,
@@ -82,6 +85,10 @@ impl AgentConfig {
             obs_dim: layout.len(index),
             head,
             random_ports: no_fas.then_some(c.fas.ports),
+            port_gain: match head {
+                Head::Factorised { .. } if l.shared_port_scorer => layout.port_gains_offset(),
+                _ => None,
+            },
             hidden: l.hidden,
             slots: c.motion.episode_slots,
             lr: l.lr,
@@ -199,13 +206,16 @@ pub struct Agent<T: Real> {
 impl<T: Real> Agent<T> {
     pub fn new(config: AgentConfig) -> Self {
         let mut init = stream(config.seed, INIT_DOMAIN, config.index as u64, 0);
-        let online = QNet::new(
+        let mut online = QNet::new(
             config.kind,
             config.head,
             config.obs_dim,
             config.hidden,
             &mut init,
         );
+        if let Some(offset) = config.port_gain {
+            online = online.with_port_gain(offset);
+        }
         let target = online.clone();
         let adam = Adam::new(&online, config.lr);
         Self {
@@ -357,7 +367,8 @@ impl<T: Real> Agent<T> {
                 let q_row = &q_all[row * a..(row + 1) * a];
                 out.q_taken[dst] = head.value(q_row, taken[row]);
                 let best = head.greedy(q_row);
-                out.q_target[dst] = self.target.q_of(target.chi_at(s, bi), best);
+                let x_row = &target.x[row * d..(row + 1) * d];
+                out.q_target[dst] = self.target.q_of(target.chi_at(s, bi), x_row, best);
                 out.chi[dst * h..(dst + 1) * h].copy_from_slice(online.chi_at(s, bi));
                 out.chi_target[dst * h..(dst + 1) * h].copy_from_slice(target.chi_at(s, bi));
             }

@@ -85,6 +85,19 @@ impl Head {
 
 pub use armarl_sim_world::argmax;
 
+/// A factorised head's port scorer shared by all ports: `Q_port(n) = out[M] + α · g_n`,
+/// with `g_n` the observation's relative gain of port n (at `offset`), `out[M]` one
+/// χ-dependent value common to every port and α one learned weight, starting at 0. Ports
+/// are exchangeable — what tells them apart is their gain — so one weight learns from every
+/// port's samples; with one output per port, each port's value must be learned from its
+/// own few samples of the shared reward (and port identities carry no information).
+/// The output rows `M + 1 ..` are then unused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PortGain<T> {
+    pub offset: usize,
+    pub alpha: Param<T>,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct QNet<T> {
     pub kind: NetKind,
@@ -97,6 +110,7 @@ pub struct QNet<T> {
     pub rnn: Option<GruCell<T>>,
     pub mid: Option<Linear<T>>,
     pub out: Linear<T>,
+    pub port_gain: Option<PortGain<T>>,
 }
 
 /// What a sequence forward pass keeps for the backward pass. Rows are time-major:
@@ -150,6 +164,40 @@ impl<T: Real> QNet<T> {
             rnn,
             mid,
             out,
+            port_gain: None,
+        }
+    }
+
+    /// Adds the port-gain skip connection (a factorised head only; the port gains start at
+    /// `offset` of the observation).
+    pub fn with_port_gain(mut self, offset: usize) -> Self {
+        if let Head::Factorised { ports, .. } = self.head {
+            assert!(offset + ports <= self.obs_dim, "port gains lie inside the observation");
+            self.port_gain = Some(PortGain {
+                offset,
+                alpha: Param::zeros("agent.port_gain", &[1]),
+            });
+        }
+        self
+    }
+
+    /// With the shared port scorer, rewrites the port outputs of one row `q` as
+    /// `out[M] + α · g_n` for observation row `x`.
+    fn add_port_gain(&self, x: &[T], q: &mut [T]) {
+        if let (Some(pg), Head::Factorised { movements, ports }) = (&self.port_gain, self.head) {
+            let (alpha, shared) = (pg.alpha.value[0], q[movements]);
+            for n in 0..ports {
+                q[movements + n] = shared + alpha * x[pg.offset + n];
+            }
+        }
+    }
+
+    /// The output row whose value enters port row `p`'s value (`p` itself, or the shared
+    /// row with the shared scorer).
+    fn port_source(&self, p: usize) -> usize {
+        match (&self.port_gain, self.head) {
+            (Some(_), Head::Factorised { movements, .. }) => movements,
+            _ => p,
         }
     }
 
@@ -194,6 +242,7 @@ impl<T: Real> QNet<T> {
         chi.copy_from_slice(&next);
         let mut q = vec![T::zero(); self.outputs];
         self.out.forward(chi, 1, &mut q);
+        self.add_port_gain(obs, &mut q);
         q
     }
 
@@ -244,11 +293,18 @@ impl<T: Real> QNet<T> {
         let mut q = vec![T::zero(); rows * self.outputs];
         self.out
             .forward(&u.chi[u.batch * self.hidden..], rows, &mut q);
+        if self.port_gain.is_some() {
+            let (d, o) = (self.obs_dim, self.outputs);
+            for r in 0..rows {
+                self.add_port_gain(&u.x[r * d..(r + 1) * d], &mut q[r * o..(r + 1) * o]);
+            }
+        }
         q
     }
 
-    /// The Q value of action `a` at χ (one or two output rows, a gather).
-    pub fn q_of(&self, chi: &[T], a: u32) -> T {
+    /// The Q value of action `a` at χ with observation `x` (one or two output rows, a
+    /// gather).
+    pub fn q_of(&self, chi: &[T], x: &[T], a: u32) -> T {
         let row = |r: usize| {
             let w = &self.out.weight.value[r * self.hidden..(r + 1) * self.hidden];
             w.iter()
@@ -257,7 +313,15 @@ impl<T: Real> QNet<T> {
         };
         match self.head.rows(a) {
             (r, None) => row(r),
-            (r, Some(p)) => row(r) + row(p),
+            (r, Some(p)) => {
+                let skip = match (&self.port_gain, self.head) {
+                    (Some(pg), Head::Factorised { movements, .. }) => {
+                        pg.alpha.value[0] * x[pg.offset + p - movements]
+                    }
+                    _ => T::zero(),
+                };
+                row(r) + row(self.port_source(p)) + skip
+            }
         }
     }
 
@@ -276,6 +340,12 @@ impl<T: Real> QNet<T> {
             }
             let chi = &u.chi[(b + r) * h..(b + r + 1) * h];
             let (a1, a2) = self.head.rows(taken[r]);
+            if let (Some(pg), Some(p), Head::Factorised { movements, .. }) =
+                (&mut self.port_gain, a2, self.head)
+            {
+                pg.alpha.grad[0] += g * u.x[r * self.obs_dim + pg.offset + p - movements];
+            }
+            let a2 = a2.map(|p| self.port_source(p));
             for a in std::iter::once(a1).chain(a2) {
                 self.out.bias.grad[a] += g;
                 for j in 0..h {
@@ -346,6 +416,9 @@ impl<T: Real> Module<T> for QNet<T> {
             m.visit(f);
         }
         self.out.visit(f);
+        if let Some(pg) = &self.port_gain {
+            f(&pg.alpha);
+        }
     }
 
     fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param<T>)) {
@@ -357,5 +430,8 @@ impl<T: Real> Module<T> for QNet<T> {
             m.visit_mut(f);
         }
         self.out.visit_mut(f);
+        if let Some(pg) = &mut self.port_gain {
+            f(&mut pg.alpha);
+        }
     }
 }

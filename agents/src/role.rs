@@ -231,6 +231,8 @@ pub fn run<S: Transport>(
 
     let stamp = Stamp::new(run, Sender::Agent(index as u32));
     let mut running: Option<Running> = None;
+    // Time in this epoch's update halves, reported with the checkpoint.
+    let (mut forward_s, mut backward_s) = (0.0, 0.0);
     let mut estimate = Vec3::zeros();
     loop {
         let next = wait_for(
@@ -273,10 +275,13 @@ pub fn run<S: Transport>(
                             epoch: ctl.epoch,
                             steps,
                             epsilon,
+                            forward_s,
+                            backward_s,
                             ..Status::default()
                         },
                         run,
                     )?;
+                    (forward_s, backward_s) = (0.0, 0.0);
                 }
                 other => return Err(AgentRoleError::Command(other)),
             },
@@ -365,7 +370,9 @@ pub fn run<S: Transport>(
                 };
                 let ids: Vec<_> = codes.iter().map(|&c| episode_from_code(c)).collect();
                 let b = ids.len();
+                let t0 = std::time::Instant::now();
                 let out = agent.update_forward(&ids)?;
+                forward_s += t0.elapsed().as_secs_f64();
                 ports.tensors.send(
                     Tensors {
                         stamp,
@@ -399,7 +406,9 @@ pub fn run<S: Transport>(
                     },
                 )?;
                 let (dq, dchi) = grads.split_at(b * t);
+                let t1 = std::time::Instant::now();
                 agent.update_backward(dq, dchi)?;
+                backward_s += t1.elapsed().as_secs_f64();
                 if sync {
                     agent.sync_target();
                 }

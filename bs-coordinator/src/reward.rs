@@ -24,16 +24,26 @@ mod tests {
     use super::*;
     use armarl_protocol::RunConfig;
 
+    /// Add mode with ξ scale 10 m, penalty 10 and no clip.
+    fn add_mode() -> armarl_protocol::config::Reward {
+        let mut r = RunConfig::default_preset().reward;
+        r.penalty_mode = armarl_protocol::config::PenaltyMode::Add;
+        r.xi_scale_m = 10.0;
+        r.penalty = 10.0;
+        r.xi_clip_m = 0.0;
+        r
+    }
+
     #[test]
     fn add_mode_keeps_the_error_term() {
-        let r = RunConfig::default_preset().reward;
+        let r = add_mode();
         assert_eq!(reward(&r, 25.0, 0), -2.5);
         assert_eq!(reward(&r, 25.0, 2), -2.5 - 20.0);
     }
 
     #[test]
     fn clipping_caps_the_error_term() {
-        let mut r = RunConfig::default_preset().reward;
+        let mut r = add_mode();
         r.xi_clip_m = 50.0;
         assert_eq!(reward(&r, 25.0, 0), -2.5);
         assert_eq!(reward(&r, 400.0, 1), -5.0 - 10.0);

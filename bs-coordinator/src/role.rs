@@ -50,7 +50,7 @@ pub enum BsRoleError {
     Learner(#[from] BsError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
-    #[error("writing {path}: {source}")]
+    #[error("writing {path}")]
     Io {
         path: String,
         #[source]
@@ -110,8 +110,11 @@ impl EpochMetrics {
     }
 }
 
-pub const TIMING_HEADER: &str =
-    "epoch,elapsed_s,acting_s,update_s,bs_compute_s,wait_agents_s,updates_per_s,slots_per_s";
+/// `timing.csv`: wall-clock figures (not determined by the seed). `update_s` is the BS's
+/// whole round of the epoch's updates; within it `wait_agents_s` (the agents' forward
+/// halves and the wire) and `bs_compute_s`; the agents' backward halves overlap the next
+/// episode. `agent_*_s` are the slowest agent's.
+pub const TIMING_HEADER: &str = "epoch,elapsed_s,acting_s,update_s,bs_compute_s,wait_agents_s,agent_forward_s,agent_backward_s,updates,slots,updates_per_s,slots_per_s";
 
 /// What the BS reports when the run is done.
 #[derive(Debug, Clone)]
@@ -551,7 +554,9 @@ fn schedule<S: Transport>(
             clock.slots += score.slots;
             eval.add(&score);
         }
-        let epsilon = checkpoint(ctx, learner.as_ref(), files.as_ref(), epoch)?;
+        let saved = checkpoint(ctx, learner.as_ref(), files.as_ref(), epoch)?;
+        let epsilon = saved.first().map(|s| s.epsilon).unwrap_or(0.0);
+        let slowest = |f: fn(&Status) -> f64| saved.iter().map(f).fold(0.0, f64::max);
         let mse = eval.sq_sum / eval.slots.max(1) as f64;
         let metrics = EpochMetrics {
             epoch,
@@ -573,11 +578,15 @@ fn schedule<S: Transport>(
         };
         let elapsed = started.elapsed().as_secs_f64();
         let timing = format!(
-            "{epoch},{elapsed:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.1}",
+            "{epoch},{elapsed:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{:.3},{:.1}",
             clock.acting.as_secs_f64(),
             clock.update.as_secs_f64(),
             clock.bs_compute.as_secs_f64(),
             clock.wait_agents.as_secs_f64(),
+            slowest(|s| s.forward_s),
+            slowest(|s| s.backward_s),
+            clock.updates,
+            clock.slots,
             clock.updates as f64 / clock.update.as_secs_f64().max(1e-9),
             clock.slots as f64 / clock.acting.as_secs_f64().max(1e-9),
         );
@@ -785,14 +794,14 @@ pub fn checkpoint_path(dir: &Path, epoch: u64) -> PathBuf {
     dir.join(format!("epoch-{epoch:04}")).join("bs.safetensors")
 }
 
-/// Every learner saves its networks for `epoch`; returns the agents' ε (agent 0's: all
-/// agents act the same number of training steps).
+/// Every learner saves its networks for `epoch`; returns the agents' acknowledgements (with
+/// their ε: all agents act the same number of training steps).
 fn checkpoint<S: Transport>(
     ctx: &Ctx<'_, S>,
     learner: Option<&BsLearner<f32>>,
     files: Option<&Files>,
     epoch: u64,
-) -> Result<f64, BsRoleError> {
+) -> Result<Vec<Status>, BsRoleError> {
     for a in &ctx.ports.agents {
         a.control.send(
             Control {
@@ -832,6 +841,7 @@ fn checkpoint<S: Transport>(
         },
     )?;
     if let Some(files) = files {
+        std::fs::create_dir_all(&files.checkpoints).map_err(io_err(&files.checkpoints))?;
         let latest = files.checkpoints.join("latest");
         std::fs::write(&latest, format!("{epoch}\n")).map_err(io_err(&latest))?;
         if epoch >= 2 {
@@ -841,5 +851,5 @@ fn checkpoint<S: Transport>(
             }
         }
     }
-    Ok(saved[0].map(|s| s.epsilon).unwrap_or(0.0))
+    Ok(saved.into_iter().flatten().collect())
 }

@@ -146,7 +146,10 @@ fn tiny(algo: Algo) -> RunConfig {
 /// Agents in f64 with two recorded training episodes of synthetic observations, and a BS
 /// learner with those episodes' rewards.
 fn setup(algo: Algo) -> (Vec<Agent<f64>>, BsLearner<f64>, Vec<EpisodeId>, Vec<f64>) {
-    let c = tiny(algo);
+    setup_with(tiny(algo))
+}
+
+fn setup_with(c: RunConfig) -> (Vec<Agent<f64>>, BsLearner<f64>, Vec<EpisodeId>, Vec<f64>) {
     let mut agents: Vec<Agent<f64>> = (0..c.uav_count())
         .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
         .collect();
@@ -264,6 +267,35 @@ fn the_split_is_exact() {
             let e = max_rel(&bs_grads, &numeric, scale_floor(&numeric));
             assert!(e < 1e-5, "{algo:?}: BS (Φ, Θ): relative error {e}");
         }
+    }
+}
+
+#[test]
+fn the_shared_port_scorer_is_differentiated_exactly() {
+    // `ports` observations: each passive agent's factorised head adds α·g_n to port n.
+    let mut c = tiny(Algo::Ar);
+    c.fas.csi = Csi::Ports;
+    let (mut agents, mut bs, ids, rewards) = setup_with(c);
+    for a in agents.iter_mut().skip(1) {
+        let pg = a.online.port_gain.as_mut().expect("passive agents carry the skip");
+        pg.alpha.value[0] = 0.3;
+    }
+    assert!(agents[0].online.port_gain.is_none(), "the active UAV has no port");
+    let tensors = common::forward_all(&mut agents, &ids);
+    let batches = common::batches(&tensors);
+    let out = bs.loss_and_grads(&rewards, &batches).unwrap();
+    for k in 1..agents.len() {
+        agents[k].backward(&out.dq[k], &out.dchi[k]).unwrap();
+        let analytic = agents[k].online.flat_grads();
+        let base = agents[k].online.flat_values();
+        let numeric = numeric_grad(&base, 1e-6, |x| {
+            agents[k].online.set_flat_values(x);
+            composed_loss(&mut agents, &mut bs, &ids, &rewards)
+        });
+        let e = max_rel(&analytic, &numeric, scale_floor(&numeric));
+        assert!(e < 1e-5, "agent {k}: relative error {e}");
+        let alpha_grad = *analytic.last().unwrap();
+        assert!(alpha_grad != 0.0, "agent {k}: α gets a gradient");
     }
 }
 

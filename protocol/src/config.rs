@@ -256,6 +256,10 @@ pub struct Learning {
     pub algo: Algo,
     /// The passive agents' Q head (the action on the wire is the joint index either way).
     pub q_head: QHead,
+    /// With the factorised head and `fas.csi = "ports"`: score every port with weights
+    /// shared by all ports, `Q_port(n) = v(χ) + α·g_n` from its own observed gain `g_n`,
+    /// instead of one output per port.
+    pub shared_port_scorer: bool,
     /// Width of the local Q network's hidden layer and GRU state (= χ size).
     pub hidden: usize,
     pub coordinator_heads: usize,
@@ -372,11 +376,13 @@ impl RunConfig {
                 l_min_m: 20.0,
                 l_max_m: 1000.0,
             },
+            // Tuned for learning within a few thousand episodes (issue 4's note has the
+            // measurements); the paper preset restores the system model's values.
             reward: Reward {
                 penalty_mode: PenaltyMode::Add,
-                xi_scale_m: 10.0,
-                penalty: 10.0,
-                xi_clip_m: 0.0,
+                xi_scale_m: 100.0,
+                penalty: 1.0,
+                xi_clip_m: 30.0,
             },
             estimator: Estimator {
                 max_iterations: 20,
@@ -385,24 +391,25 @@ impl RunConfig {
             learning: Learning {
                 algo: Algo::Ar,
                 q_head: QHead::Factorised,
-                hidden: 64,
+                shared_port_scorer: true,
+                hidden: 32,
                 coordinator_heads: 4,
-                coordinator_dim: 64,
+                coordinator_dim: 32,
                 history_slots: 8,
-                mixer_embed: 32,
+                mixer_embed: 16,
                 delta: 0.5,
-                gamma: 0.99,
+                gamma: 0.5,
                 batch_episodes: 32,
                 buffer_episodes: 5000,
-                lr: 5e-4,
+                lr: 3e-3,
                 grad_clip: 10.0,
-                target_sync_updates: 200,
+                target_sync_updates: 20,
                 eps_start: 1.0,
                 eps_end: 0.05,
-                eps_anneal_steps: 50_000,
+                eps_anneal_steps: 5_000,
             },
             epochs: Epochs {
-                count: 200,
+                count: 60,
                 train_episodes: 20,
                 eval_episodes: 10,
             },
@@ -418,11 +425,24 @@ impl RunConfig {
     }
 
     /// The paper's literal choices where the system model departs: ranging `σ² = 1/γ` with
-    /// no processing gain, AoD-only state, shadowing drawn afresh every slot, a joint Q head,
-    /// and the replace-mode penalty of 1e6 with `ξ_scale = 1`.
+    /// no processing gain, AoD-only state, shadowing drawn afresh every slot, a joint Q head
+    /// (one output per port), the replace-mode penalty of 1e6 with `ξ_scale = 1` and no
+    /// error clip; and the system model's learner values (hidden 64, γ 0.99, lr 5e-4,
+    /// target sync every 200 updates, ε over 50 000 steps, 200 epochs).
     pub fn paper_preset() -> Self {
         let mut c = Self::default_preset();
         c.preset = Preset::Paper;
+        let l = &mut c.learning;
+        l.shared_port_scorer = false;
+        l.hidden = 64;
+        l.coordinator_dim = 64;
+        l.mixer_embed = 32;
+        l.gamma = 0.99;
+        l.lr = 5e-4;
+        l.target_sync_updates = 200;
+        l.eps_anneal_steps = 50_000;
+        c.epochs.count = 200;
+        c.reward.xi_clip_m = 0.0;
         c.sensing.ranging = Ranging::Paper;
         c.sensing.processing_gain = 1.0;
         c.report.shadowing_corr_m = 0.0;

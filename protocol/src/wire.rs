@@ -364,6 +364,10 @@ pub mod membership {
         /// Training steps acted so far, and ε after them.
         pub steps: u64,
         pub epsilon: f64,
+        /// With [`status::SAVED`]: wall-clock seconds this agent spent in its forward and
+        /// backward halves of the epoch's updates (timing only, never in the metrics).
+        pub forward_s: f64,
+        pub backward_s: f64,
     }
 
     /// What a control message says.

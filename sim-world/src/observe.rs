@@ -93,11 +93,18 @@ impl ObservationLayout {
         }
     }
 
+    /// Where a passive UAV's per-port relative gains start in its observation (`ports`
+    /// mode only; the other modes carry no per-port feature).
+    pub fn port_gains_offset(&self) -> Option<usize> {
+        (self.csi == Csi::Ports).then_some(Self::KINEMATICS + self.paths + 2)
+    }
+
     /// A passive UAV's strongest port as its observation shows it: the largest relative gain
     /// (`ports`), or the gains recomputed from the per-path fading (`paths`); `None` when the
     /// observation carries no channel gains (`aod`).
     pub fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize> {
         let start = Self::KINEMATICS + self.paths + 2;
+        debug_assert!(self.csi != Csi::Ports || self.port_gains_offset() == Some(start));
         match self.csi {
             Csi::Ports => Some(crate::argmax(&obs[start..start + self.ports])),
             Csi::Paths => {
