@@ -172,7 +172,10 @@ impl<T: Real> QNet<T> {
     /// `offset` of the observation).
     pub fn with_port_gain(mut self, offset: usize) -> Self {
         if let Head::Factorised { ports, .. } = self.head {
-            assert!(offset + ports <= self.obs_dim, "port gains lie inside the observation");
+            assert!(
+                offset + ports <= self.obs_dim,
+                "port gains lie inside the observation"
+            );
             self.port_gain = Some(PortGain {
                 offset,
                 alpha: Param::zeros("agent.port_gain", &[1]),

@@ -277,10 +277,17 @@ fn the_shared_port_scorer_is_differentiated_exactly() {
     c.fas.csi = Csi::Ports;
     let (mut agents, mut bs, ids, rewards) = setup_with(c);
     for a in agents.iter_mut().skip(1) {
-        let pg = a.online.port_gain.as_mut().expect("passive agents carry the skip");
+        let pg = a
+            .online
+            .port_gain
+            .as_mut()
+            .expect("passive agents carry the skip");
         pg.alpha.value[0] = 0.3;
     }
-    assert!(agents[0].online.port_gain.is_none(), "the active UAV has no port");
+    assert!(
+        agents[0].online.port_gain.is_none(),
+        "the active UAV has no port"
+    );
     let tensors = common::forward_all(&mut agents, &ids);
     let batches = common::batches(&tensors);
     let out = bs.loss_and_grads(&rewards, &batches).unwrap();

@@ -21,7 +21,15 @@ fn armarl() -> PathBuf {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let ok = Command::new(cargo)
         .current_dir(workspace())
-        .args(["build", "--release", "--quiet", "-p", "armarl-launch", "--bin", "armarl"])
+        .args([
+            "build",
+            "--release",
+            "--quiet",
+            "-p",
+            "armarl-launch",
+            "--bin",
+            "armarl",
+        ])
         .status()
         .map(|s| s.success())
         .unwrap_or(false);
@@ -84,12 +92,19 @@ fn main() {
         for (m, mode) in modes.iter().enumerate() {
             let out = dir.join(format!("{mode}-{rep}"));
             let mut cmd = Command::new(&bin);
-            cmd.args(["train", "--quiet", "--config"]).arg(&config).arg("--out").arg(&out);
+            cmd.args(["train", "--quiet", "--config"])
+                .arg(&config)
+                .arg("--out")
+                .arg(&out);
             if m == 0 {
                 cmd.arg("--in-process");
             }
             let o = cmd.output().expect("armarl runs");
-            assert!(o.status.success(), "{mode}: {}", String::from_utf8_lossy(&o.stderr));
+            assert!(
+                o.status.success(),
+                "{mode}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
             runs[m].push(read_timing(&out));
         }
     }
