@@ -77,7 +77,7 @@ fn greedy_acting_is_repeatable_and_exploration_follows_epsilon() {
     assert!(acts.iter().all(|&x| x < 800));
     let cfg = &a.config;
     assert!((cfg.epsilon(0) - 1.0).abs() < 1e-12);
-    assert!((cfg.epsilon(25_000) - 0.525).abs() < 1e-12);
+    assert!((cfg.epsilon(cfg.eps_anneal_steps / 2) - 0.525).abs() < 1e-12);
     assert_eq!(cfg.epsilon(10_000_000), 0.05);
 }
 
@@ -85,7 +85,7 @@ fn greedy_acting_is_repeatable_and_exploration_follows_epsilon() {
 fn bad_inputs_are_refused_with_the_reason() {
     let c = RunConfig::default_preset();
     let mut a = Agent::<f32>::new(AgentConfig::from_run(&c, 2));
-    let n = a.config.obs_dim;
+    let (n, h) = (a.config.obs_dim, c.learning.hidden);
     assert_eq!(a.act(&obs(n, 0)), Err(AgentError::NoEpisode { agent: 2 }));
     a.begin_episode(EpisodeId::train(0), true);
     assert_eq!(
@@ -121,8 +121,8 @@ fn bad_inputs_are_refused_with_the_reason() {
     );
     play(&mut a, EpisodeId::train(1), true);
     let t = a.update_forward(&[EpisodeId::train(1)]).unwrap();
-    assert_eq!((t.q_taken.len(), t.chi.len()), (25, 25 * 64));
-    let err = a.backward(&[0.0; 3], &vec![0.0; 25 * 64]).unwrap_err();
+    assert_eq!((t.q_taken.len(), t.chi.len()), (25, 25 * h));
+    let err = a.backward(&[0.0; 3], &vec![0.0; 25 * h]).unwrap_err();
     assert!(
         err.to_string().contains("dL/dQ has 3 values, expected 25"),
         "{err}"
@@ -130,11 +130,11 @@ fn bad_inputs_are_refused_with_the_reason() {
     let mut nan = vec![0.0; 25];
     nan[7] = f32::INFINITY;
     assert!(matches!(
-        a.backward(&nan, &vec![0.0; 25 * 64]),
+        a.backward(&nan, &vec![0.0; 25 * h]),
         Err(AgentError::GradientNotFinite { index: 7, .. })
     ));
     // After refusals the update can still be completed with valid gradients.
-    a.update_backward(&[1e-3; 25], &vec![0.0; 25 * 64]).unwrap();
+    a.update_backward(&[1e-3; 25], &vec![0.0; 25 * h]).unwrap();
 }
 
 #[test]
@@ -142,10 +142,11 @@ fn an_update_moves_q_against_the_gradient() {
     // ∂L/∂Q > 0 on every taken action: one step lowers those Q values.
     let c = RunConfig::default_preset();
     let mut a = Agent::<f32>::new(AgentConfig::from_run(&c, 1));
+    let h = c.learning.hidden;
     play(&mut a, EpisodeId::train(0), true);
     let ids = [EpisodeId::train(0)];
     let before = a.update_forward(&ids).unwrap();
-    a.update_backward(&[1.0; 25], &vec![0.0; 25 * 64]).unwrap();
+    a.update_backward(&[1.0; 25], &vec![0.0; 25 * h]).unwrap();
     let after = a.update_forward(&ids).unwrap();
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
     assert!(mean(&after.q_taken) < mean(&before.q_taken));

@@ -82,6 +82,8 @@ impl<S: Transport> Membership<S> {
     ) -> Result<(), JoinError> {
         debug_assert_eq!(hello.what, status::HELLO);
         await_subscriber(&self.status, shutdown, timeout)?;
+        // The BS creates all its ports before it listens: its answer's publisher exists now.
+        self.control.connect()?;
         self.send_status(hello, run)?;
         let answer = wait_for(
             waitset,

@@ -203,8 +203,11 @@ impl<S: Service> Wire<S> {
         let factory = self.pubsub::<P, H>(name, endpoint.shape)?;
         let publisher = factory
             .publisher_builder()
+            // One fixed segment: a receiver maps it when it connects, so a message stays
+            // readable after its sender has gone (a growing segment is mapped lazily and a
+            // sender that exits right after sending loses the message).
             .initial_max_slice_len(max_len.max(1))
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .allocation_strategy(AllocationStrategy::Static)
             .create()
             .map_err(|e| service_error(name, e))?;
         let notifier = self
@@ -341,6 +344,15 @@ where
 
     pub fn listener(&self) -> &Listener<S> {
         &self.listener
+    }
+
+    /// Connects to the service's current publishers now (mapping their memory), so that a
+    /// message they send is readable even if they exit before it is read.
+    pub fn connect(&self) -> Result<(), TransportError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.subscriber
+            .update_connections()
+            .map_err(|e| service_error(&self.name, e))
     }
 
     /// The oldest unread message, if any.
