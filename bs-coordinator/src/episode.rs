@@ -8,7 +8,7 @@ use armarl_protocol::ids::{EpisodeId, EpisodeKind};
 use armarl_sim_world::sensing::SensingModel;
 use armarl_sim_world::{Vec3, World, WorldParams};
 
-use armarl_agents::policy::RandomPolicy;
+use armarl_agents::policy::{HeuristicPolicy, RandomPolicy};
 use armarl_sim_world::StepError;
 use armarl_sim_world::world::WorldConfigError;
 
@@ -135,12 +135,30 @@ pub fn random_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
     let mut policies: Vec<RandomPolicy> = (0..c.uav_count())
         .map(|k| RandomPolicy::new(c.seeds.seed, k, params.actions.count(k)))
         .collect();
+    Ok(mean_eval_error(c, &params, |k, _, _| policies[k].act()))
+}
+
+/// Mean positioning error (m) of MODEL.md's formation heuristic over the run's evaluation
+/// episodes: the classical baseline.
+pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
+    let params = WorldParams::new(c)?;
+    let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
+        .map(|k| HeuristicPolicy::new(c, k))
+        .collect();
+    Ok(mean_eval_error(c, &params, |k, o, u| policies[k].act(o, u)))
+}
+
+fn mean_eval_error(
+    c: &RunConfig,
+    params: &WorldParams,
+    mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
+) -> f64 {
     let n = c.epochs.eval_episodes as u64;
     let mut total = 0.0;
     for e in 0..n {
-        let score = play(c, &params, EpisodeId::eval(e), |k, _, _| policies[k].act())
-            .expect("the random policy draws from each agent's own action count");
+        let score = play(c, params, EpisodeId::eval(e), &mut choose)
+            .expect("the reference policies choose from each agent's own action set");
         total += score.mean_error_m();
     }
-    Ok(total / n as f64)
+    total / n as f64
 }

@@ -29,19 +29,22 @@ pub fn read_errors(dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
         .collect()
 }
 
-/// Writes `error_per_epoch.png` and `.svg` into the run folder.
-pub fn plot_errors(dir: &Path) -> anyhow::Result<()> {
+/// Writes `error_per_epoch.png` and `.svg` into the run folder, with a horizontal line for
+/// each `(label, error)` reference.
+pub fn plot_errors(dir: &Path, references: &[(&str, f64)]) -> anyhow::Result<()> {
     let points = read_errors(dir)?;
     let png = dir.join("error_per_epoch.png");
     let svg = dir.join("error_per_epoch.svg");
     draw(
         BitMapBackend::new(&png, (800, 500)).into_drawing_area(),
         &points,
+        references,
     )
     .with_context(|| format!("drawing {}", png.display()))?;
     draw(
         SVGBackend::new(&svg, (800, 500)).into_drawing_area(),
         &points,
+        references,
     )
     .with_context(|| format!("drawing {}", svg.display()))?;
     Ok(())
@@ -50,6 +53,7 @@ pub fn plot_errors(dir: &Path) -> anyhow::Result<()> {
 fn draw<DB: DrawingBackend>(
     area: DrawingArea<DB, plotters::coord::Shift>,
     points: &[(f64, f64)],
+    references: &[(&str, f64)],
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
@@ -60,6 +64,7 @@ where
     let y_max = points
         .iter()
         .map(|p| p.1)
+        .chain(references.iter().map(|r| r.1))
         .filter(|v| v.is_finite())
         .fold(1.0, f64::max)
         * 1.1;
@@ -84,6 +89,18 @@ where
     chart
         .draw_series(points.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
         .map_err(err)?;
+    let x_end = x_max.max(1.0) + 0.5;
+    for (i, (label, y)) in references.iter().enumerate() {
+        let color = Palette99::pick(i + 1).to_rgba();
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, *y), (x_end, *y)],
+                color.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label(format!("{label}: {y:.2} m"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

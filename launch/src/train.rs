@@ -117,9 +117,18 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
     remove_shared_memory(run);
     let final_error_m = result?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
-    crate::plot::plot_errors(dir).context("plotting the error per epoch")?;
     let random_error_m = armarl_bs_coordinator::episode::random_policy_error(c)
         .context("evaluating the random policy")?;
+    let heuristic_error_m = armarl_bs_coordinator::episode::heuristic_policy_error(c)
+        .context("evaluating the heuristic")?;
+    crate::plot::plot_errors(
+        dir,
+        &[
+            ("random policy", random_error_m),
+            ("heuristic", heuristic_error_m),
+        ],
+    )
+    .context("plotting the error per epoch")?;
     let outcome = TrainOutcome {
         run_dir: dir.clone(),
         final_error_m,
@@ -128,10 +137,11 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
     std::fs::write(
         dir.join("summary.txt"),
         format!(
-            "final evaluation mean error: {:.3} m\nrandom policy on the same episodes: {:.3} m\nratio: {:.3}\n",
+            "final evaluation mean error: {:.3} m\nrandom policy on the same episodes: {:.3} m\nratio: {:.3}\nheuristic on the same episodes: {:.3} m\n",
             final_error_m,
             random_error_m,
-            final_error_m / random_error_m
+            final_error_m / random_error_m,
+            heuristic_error_m
         ),
     )
     .context("writing summary.txt")?;
