@@ -373,6 +373,21 @@ fn a_wrong_protocol_version_or_action_count_is_refused_naming_both_values() {
             );
         }
         let _ = world;
+        // Started by hand, without the launcher that removes a run's leftover files.
+        remove_prefixed(&format!("armarl_{run_id}_"));
+    }
+}
+
+fn remove_prefixed(prefix: &str) {
+    for d in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        let Ok(entries) = std::fs::read_dir(d) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) && e.path().is_file() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
     }
 }
 
