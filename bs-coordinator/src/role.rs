@@ -215,19 +215,21 @@ pub fn run<S: Transport>(
         c.learning.hidden,
     );
     let ports = Ports {
-        world_status: wire.inbox(&names::status(run, names::WORLD_ROLE))?,
+        // Each role's control publisher exists before its status subscriber: a role that
+        // sees the subscriber connects to the publisher before it says hello.
         world_control: wire.outbox(
             &names::control(run, names::WORLD_ROLE),
             0,
             "bs",
             names::WORLD_ROLE,
         )?,
+        world_status: wire.inbox(&names::status(run, names::WORLD_ROLE))?,
         agents: (0..k)
             .map(|i| {
                 let role = names::agent_role(i);
                 Ok(AgentPorts {
-                    status: wire.inbox(&names::status(run, &role))?,
                     control: wire.outbox(&names::control(run, &role), 0, "bs", &role)?,
+                    status: wire.inbox(&names::status(run, &role))?,
                     tensors: wire.inbox(&names::tensors(run, i))?,
                     grads: wire.outbox(
                         &names::grads(run, i),

@@ -82,7 +82,9 @@ impl<S: Transport> Membership<S> {
     ) -> Result<(), JoinError> {
         debug_assert_eq!(hello.what, status::HELLO);
         await_subscriber(&self.status, shutdown, timeout)?;
-        // The BS creates all its ports before it listens: its answer's publisher exists now.
+        // The BS creates a role's control publisher before its status subscriber: the
+        // answer's publisher exists now; connecting maps it, so the answer stays readable
+        // even if the BS exits right after sending it.
         self.control.connect()?;
         self.send_status(hello, run)?;
         let answer = wait_for(
