@@ -241,7 +241,7 @@ pub fn run<S: Transport>(
             wire.shutdown(),
             timeout,
             || format!("agent {index}'s next message"),
-            || poll(&ports, run, config.obs_dim).map_err(to_transport),
+            || poll(&ports, run, config.obs_dim),
         )?;
         match next {
             Next::Control(ctl) => match ctl.command {
@@ -315,7 +315,7 @@ pub fn run<S: Transport>(
                                 wire.shutdown(),
                                 timeout,
                                 || format!("the BS's estimate after slot {after}"),
-                                || {
+                                || -> Result<_, AgentRoleError> {
                                     let Some(s) = inbox.try_recv()? else {
                                         return Ok(None);
                                     };
@@ -332,8 +332,7 @@ pub fn run<S: Transport>(
                                         })
                                         .and_then(|_| {
                                             expect_field(inbox.name(), "slot", e.slot, after)
-                                        })
-                                        .map_err(wire_to_transport)?;
+                                        })?;
                                     Ok(Some(Vec3::from(e.position)))
                                 },
                             )?;
@@ -390,7 +389,7 @@ pub fn run<S: Transport>(
                     wire.shutdown(),
                     timeout,
                     || format!("the BS's gradients of update {}", req.update),
-                    || {
+                    || -> Result<_, AgentRoleError> {
                         let Some(s) = ports.grads.try_recv()? else {
                             return Ok(None);
                         };
@@ -400,8 +399,9 @@ pub fn run<S: Transport>(
                             .check(name, run, Sender::Bs)
                             .and_then(|_| expect_field(name, "update", g.update, req.update))
                             .and_then(|_| expect_field(name, "batch", g.batch as usize, b))
-                            .and_then(|_| check_payload(name, s.payload(), gradients_len(b, t, h)))
-                            .map_err(wire_to_transport)?;
+                            .and_then(|_| {
+                                check_payload(name, s.payload(), gradients_len(b, t, h))
+                            })?;
                         Ok(Some((g.sync_targets == 1, s.payload().to_vec())))
                     },
                 )?;
@@ -440,21 +440,4 @@ fn poll<S: Transport>(
         return Ok(Some(Next::Obs(o, s.payload().to_vec())));
     }
     Ok(None)
-}
-
-fn wire_to_transport(e: WireError) -> TransportError {
-    TransportError::Service {
-        service: "agent inbox".into(),
-        what: e.to_string(),
-    }
-}
-
-fn to_transport(e: AgentRoleError) -> TransportError {
-    match e {
-        AgentRoleError::Transport(t) => t,
-        other => TransportError::Service {
-            service: "agent inbox".into(),
-            what: other.to_string(),
-        },
-    }
 }

@@ -155,8 +155,8 @@ impl<S: Transport> Ctx<'_, S> {
     fn wait<T>(
         &self,
         what: impl Fn() -> String,
-        poll: impl FnMut() -> Result<Option<T>, TransportError>,
-    ) -> Result<T, TransportError> {
+        poll: impl FnMut() -> Result<Option<T>, BsRoleError>,
+    ) -> Result<T, BsRoleError> {
         wait_for(
             self.waitset,
             self.listeners,
@@ -191,13 +191,6 @@ impl<S: Transport> Ctx<'_, S> {
         for a in &self.ports.agents {
             let _ = a.control.send(stop, &[]);
         }
-    }
-}
-
-fn wire_err(e: WireError) -> TransportError {
-    TransportError::Service {
-        service: "bs inbox".into(),
-        what: e.to_string(),
     }
 }
 
@@ -649,16 +642,16 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                 r.stamp
                     .check(name, ctx.run, Sender::World)
                     .and_then(|_| expect_field(name, "episode", r.episode, code))
-                    .map_err(wire_err)?;
+                    .map_err(BsRoleError::from)?;
                 if r.what == what::BEGIN {
-                    expect_field(name, "slot", next_slot, 0).map_err(wire_err)?;
+                    expect_field(name, "slot", next_slot, 0).map_err(BsRoleError::from)?;
                     return Ok(Some((r, false)));
                 }
                 expect_field(name, "slot", r.slot, next_slot)
                     .and_then(|_| {
                         check_payload(name, s.payload(), r.delivered as usize * REPORT_VALUES)
                     })
-                    .map_err(wire_err)?;
+                    .map_err(BsRoleError::from)?;
                 delivered.clear();
                 for v in s.payload().chunks_exact(REPORT_VALUES) {
                     delivered.push((Vec3::new(v[2], v[3], v[4]), v[1]));
@@ -748,7 +741,7 @@ fn update<S: Transport>(
                         .and_then(|_| expect_field(name, "slots", x.slots as usize, t))
                         .and_then(|_| expect_field(name, "chi", x.chi as usize, h))
                         .and_then(|_| check_payload(name, s.payload(), tensors_len(b, t, h)))
-                        .map_err(wire_err)?;
+                        .map_err(BsRoleError::from)?;
                     samples[i] = Some(s);
                 }
             }
@@ -835,7 +828,7 @@ fn checkpoint<S: Transport>(
                         .check(name, ctx.run, Sender::Agent(i as u32))
                         .and_then(|_| expect_field(name, "status", st.what, status::SAVED))
                         .and_then(|_| expect_field(name, "epoch", st.epoch, epoch))
-                        .map_err(wire_err)?;
+                        .map_err(BsRoleError::from)?;
                     saved[i] = Some(st);
                 }
             }

@@ -93,15 +93,7 @@ impl<S: Transport> Membership<S> {
             shutdown,
             timeout,
             || format!("the BS's answer to the hello of {}", self.role),
-            || {
-                self.poll(run).map_err(|e| match e {
-                    JoinError::Transport(t) => t,
-                    other => TransportError::Service {
-                        service: self.control.name().into(),
-                        what: other.to_string(),
-                    },
-                })
-            },
+            || self.poll(run),
         )?;
         match answer.command {
             command::ACCEPT => Ok(()),

@@ -366,29 +366,31 @@ where
 /// Waits in `waitset` (with `listeners` attached) until `poll` yields something, the
 /// deadline passes, or a stop is requested. `poll` runs first and after every wake-up; every
 /// listener is drained on each wake-up, so a message sent while `poll` ran wakes the next
-/// wait at once.
-pub fn wait_for<S: Service, T>(
+/// wait at once. `poll` fails with the caller's own error type; the wait's own failures
+/// (timeout, stop, the WaitSet) become that type too.
+pub fn wait_for<S: Service, T, E: From<TransportError>>(
     waitset: &WaitSet<S>,
     listeners: &[&Listener<S>],
     shutdown: &Shutdown,
     timeout: Duration,
     what: impl Fn() -> String,
-    mut poll: impl FnMut() -> Result<Option<T>, TransportError>,
-) -> Result<T, TransportError> {
+    mut poll: impl FnMut() -> Result<Option<T>, E>,
+) -> Result<T, E> {
     let start = Instant::now();
     loop {
         if let Some(v) = poll()? {
             return Ok(v);
         }
         if shutdown.requested() {
-            return Err(TransportError::Stopped);
+            return Err(TransportError::Stopped.into());
         }
         let waited = start.elapsed();
         if waited >= timeout {
             return Err(TransportError::Timeout {
                 what: what(),
                 waited,
-            });
+            }
+            .into());
         }
         let slice = (timeout - waited).min(WAIT_SLICE);
         let result = waitset
@@ -402,14 +404,16 @@ pub fn wait_for<S: Service, T>(
                 },
                 slice,
             )
-            .map_err(|e| TransportError::Service {
-                service: what(),
-                what: format!("wait: {e:?}"),
+            .map_err(|e| {
+                E::from(TransportError::Service {
+                    service: what(),
+                    what: format!("wait: {e:?}"),
+                })
             })?;
         match result {
             WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
                 shutdown.request();
-                return Err(TransportError::Stopped);
+                return Err(TransportError::Stopped.into());
             }
             WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {}
         }
@@ -455,7 +459,6 @@ pub fn attach<'w, 'a, S: Transport>(
         .collect()
 }
 
-pub use iceoryx2::prelude::WaitSet as IoxWaitSet;
 pub use iceoryx2::service::{ipc::Service as Ipc, local::Service as Local};
 pub use iceoryx2::waitset::WaitSetRunResult;
 

@@ -101,7 +101,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             wire.shutdown(),
             peer_timeout,
             || "the BS's next command to the world".into(),
-            || ports.membership.poll(run).map_err(into_transport),
+            || ports.membership.poll(run).map_err(WorldRoleError::from),
         )?;
         match control.command {
             command::STOP => {
@@ -129,16 +129,6 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             }
             other => return Err(WorldRoleError::Command(other)),
         }
-    }
-}
-
-fn into_transport(e: JoinError) -> TransportError {
-    match e {
-        JoinError::Transport(t) => t,
-        other => TransportError::Service {
-            service: "control".into(),
-            what: other.to_string(),
-        },
     }
 }
 
@@ -212,7 +202,7 @@ fn run_episode<S: Transport>(
                         }
                     }
                 }
-                Ok(actions.iter().all(Option::is_some).then_some(()))
+                Ok::<_, TransportError>(actions.iter().all(Option::is_some).then_some(()))
             },
         )?;
         let chosen: Vec<u64> = actions.iter().map(|a| a.unwrap_or_default()).collect();
