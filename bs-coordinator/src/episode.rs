@@ -4,7 +4,7 @@
 //! in-memory world, for the reference policies and the learner's tests.
 
 use armarl_protocol::RunConfig;
-use armarl_protocol::ids::{EpisodeId, EpisodeKind};
+use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::sensing::SensingModel;
 use armarl_sim_world::{Vec3, World, WorldParams};
 
@@ -83,20 +83,6 @@ impl EpisodeScore {
     }
 }
 
-/// The BS's starting guess for an episode: the centroid of the passive UAVs' start.
-pub fn initial_guess(world: &World) -> Vec3 {
-    let passive = &world.state().uavs[1..];
-    passive.iter().fold(Vec3::zeros(), |s, u| s + u.position) / passive.len() as f64
-}
-
-/// The seed an episode's world is drawn from.
-pub fn episode_seed(c: &RunConfig, id: EpisodeId) -> u64 {
-    match id.kind {
-        EpisodeKind::Train => c.seeds.seed,
-        EpisodeKind::Eval => c.seeds.eval_seed,
-    }
-}
-
 /// Plays one episode on an in-memory world with `choose(k, obs, û)` as agent k's policy
 /// (`û` the BS's latest estimate).
 pub fn play(
@@ -105,8 +91,8 @@ pub fn play(
     id: EpisodeId,
     mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
 ) -> Result<EpisodeScore, StepError> {
-    let mut world = World::new(params.clone(), episode_seed(c, id), id);
-    let mut score = EpisodeScore::new(c, initial_guess(&world));
+    let mut world = World::for_episode(params.clone(), &c.seeds, id);
+    let mut score = EpisodeScore::new(c, world.passive_centroid());
     while !world.is_done() {
         let obs = world.observations();
         let estimate = score.estimate();
@@ -135,7 +121,7 @@ pub fn random_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
     let mut policies: Vec<RandomPolicy> = (0..c.uav_count())
         .map(|k| RandomPolicy::new(c.seeds.seed, k, params.actions.count(k)))
         .collect();
-    Ok(mean_eval_error(c, &params, |k, _, _| policies[k].act()))
+    Ok(evaluate(c, &params, |_| {}, |k, _, _| policies[k].act()))
 }
 
 /// Mean positioning error (m) of MODEL.md's formation heuristic over the run's evaluation
@@ -145,19 +131,29 @@ pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
     let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
         .map(|k| HeuristicPolicy::new(c, k))
         .collect();
-    Ok(mean_eval_error(c, &params, |k, o, u| policies[k].act(o, u)))
+    Ok(evaluate(
+        c,
+        &params,
+        |_| {},
+        |k, o, u| policies[k].act(o, u),
+    ))
 }
 
-fn mean_eval_error(
+/// Mean positioning error (m) of `choose` over the run's evaluation episodes;
+/// `begin(id)` runs before each episode (a learned policy starts its episode there).
+pub fn evaluate(
     c: &RunConfig,
     params: &WorldParams,
+    mut begin: impl FnMut(EpisodeId),
     mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
 ) -> f64 {
     let n = c.epochs.eval_episodes as u64;
     let mut total = 0.0;
     for e in 0..n {
-        let score = play(c, params, EpisodeId::eval(e), &mut choose)
-            .expect("the reference policies choose from each agent's own action set");
+        let id = EpisodeId::eval(e);
+        begin(id);
+        let score = play(c, params, id, &mut choose)
+            .expect("the policies choose from each agent's own action set");
         total += score.mean_error_m();
     }
     total / n as f64

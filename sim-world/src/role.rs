@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use armarl_protocol::RunConfig;
-use armarl_protocol::ids::{EpisodeKind, RunId};
+use armarl_protocol::ids::RunId;
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
     Inbox, Outbox, Transport, TransportError, Wire, attach, wait_for,
@@ -14,11 +14,9 @@ use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::membership::{Status, command, kind, status};
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
-use armarl_protocol::wire::{
-    Sender, Stamp, WireError, episode_code, episode_from_code, expect_field, names,
-};
+use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, expect_field, names};
 
-use crate::{Vec3, World, WorldParams};
+use crate::{World, WorldParams};
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorldRoleError {
@@ -110,11 +108,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             }
             command::RUN_EPISODE => {
                 let id = episode_from_code(control.episode);
-                let seed = match id.kind {
-                    EpisodeKind::Train => c.seeds.seed,
-                    EpisodeKind::Eval => c.seeds.eval_seed,
-                };
-                let mut world = World::new(params.clone(), seed, id);
+                let mut world = World::for_episode(params.clone(), &c.seeds, id);
                 run_episode(
                     &ports,
                     &mut world,
@@ -145,9 +139,7 @@ fn run_episode<S: Transport>(
     obs_buf: &mut Vec<f32>,
 ) -> Result<(), WorldRoleError> {
     let stamp = Stamp::new(run, Sender::World);
-    // The BS's starting guess: the centroid of the passive UAVs' start positions.
-    let passive = &world.state().uavs[1..];
-    let centroid = passive.iter().fold(Vec3::zeros(), |s, u| s + u.position) / passive.len() as f64;
+    let centroid = world.passive_centroid();
     ports.reports.send(
         SlotReports {
             stamp,
@@ -237,12 +229,6 @@ fn run_episode<S: Transport>(
             &[&payload],
         )?;
     }
-    tracing::debug!(episode = %episode_code_str(episode), "episode done");
+    tracing::debug!(episode = ?episode_from_code(episode), "episode done");
     Ok(())
-}
-
-fn episode_code_str(code: u64) -> String {
-    let id = episode_from_code(code);
-    debug_assert_eq!(episode_code(id), code);
-    format!("{:?} {}", id.kind, id.index)
 }

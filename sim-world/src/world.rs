@@ -170,7 +170,32 @@ pub struct World {
     sinr: Vec<f64>,
 }
 
+/// The seed an episode's world is drawn from: `seeds.seed` for training episodes,
+/// `seeds.eval_seed` for evaluation episodes.
+pub fn episode_seed(seeds: &armarl_protocol::config::Seeds, id: EpisodeId) -> u64 {
+    match id.kind {
+        armarl_protocol::ids::EpisodeKind::Train => seeds.seed,
+        armarl_protocol::ids::EpisodeKind::Eval => seeds.eval_seed,
+    }
+}
+
 impl World {
+    /// Episode `id` of the run whose seeds are `seeds`.
+    pub fn for_episode(
+        params: WorldParams,
+        seeds: &armarl_protocol::config::Seeds,
+        id: EpisodeId,
+    ) -> Self {
+        Self::new(params, episode_seed(seeds, id), id)
+    }
+
+    /// The BS's starting guess of the target: the centroid of the passive UAVs' current
+    /// (at slot 0, start) positions.
+    pub fn passive_centroid(&self) -> Vec3 {
+        let passive = &self.state.uavs[1..];
+        passive.iter().fold(Vec3::zeros(), |s, u| s + u.position) / passive.len() as f64
+    }
+
     /// Starts episode `episode` of seed `seed` at slot 0.
     pub fn new(params: WorldParams, seed: u64, episode: EpisodeId) -> Self {
         let mut streams = EpisodeStreams::new(seed, episode);
