@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use armarl_nn::checkpoint::CheckpointError;
+use armarl_nn::checkpoint::{CheckpointError, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::{EpisodeKind, RunId};
@@ -120,8 +120,7 @@ pub enum AgentRoleError {
 
 /// The file agent `k`'s checkpoint of epoch `epoch` lives in.
 pub fn checkpoint_path(dir: &Path, epoch: u64, k: usize) -> PathBuf {
-    dir.join(format!("epoch-{epoch:04}"))
-        .join(format!("agent-{k}.safetensors"))
+    epoch_dir(dir, epoch).join(format!("agent-{k}.safetensors"))
 }
 
 enum Brain {
@@ -254,14 +253,6 @@ pub fn run<S: Transport>(
                         Brain::Learner(a) => {
                             if let Some(dir) = &options.checkpoint_dir {
                                 let path = checkpoint_path(dir, ctl.epoch, index);
-                                if let Some(parent) = path.parent() {
-                                    std::fs::create_dir_all(parent).map_err(|source| {
-                                        CheckpointError::Io {
-                                            path: parent.display().to_string(),
-                                            source,
-                                        }
-                                    })?;
-                                }
                                 a.save(&path)?;
                             }
                             (a.steps, a.epsilon())

@@ -8,7 +8,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use armarl_nn::checkpoint::CheckpointError;
+use armarl_nn::checkpoint::{CheckpointError, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
@@ -786,7 +786,7 @@ fn update<S: Transport>(
 
 /// The file the BS's checkpoint of `epoch` goes in.
 pub fn checkpoint_path(dir: &Path, epoch: u64) -> PathBuf {
-    dir.join(format!("epoch-{epoch:04}")).join("bs.safetensors")
+    epoch_dir(dir, epoch).join("bs.safetensors")
 }
 
 /// Every learner saves its networks for `epoch`; returns the agents' acknowledgements (with
@@ -807,11 +807,7 @@ fn checkpoint<S: Transport>(
         )?;
     }
     if let (Some(learner), Some(files)) = (learner, files) {
-        let path = checkpoint_path(&files.checkpoints, epoch);
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent).map_err(io_err(parent))?;
-        }
-        learner.save(&path)?;
+        learner.save(&checkpoint_path(&files.checkpoints, epoch))?;
     }
     let mut saved: Vec<Option<Status>> = vec![None; ctx.ports.agents.len()];
     ctx.wait(
@@ -840,7 +836,7 @@ fn checkpoint<S: Transport>(
         let latest = files.checkpoints.join("latest");
         std::fs::write(&latest, format!("{epoch}\n")).map_err(io_err(&latest))?;
         if epoch >= 2 {
-            let old = files.checkpoints.join(format!("epoch-{:04}", epoch - 2));
+            let old = epoch_dir(&files.checkpoints, epoch - 2);
             if old.exists() {
                 std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
             }

@@ -153,6 +153,9 @@ impl TensorSet {
             path: path.display().to_string(),
             source,
         };
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(io)?;
+        }
         let tmp = path.with_extension("safetensors.tmp");
         {
             use std::io::Write;
@@ -162,6 +165,11 @@ impl TensorSet {
         }
         std::fs::rename(&tmp, path).map_err(io)
     }
+}
+
+/// The folder of a run's checkpoints of one epoch: `<checkpoints>/epoch-NNNN`.
+pub fn epoch_dir(checkpoints: &Path, epoch: u64) -> std::path::PathBuf {
+    checkpoints.join(format!("epoch-{epoch:04}"))
 }
 
 /// A checkpoint file read into memory.
