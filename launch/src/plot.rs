@@ -29,21 +29,24 @@ pub fn read_errors(dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
         .collect()
 }
 
-/// Writes `error_per_epoch.png` and `.svg` into the run folder, with a horizontal line for
-/// each `(label, error)` reference.
-pub fn plot_errors(dir: &Path, references: &[(&str, f64)]) -> anyhow::Result<()> {
-    let points = read_errors(dir)?;
+/// Writes `error_per_epoch.png` and `.svg` of `points` (from [`read_errors`]) into the run
+/// folder, with a horizontal line for each `(label, error)` reference.
+pub fn plot_errors(
+    dir: &Path,
+    points: &[(f64, f64)],
+    references: &[(&str, f64)],
+) -> anyhow::Result<()> {
     let png = dir.join("error_per_epoch.png");
     let svg = dir.join("error_per_epoch.svg");
     draw(
         BitMapBackend::new(&png, (800, 500)).into_drawing_area(),
-        &points,
+        points,
         references,
     )
     .with_context(|| format!("drawing {}", png.display()))?;
     draw(
         SVGBackend::new(&svg, (800, 500)).into_drawing_area(),
-        &points,
+        points,
         references,
     )
     .with_context(|| format!("drawing {}", svg.display()))?;

@@ -115,7 +115,12 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         .context("starting the tokio runtime")?;
     let result = runtime.block_on(supervise(&options, run, &config_path));
     remove_shared_memory(run);
-    let final_error_m = result?;
+    result?;
+    let errors = crate::plot::read_errors(dir)?;
+    let final_error_m = errors
+        .last()
+        .map(|&(_, e)| e)
+        .with_context(|| format!("{} has no epoch row", dir.join("metrics.csv").display()))?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
     let random_error_m = armarl_bs_coordinator::episode::random_policy_error(c)
         .context("evaluating the random policy")?;
@@ -123,6 +128,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         .context("evaluating the heuristic")?;
     crate::plot::plot_errors(
         dir,
+        &errors,
         &[
             ("random policy", random_error_m),
             ("heuristic", heuristic_error_m),
@@ -154,7 +160,7 @@ enum Member {
     Thread,
 }
 
-async fn supervise(options: &TrainOptions, run: RunId, config_path: &Path) -> anyhow::Result<f64> {
+async fn supervise(options: &TrainOptions, run: RunId, config_path: &Path) -> anyhow::Result<()> {
     let c = &options.config;
     let dir = &options.out;
     let roles = members(c);
@@ -371,8 +377,7 @@ async fn supervise(options: &TrainOptions, run: RunId, config_path: &Path) -> an
     if !done {
         bail!("every role exited but the BS never said the run was done");
     }
-    let _ = last_error;
-    final_error(dir)
+    Ok(())
 }
 
 fn stop_members(members: &[Member], shutdown: &Shutdown) {
@@ -383,26 +388,6 @@ fn stop_members(members: &[Member], shutdown: &Shutdown) {
             unsafe { libc::kill(*pid as i32, libc::SIGTERM) };
         }
     }
-}
-
-/// The last evaluation's mean error, read back from `metrics.csv`.
-fn final_error(dir: &Path) -> anyhow::Result<f64> {
-    let path = dir.join("metrics.csv");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let last = text
-        .lines()
-        .skip(1)
-        .last()
-        .with_context(|| format!("{} has no epoch row", path.display()))?;
-    let col = armarl_bs_coordinator::role::METRICS_HEADER
-        .split(',')
-        .position(|h| h == "mean_error_m")
-        .unwrap_or(3);
-    last.split(',')
-        .nth(col)
-        .and_then(|v| v.parse().ok())
-        .with_context(|| format!("{}: no mean error in `{last}`", path.display()))
 }
 
 fn listen_progress<S: Transport>(
