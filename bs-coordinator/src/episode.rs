@@ -15,19 +15,63 @@ use armarl_sim_world::world::WorldConfigError;
 use crate::positioning::{Positioner, SolveOptions};
 use crate::reward::reward;
 
+/// Tallies of one episode, or of several added together: what an epoch's metrics are
+/// computed from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Totals {
+    pub episodes: u64,
+    pub slots: u64,
+    pub error_sum_m: f64,
+    pub sq_error_sum_m2: f64,
+    pub reward_sum: f64,
+    /// Reports sent, and those that missed their deadline.
+    pub reports: u64,
+    pub missed: u64,
+    pub violations: u64,
+}
+
+impl Totals {
+    /// Adds another set of tallies (an episode's to an epoch's).
+    pub fn add(&mut self, o: &Totals) {
+        self.episodes += o.episodes;
+        self.slots += o.slots;
+        self.error_sum_m += o.error_sum_m;
+        self.sq_error_sum_m2 += o.sq_error_sum_m2;
+        self.reward_sum += o.reward_sum;
+        self.reports += o.reports;
+        self.missed += o.missed;
+        self.violations += o.violations;
+    }
+
+    pub fn mean_error_m(&self) -> f64 {
+        self.error_sum_m / self.slots.max(1) as f64
+    }
+
+    pub fn mse_m2(&self) -> f64 {
+        self.sq_error_sum_m2 / self.slots.max(1) as f64
+    }
+
+    pub fn mean_reward(&self) -> f64 {
+        self.reward_sum / self.slots.max(1) as f64
+    }
+
+    /// Share of the reports that missed their deadline.
+    pub fn miss_rate(&self) -> f64 {
+        self.missed as f64 / self.reports.max(1) as f64
+    }
+
+    pub fn violations_per_episode(&self) -> f64 {
+        self.violations as f64 / self.episodes.max(1) as f64
+    }
+}
+
 /// One episode's running score.
 #[derive(Debug, Clone)]
 pub struct EpisodeScore {
     positioner: Positioner,
     reward_config: armarl_protocol::config::Reward,
     pub rewards: Vec<f32>,
-    pub error_sum_m: f64,
-    pub sq_error_sum_m2: f64,
-    pub slots: u64,
-    /// Reports that missed their deadline, and reports sent.
-    pub missed: u64,
-    pub reports: u64,
-    pub violations: u64,
+    pub totals: Totals,
 }
 
 impl EpisodeScore {
@@ -41,12 +85,10 @@ impl EpisodeScore {
             ),
             reward_config: c.reward.clone(),
             rewards: Vec::with_capacity(c.motion.episode_slots),
-            error_sum_m: 0.0,
-            sq_error_sum_m2: 0.0,
-            slots: 0,
-            missed: 0,
-            reports: 0,
-            violations: 0,
+            totals: Totals {
+                episodes: 1,
+                ..Totals::default()
+            },
         }
     }
 
@@ -67,19 +109,21 @@ impl EpisodeScore {
     ) -> Vec3 {
         let estimate = self.positioner.estimate(active, delivered).position;
         let xi = (estimate - truth).norm();
-        self.error_sum_m += xi;
-        self.sq_error_sum_m2 += xi * xi;
-        self.slots += 1;
-        self.reports += sent;
-        self.missed += missed;
-        self.violations += u64::from(violations);
-        self.rewards
-            .push(reward(&self.reward_config, xi, violations) as f32);
+        let r = reward(&self.reward_config, xi, violations) as f32;
+        let t = &mut self.totals;
+        t.error_sum_m += xi;
+        t.sq_error_sum_m2 += xi * xi;
+        t.reward_sum += f64::from(r);
+        t.slots += 1;
+        t.reports += sent;
+        t.missed += missed;
+        t.violations += u64::from(violations);
+        self.rewards.push(r);
         estimate
     }
 
     pub fn mean_error_m(&self) -> f64 {
-        self.error_sum_m / self.slots.max(1) as f64
+        self.totals.mean_error_m()
     }
 }
 

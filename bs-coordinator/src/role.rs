@@ -30,7 +30,7 @@ use armarl_sim_world::observe::ObservationLayout;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::WaitSet;
 
-use crate::episode::EpisodeScore;
+use crate::episode::{EpisodeScore, Totals};
 use crate::learner::{AgentBatch, BsConfig, BsError, BsLearner};
 
 #[derive(Debug, thiserror::Error)]
@@ -413,35 +413,6 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
     Ok(())
 }
 
-/// Tallies over a set of episodes.
-#[derive(Debug, Default)]
-struct Tally {
-    episodes: u64,
-    error_sum: f64,
-    sq_sum: f64,
-    slots: u64,
-    reward_sum: f64,
-    missed: u64,
-    reports: u64,
-    violations: u64,
-}
-
-impl Tally {
-    fn add(&mut self, s: &EpisodeScore) {
-        self.episodes += 1;
-        self.error_sum += s.error_sum_m;
-        self.sq_sum += s.sq_error_sum_m2;
-        self.slots += s.slots;
-        self.reward_sum += s.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
-        self.missed += s.missed;
-        self.reports += s.reports;
-        self.violations += s.violations;
-    }
-    fn mean_error(&self) -> f64 {
-        self.error_sum / self.slots.max(1) as f64
-    }
-}
-
 struct Files {
     metrics: BufWriter<File>,
     timing: BufWriter<File>,
@@ -512,7 +483,7 @@ fn schedule<S: Transport>(
     for epoch in 0..c.epochs.count as u64 {
         let started = Instant::now();
         let mut clock = Clock::default();
-        let mut train = Tally::default();
+        let mut train = Totals::default();
         let mut losses = Vec::new();
         for _ in 0..c.epochs.train_episodes {
             let id = EpisodeId::train(train_index);
@@ -520,8 +491,8 @@ fn schedule<S: Transport>(
             let t0 = Instant::now();
             let score = run_episode(ctx, id)?;
             clock.acting += t0.elapsed();
-            clock.slots += score.slots;
-            train.add(&score);
+            clock.slots += score.totals.slots;
+            train.add(&score.totals);
             if let Some(learner) = learner.as_mut() {
                 learner.store_episode(id, score.rewards);
                 if let Some(ids) = learner.sample_batch() {
@@ -541,35 +512,35 @@ fn schedule<S: Transport>(
                 ..Progress::default()
             })?;
         }
-        let mut eval = Tally::default();
+        let mut eval = Totals::default();
         for e in 0..c.epochs.eval_episodes as u64 {
             let t0 = Instant::now();
             let score = run_episode(ctx, EpisodeId::eval(e))?;
             clock.acting += t0.elapsed();
-            clock.slots += score.slots;
-            eval.add(&score);
+            clock.slots += score.totals.slots;
+            eval.add(&score.totals);
         }
         let saved = checkpoint(ctx, learner.as_ref(), files.as_ref(), epoch)?;
         let epsilon = saved.first().map(|s| s.epsilon).unwrap_or(0.0);
         let slowest = |f: fn(&Status) -> f64| saved.iter().map(f).fold(0.0, f64::max);
-        let mse = eval.sq_sum / eval.slots.max(1) as f64;
+        let mse = eval.mse_m2();
         let metrics = EpochMetrics {
             epoch,
             train_episodes: train_index,
             updates,
-            mean_error_m: eval.mean_error(),
+            mean_error_m: eval.mean_error_m(),
             mse_m2: mse,
             rmse_m: mse.sqrt(),
-            mean_reward: eval.reward_sum / eval.slots.max(1) as f64,
+            mean_reward: eval.mean_reward(),
             loss: if losses.is_empty() {
                 f64::NAN
             } else {
                 losses.iter().sum::<f64>() / losses.len() as f64
             },
             epsilon,
-            deadline_miss_rate: eval.missed as f64 / eval.reports.max(1) as f64,
-            violations_per_episode: eval.violations as f64 / eval.episodes.max(1) as f64,
-            train_mean_error_m: train.mean_error(),
+            deadline_miss_rate: eval.miss_rate(),
+            violations_per_episode: eval.violations_per_episode(),
+            train_mean_error_m: train.mean_error_m(),
         };
         let elapsed = started.elapsed().as_secs_f64();
         let timing = format!(
