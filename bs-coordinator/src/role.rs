@@ -330,12 +330,8 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
                 &ctx.ports.agents[slot].control,
             )
         };
-        let got_sender = Sender::from_code(hello.stamp.sender);
-        if hello.stamp.run_id != ctx.run.0 || got_sender != sender {
-            tracing::warn!(
-                "ignored a hello on {role}'s service from {got_sender} of run {:016x}",
-                hello.stamp.run_id
-            );
+        if let Err(e) = hello.stamp.check_origin(&role, ctx.run, sender) {
+            tracing::warn!("ignored a hello: {e}");
             continue;
         }
         if hello.what != status::HELLO {

@@ -122,13 +122,7 @@ impl Stamp {
 
     /// Checks run id, version and sender, in that order.
     pub fn check(&self, service: &str, run: RunId, sender: Sender) -> Result<(), WireError> {
-        if self.run_id != run.0 {
-            return Err(WireError::RunId {
-                service: service.into(),
-                got: self.run_id,
-                expected: run.0,
-            });
-        }
+        self.check_run(service, run)?;
         if self.version != PROTOCOL_VERSION {
             return Err(WireError::Version {
                 service: service.into(),
@@ -136,6 +130,28 @@ impl Stamp {
                 expected: PROTOCOL_VERSION,
             });
         }
+        self.check_sender(service, sender)
+    }
+
+    /// Checks run id and sender but not the version: what a hello is checked with, whose
+    /// version the BS answers with a refusal rather than drops.
+    pub fn check_origin(&self, service: &str, run: RunId, sender: Sender) -> Result<(), WireError> {
+        self.check_run(service, run)?;
+        self.check_sender(service, sender)
+    }
+
+    fn check_run(&self, service: &str, run: RunId) -> Result<(), WireError> {
+        if self.run_id != run.0 {
+            return Err(WireError::RunId {
+                service: service.into(),
+                got: self.run_id,
+                expected: run.0,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_sender(&self, service: &str, sender: Sender) -> Result<(), WireError> {
         let got = Sender::from_code(self.sender);
         if got != sender {
             return Err(WireError::Sender {
@@ -639,6 +655,11 @@ mod tests {
         );
         let e = s.check("x", run, Sender::Agent(3)).unwrap_err();
         assert!(e.to_string().contains("agent 2 where agent 3"), "{e}");
+        // A hello's origin is checked without its version, which the BS answers itself.
+        let newer = s.with_version(PROTOCOL_VERSION + 1);
+        assert!(newer.check_origin("x", run, Sender::Agent(2)).is_ok());
+        assert!(newer.check_origin("x", RunId(8), Sender::Agent(2)).is_err());
+        assert!(newer.check_origin("x", run, Sender::World).is_err());
     }
 
     #[test]
