@@ -12,7 +12,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::ids::{EpisodeKind, RunId};
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
-    Inbox, Outbox, Transport, TransportError, Wire, attach, wait_for,
+    Inbox, Outbox, Sample, Transport, TransportError, Wire, attach, wait_for,
 };
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
@@ -144,10 +144,11 @@ struct Running {
     next_slot: u32,
 }
 
-enum Next {
+/// The next message, checked; bulk payloads stay in the shared memory they arrived in.
+enum Next<S: Transport> {
     Control(Control),
-    Obs(Observation, Vec<f32>),
-    Update(UpdateRequest, Vec<u64>),
+    Obs(Sample<S, [f32], Observation>),
+    Update(Sample<S, [u64], UpdateRequest>),
 }
 
 /// Runs agent `options.index` until the BS says stop.
@@ -276,7 +277,8 @@ pub fn run<S: Transport>(
                 }
                 other => return Err(AgentRoleError::Command(other)),
             },
-            Next::Obs(o, values) => {
+            Next::Obs(sample) => {
+                let (o, values) = (*sample.user_header(), sample.payload());
                 let slot = o.slot;
                 match &running {
                     None => {
@@ -296,7 +298,7 @@ pub fn run<S: Transport>(
                     }
                 }
                 let action = match &mut brain {
-                    Brain::Learner(a) => a.act(&values)?,
+                    Brain::Learner(a) => a.act(values)?,
                     Brain::Heuristic(p) => {
                         let after = slot.checked_sub(1).unwrap_or(u32::MAX);
                         if let Some(inbox) = &ports.estimate {
@@ -328,7 +330,7 @@ pub fn run<S: Transport>(
                                 },
                             )?;
                         }
-                        p.act(&values, estimate)
+                        p.act(values, estimate)
                     }
                 };
                 ports.action.send(
@@ -350,7 +352,8 @@ pub fn run<S: Transport>(
                     r.next_slot = slot + 1;
                 }
             }
-            Next::Update(req, codes) => {
+            Next::Update(sample) => {
+                let (req, codes) = (*sample.user_header(), sample.payload());
                 let Brain::Learner(agent) = &mut brain else {
                     return Err(AgentRoleError::Kind {
                         index,
@@ -374,7 +377,7 @@ pub fn run<S: Transport>(
                     },
                     &[&out.q_taken, &out.chi, &out.q_target, &out.chi_target],
                 )?;
-                let (sync, grads) = wait_for(
+                let (sync, grads_sample) = wait_for(
                     &waitset,
                     &listeners,
                     wire.shutdown(),
@@ -393,10 +396,10 @@ pub fn run<S: Transport>(
                             .and_then(|_| {
                                 check_payload(name, s.payload(), gradients_len(b, t, h))
                             })?;
-                        Ok(Some((g.sync_targets == 1, s.payload().to_vec())))
+                        Ok(Some((g.sync_targets == 1, s)))
                     },
                 )?;
-                let (dq, dchi) = grads.split_at(b * t);
+                let (dq, dchi) = grads_sample.payload().split_at(b * t);
                 let t1 = std::time::Instant::now();
                 agent.update_backward(dq, dchi)?;
                 backward_s += t1.elapsed().as_secs_f64();
@@ -412,7 +415,7 @@ fn poll<S: Transport>(
     ports: &Ports<S>,
     run: RunId,
     obs_len: usize,
-) -> Result<Option<Next>, AgentRoleError> {
+) -> Result<Option<Next<S>>, AgentRoleError> {
     if let Some(c) = ports.membership.poll(run)? {
         return Ok(Some(Next::Control(c)));
     }
@@ -421,14 +424,14 @@ fn poll<S: Transport>(
         let name = ports.update.name();
         u.stamp.check(name, run, Sender::Bs)?;
         expect_field(name, "payload length", s.payload().len(), u.batch as usize)?;
-        return Ok(Some(Next::Update(u, s.payload().to_vec())));
+        return Ok(Some(Next::Update(s)));
     }
     if let Some(s) = ports.obs.try_recv()? {
         let o = *s.user_header();
         let name = ports.obs.name();
         o.stamp.check(name, run, Sender::World)?;
         check_payload(name, s.payload(), obs_len)?;
-        return Ok(Some(Next::Obs(o, s.payload().to_vec())));
+        return Ok(Some(Next::Obs(s)));
     }
     Ok(None)
 }

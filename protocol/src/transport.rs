@@ -18,7 +18,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::sample::Sample;
+pub use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::waitset::WaitSetAttachmentError;
 use serde::{Deserialize, Serialize};
@@ -88,12 +88,19 @@ pub struct CommLog(Rc<RefCell<BTreeMap<String, CommRow>>>);
 impl CommLog {
     fn add(&self, service: &str, from: &str, to: &str, header: usize, payload: usize) {
         let mut map = self.0.borrow_mut();
-        let row = map.entry(service.to_string()).or_insert_with(|| CommRow {
-            service: service.into(),
-            from: from.into(),
-            to: to.into(),
-            ..CommRow::default()
-        });
+        // Looked up by reference: the key is allocated once, not on every send.
+        if !map.contains_key(service) {
+            let row = CommRow {
+                service: service.into(),
+                from: from.into(),
+                to: to.into(),
+                ..CommRow::default()
+            };
+            map.insert(service.to_string(), row);
+        }
+        let Some(row) = map.get_mut(service) else {
+            return;
+        };
         row.messages += 1;
         row.header_bytes += header as u64;
         row.payload_bytes += payload as u64;
