@@ -25,6 +25,16 @@ pub enum NetKind {
     Mlp,
 }
 
+impl NetKind {
+    /// The name checkpoints and the CLI use.
+    pub fn name(self) -> &'static str {
+        match self {
+            NetKind::Gru => "gru",
+            NetKind::Mlp => "mlp",
+        }
+    }
+}
+
 /// How the output layer scores the joint actions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Head {

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use armarl_nn::checkpoint::{CheckpointError, epoch_dir};
+use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::{EpisodeKind, RunId};
@@ -16,12 +16,11 @@ use armarl_protocol::transport::{
 };
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
-use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
+use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::membership::{Control, Status, command, kind, status};
+use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
-use armarl_protocol::wire::{
-    Sender, Stamp, WireError, check_payload, episode_from_code, expect_field, names,
-};
+use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, expect_field, names};
 use armarl_sim_world::Vec3;
 use armarl_sim_world::motion::ActionSpace;
 
@@ -81,6 +80,18 @@ pub struct AgentRoleOptions {
     /// The protocol version said in the hello: [`PROTOCOL_VERSION`] except in tests of
     /// the BS's refusal.
     pub hello_version: u32,
+    /// This process's number among the processes started for this index (see
+    /// `Status::instance`).
+    pub instance: u32,
+    /// Continue from the checkpoint of this epoch (a restarted or resumed run).
+    pub resume_epoch: Option<u64>,
+    /// Join a running cluster to replace its agent of this index at the next epoch
+    /// boundary (`armarl swap`).
+    pub replace: bool,
+    /// Start from the networks (and optimizer state) of this checkpoint file.
+    pub networks: Option<PathBuf>,
+    /// Fault injection for tests: the forward tensors of this update carry a NaN.
+    pub poison_update: Option<u64>,
 }
 
 impl AgentRoleOptions {
@@ -90,6 +101,11 @@ impl AgentRoleOptions {
             kind,
             checkpoint_dir: None,
             hello_version: PROTOCOL_VERSION,
+            instance: 0,
+            resume_epoch: None,
+            replace: false,
+            networks: None,
+            poison_update: None,
         }
     }
 }
@@ -106,8 +122,10 @@ pub enum AgentRoleError {
     Transport(#[from] TransportError),
     #[error(transparent)]
     Agent(#[from] AgentError),
-    #[error("saving the checkpoint: {0}")]
+    #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error("agent {index}: {what} needs a checkpoint folder (--out)")]
+    NoCheckpointDir { index: usize, what: &'static str },
     #[error("agent {index} is {kind} and cannot {what}")]
     Kind {
         index: usize,
@@ -149,6 +167,8 @@ enum Next<S: Transport> {
     Control(Control),
     Obs(Sample<S, [f32], Observation>),
     Update(Sample<S, [u64], UpdateRequest>),
+    /// A replacement dropped messages meant for the running agent.
+    Dropped,
 }
 
 /// Runs agent `options.index` until the BS says stop.
@@ -176,9 +196,29 @@ pub fn run<S: Transport>(
             Brain::Learner(Box::new(Agent::new(config.clone())))
         }
     };
+    let own_checkpoint = |epoch: u64| -> Result<PathBuf, AgentRoleError> {
+        options
+            .checkpoint_dir
+            .as_deref()
+            .map(|d| checkpoint_path(d, epoch, index))
+            .ok_or(AgentRoleError::NoCheckpointDir {
+                index,
+                what: "resuming",
+            })
+    };
+    if let Brain::Learner(a) = &mut brain {
+        if let Some(epoch) = options.resume_epoch {
+            a.load(&own_checkpoint(epoch)?)?;
+            tracing::info!(agent = index, epoch, steps = a.steps, "resumed");
+        }
+        if let Some(file) = &options.networks {
+            a.load_networks(file)?;
+            tracing::info!(agent = index, file = %file.display(), "networks loaded");
+        }
+    }
     let (b_max, t, h) = (c.learning.batch_episodes, config.slots, config.hidden);
     let ports = Ports {
-        membership: Membership::open(wire, &role, Sender::Agent(index as u32))?,
+        membership: Membership::open(wire, &role, Sender::Agent(index as u32), options.instance)?,
         obs: wire.inbox(&names::obs(run, index))?,
         action: wire.outbox(&names::action(run, index), 0, &role, "world")?,
         update: wire.inbox(&names::update(run, count))?,
@@ -216,7 +256,11 @@ pub fn run<S: Transport>(
         run,
         Status {
             stamp: Stamp::new(run, Sender::Agent(index as u32)).with_version(options.hello_version),
-            what: status::HELLO,
+            what: if options.replace {
+                status::JOIN
+            } else {
+                status::HELLO
+            },
             kind: options.kind.code(),
             actions,
             chi,
@@ -227,7 +271,16 @@ pub fn run<S: Transport>(
         wire.shutdown(),
         hello_timeout,
     )?;
-    tracing::info!(agent = index, kind = options.kind.name(), "agent joined");
+    tracing::info!(
+        agent = index,
+        kind = options.kind.name(),
+        instance = options.instance,
+        replacing = options.replace,
+        "agent joined"
+    );
+    // A replacement stays passive, dropping what the running agent is sent, until the BS
+    // activates it at an epoch boundary.
+    let mut active = !options.replace;
 
     let stamp = Stamp::new(run, Sender::Agent(index as u32));
     let mut running: Option<Running> = None;
@@ -241,25 +294,44 @@ pub fn run<S: Transport>(
             wire.shutdown(),
             timeout,
             || format!("agent {index}'s next message"),
-            || poll(&ports, run, config.obs_dim),
+            || poll(&ports, run, config.obs_dim, b_max, active),
         )?;
         match next {
+            Next::Dropped => continue,
             Next::Control(ctl) => match ctl.command {
                 command::STOP => {
                     tracing::info!(agent = index, "stopping on the BS's command");
                     return Ok(());
                 }
-                command::CHECKPOINT => {
-                    let (steps, epsilon) = match &brain {
-                        Brain::Learner(a) => {
-                            if let Some(dir) = &options.checkpoint_dir {
-                                let path = checkpoint_path(dir, ctl.epoch, index);
-                                a.save(&path)?;
-                            }
-                            (a.steps, a.epsilon())
-                        }
-                        Brain::Heuristic(_) => (0, 0.0),
-                    };
+                command::ACTIVATE if !active => {
+                    // Take over the UAV's experience from the agent being replaced, then
+                    // be this epoch's checkpoint of the index.
+                    let path = own_checkpoint(ctl.epoch)?;
+                    if let Brain::Learner(a) = &mut brain {
+                        a.load_state(&path)?;
+                    }
+                    save(&brain, &path, index)?;
+                    drain(&ports)?;
+                    active = true;
+                    let (steps, epsilon) = brain.progress();
+                    ports.membership.send_status(
+                        Status {
+                            what: status::ACTIVE,
+                            kind: options.kind.code(),
+                            epoch: ctl.epoch,
+                            steps,
+                            epsilon,
+                            ..Status::default()
+                        },
+                        run,
+                    )?;
+                    tracing::info!(agent = index, epoch = ctl.epoch, steps, "took over");
+                }
+                command::CHECKPOINT if active => {
+                    if let Some(dir) = &options.checkpoint_dir {
+                        save(&brain, &checkpoint_path(dir, ctl.epoch, index), index)?;
+                    }
+                    let (steps, epsilon) = brain.progress();
                     ports.membership.send_status(
                         Status {
                             what: status::SAVED,
@@ -313,19 +385,7 @@ pub fn run<S: Transport>(
                                         return Ok(None);
                                     };
                                     let e = *s.user_header();
-                                    e.stamp
-                                        .check(inbox.name(), run, Sender::Bs)
-                                        .and_then(|_| {
-                                            expect_field(
-                                                inbox.name(),
-                                                "episode",
-                                                e.episode,
-                                                o.episode,
-                                            )
-                                        })
-                                        .and_then(|_| {
-                                            expect_field(inbox.name(), "slot", e.slot, after)
-                                        })?;
+                                    validate::estimate(inbox.name(), &e, run, (o.episode, after))?;
                                     Ok(Some(Vec3::from(e.position)))
                                 },
                             )?;
@@ -364,7 +424,11 @@ pub fn run<S: Transport>(
                 let ids: Vec<_> = codes.iter().map(|&c| episode_from_code(c)).collect();
                 let b = ids.len();
                 let t0 = std::time::Instant::now();
-                let out = agent.update_forward(&ids)?;
+                let mut out = agent.update_forward(&ids)?;
+                if options.poison_update == Some(req.update) {
+                    tracing::warn!(update = req.update, "fault injection: a NaN in Q");
+                    out.q_taken[0] = f32::NAN;
+                }
                 forward_s += t0.elapsed().as_secs_f64();
                 ports.tensors.send(
                     Tensors {
@@ -377,7 +441,13 @@ pub fn run<S: Transport>(
                     },
                     &[&out.q_taken, &out.chi, &out.q_target, &out.chi_target],
                 )?;
-                let (sync, grads_sample) = wait_for(
+                let want = UpdateShape {
+                    update: req.update,
+                    batch: b,
+                    slots: t,
+                    chi: h,
+                };
+                let grads_sample = wait_for(
                     &waitset,
                     &listeners,
                     wire.shutdown(),
@@ -387,18 +457,27 @@ pub fn run<S: Transport>(
                         let Some(s) = ports.grads.try_recv()? else {
                             return Ok(None);
                         };
-                        let g = *s.user_header();
-                        let name = ports.grads.name();
-                        g.stamp
-                            .check(name, run, Sender::Bs)
-                            .and_then(|_| expect_field(name, "update", g.update, req.update))
-                            .and_then(|_| expect_field(name, "batch", g.batch as usize, b))
-                            .and_then(|_| {
-                                check_payload(name, s.payload(), gradients_len(b, t, h))
-                            })?;
-                        Ok(Some((g.sync_targets == 1, s)))
+                        validate::gradients(
+                            ports.grads.name(),
+                            s.user_header(),
+                            s.payload(),
+                            run,
+                            want,
+                        )?;
+                        Ok(Some(s))
                     },
                 )?;
+                let g = *grads_sample.user_header();
+                if g.skipped == 1 {
+                    tracing::warn!(
+                        agent = index,
+                        update = req.update,
+                        "the BS skipped this update (a value was not finite)"
+                    );
+                    agent.discard_update();
+                    continue;
+                }
+                let sync = g.sync_targets == 1;
                 let (dq, dchi) = grads_sample.payload().split_at(b * t);
                 let t1 = std::time::Instant::now();
                 agent.update_backward(dq, dchi)?;
@@ -415,23 +494,88 @@ fn poll<S: Transport>(
     ports: &Ports<S>,
     run: RunId,
     obs_len: usize,
+    batch_max: usize,
+    active: bool,
 ) -> Result<Option<Next<S>>, AgentRoleError> {
     if let Some(c) = ports.membership.poll(run)? {
+        validate::control(ports.membership.control.name(), &c, run)?;
         return Ok(Some(Next::Control(c)));
     }
+    if !active {
+        // A replacement waiting for its turn: what the running agent is sent is not for it.
+        return Ok(drain(ports)?.then_some(Next::Dropped));
+    }
     if let Some(s) = ports.update.try_recv()? {
-        let u = *s.user_header();
-        let name = ports.update.name();
-        u.stamp.check(name, run, Sender::Bs)?;
-        expect_field(name, "payload length", s.payload().len(), u.batch as usize)?;
+        validate::update_request(
+            ports.update.name(),
+            s.user_header(),
+            s.payload(),
+            run,
+            batch_max,
+        )?;
         return Ok(Some(Next::Update(s)));
     }
     if let Some(s) = ports.obs.try_recv()? {
-        let o = *s.user_header();
-        let name = ports.obs.name();
-        o.stamp.check(name, run, Sender::World)?;
-        check_payload(name, s.payload(), obs_len)?;
+        validate::observation(ports.obs.name(), s.user_header(), s.payload(), run, obs_len)?;
         return Ok(Some(Next::Obs(s)));
     }
     Ok(None)
+}
+
+/// Drops every unread data message; says whether there was any.
+fn drain<S: Transport>(ports: &Ports<S>) -> Result<bool, TransportError> {
+    let mut any = false;
+    while ports.obs.try_recv()?.is_some() {
+        any = true;
+    }
+    while ports.update.try_recv()?.is_some() {
+        any = true;
+    }
+    while ports.grads.try_recv()?.is_some() {
+        any = true;
+    }
+    if let Some(e) = &ports.estimate {
+        while e.try_recv()?.is_some() {
+            any = true;
+        }
+    }
+    Ok(any)
+}
+
+/// Saves what the agent carries over an epoch boundary; a heuristic has no networks and
+/// writes its kind only (so that a resumed run restarts the same kind).
+fn save(brain: &Brain, path: &Path, index: usize) -> Result<(), CheckpointError> {
+    match brain {
+        Brain::Learner(a) => a.save(path),
+        Brain::Heuristic(_) => {
+            let mut set = TensorSet::new();
+            set.add_metadata("kind", AgentKind::Heuristic.name());
+            set.add_metadata("agent_index", &index.to_string());
+            set.save(path)
+        }
+    }
+}
+
+impl Brain {
+    /// Training steps acted and ε after them.
+    fn progress(&self) -> (u64, f64) {
+        match self {
+            Brain::Learner(a) => (a.steps, a.epsilon()),
+            Brain::Heuristic(_) => (0, 0.0),
+        }
+    }
+}
+
+/// The kind written in an agent checkpoint (`gru`, `mlp` or `heuristic`).
+pub fn checkpoint_kind(path: &Path) -> Result<AgentKind, CheckpointError> {
+    let ck = Checkpoint::open(path)?;
+    let found = ck.metadata("kind");
+    found
+        .as_deref()
+        .and_then(AgentKind::parse)
+        .ok_or_else(|| CheckpointError::Metadata {
+            path: path.display().to_string(),
+            key: "kind".into(),
+            found,
+        })
 }

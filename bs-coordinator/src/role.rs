@@ -3,6 +3,8 @@
 //! update after each once the replay holds a batch, then the greedy evaluation episodes —
 //! positioning the target every slot, and writes the run's metrics and checkpoints.
 
+use std::cell::{Cell, RefCell};
+use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -20,10 +22,9 @@ use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::bs_to_launcher::{self, Progress};
 use armarl_protocol::wire::membership::{Control, Status, command, kind, refusal, status};
+use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
-use armarl_protocol::wire::{
-    Sender, Stamp, WireError, check_payload, episode_code, expect_field, names,
-};
+use armarl_protocol::wire::{Sender, Stamp, WireError, episode_code, expect_field, names};
 use armarl_sim_world::Vec3;
 use armarl_sim_world::motion::ActionSpace;
 use armarl_sim_world::observe::ObservationLayout;
@@ -56,6 +57,10 @@ pub enum BsRoleError {
         #[source]
         source: std::io::Error,
     },
+    #[error("peers died without closing their connection: {peers}")]
+    PeerDied { peers: String },
+    #[error("resuming from {path}: {why}")]
+    Resume { path: String, why: String },
     #[error("{role} said status {what} where a hello was expected")]
     NotHello { role: String, what: u32 },
 }
@@ -65,6 +70,9 @@ pub enum BsRoleError {
 pub struct BsRoleOptions {
     /// The run folder: `metrics.csv`, `timing.csv`, `checkpoints/`. None: nothing written.
     pub run_dir: Option<PathBuf>,
+    /// Continue after this epoch, from its checkpoints (a restarted or resumed run):
+    /// `metrics.csv` keeps its rows up to that epoch and the next epoch runs again.
+    pub resume_epoch: Option<u64>,
 }
 
 /// One epoch's row of `metrics.csv`: only values the seed determines.
@@ -86,14 +94,16 @@ pub struct EpochMetrics {
     pub violations_per_episode: f64,
     /// Mean error over the epoch's training episodes (exploring).
     pub train_mean_error_m: f64,
+    /// Update rounds skipped so far because a value was not finite (nobody stepped).
+    pub skipped_updates: u64,
 }
 
-pub const METRICS_HEADER: &str = "epoch,train_episodes,updates,mean_error_m,mse_m2,rmse_m,mean_reward,loss,epsilon,deadline_miss_rate,violations_per_episode,train_mean_error_m";
+pub const METRICS_HEADER: &str = "epoch,train_episodes,updates,mean_error_m,mse_m2,rmse_m,mean_reward,loss,epsilon,deadline_miss_rate,violations_per_episode,train_mean_error_m,skipped_updates";
 
 impl EpochMetrics {
     pub fn csv_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.epoch,
             self.train_episodes,
             self.updates,
@@ -105,7 +115,8 @@ impl EpochMetrics {
             self.epsilon,
             self.deadline_miss_rate,
             self.violations_per_episode,
-            self.train_mean_error_m
+            self.train_mean_error_m,
+            self.skipped_updates
         )
     }
 }
@@ -139,6 +150,26 @@ struct Ports<S: Transport> {
     progress: Outbox<S, u8, Progress>,
 }
 
+const CENSUS_EVERY: Duration = Duration::from_secs(1);
+
+/// A process that asked to replace agent `k` (`armarl swap`) and was accepted; it takes
+/// over at the next epoch boundary.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    instance: u32,
+    kind: u32,
+}
+
+/// Who is who among the agents.
+struct Members {
+    /// The running process of each index (its hello's instance).
+    current: Vec<u32>,
+    kinds: Vec<u32>,
+    candidates: Vec<Option<Candidate>>,
+    /// Statuses read (while routing replacements' hellos) but not yet consumed.
+    stash: Vec<VecDeque<Status>>,
+}
+
 struct Ctx<'a, S: Transport> {
     c: &'a RunConfig,
     wire: &'a Wire<S>,
@@ -148,14 +179,20 @@ struct Ctx<'a, S: Transport> {
     waitset: &'a WaitSet<S>,
     listeners: &'a [&'a Listener<S>],
     timeout: Duration,
-    broadcast_estimate: bool,
+    broadcast_estimate: Cell<bool>,
+    members: RefCell<Members>,
+    /// Off while the first hellos are read: then the status inboxes are admission's.
+    routing: Cell<bool>,
+    /// When the run's nodes were last looked at for dead ones.
+    last_census: Cell<Instant>,
 }
 
 impl<S: Transport> Ctx<'_, S> {
+    /// Waits for `poll`; meanwhile a replacement's hello is answered at once.
     fn wait<T>(
         &self,
         what: impl Fn() -> String,
-        poll: impl FnMut() -> Result<Option<T>, BsRoleError>,
+        mut poll: impl FnMut() -> Result<Option<T>, BsRoleError>,
     ) -> Result<T, BsRoleError> {
         wait_for(
             self.waitset,
@@ -163,8 +200,30 @@ impl<S: Transport> Ctx<'_, S> {
             self.wire.shutdown(),
             self.timeout,
             what,
-            poll,
+            || {
+                self.route_statuses()?;
+                self.check_peers()?;
+                poll()
+            },
         )
+    }
+
+    /// Fails, naming them, if peers died without closing their node (killed, crashed):
+    /// looked at about once a second, so a dead peer is noticed within a second instead of
+    /// after the peer timeout.
+    fn check_peers(&self) -> Result<(), BsRoleError> {
+        if self.last_census.get().elapsed() < CENSUS_EVERY {
+            return Ok(());
+        }
+        self.last_census.set(Instant::now());
+        let dead = self.wire.dead_peers();
+        if dead.is_empty() {
+            Ok(())
+        } else {
+            Err(BsRoleError::PeerDied {
+                peers: dead.join(", "),
+            })
+        }
     }
 
     fn control(&self, command: u32) -> Control {
@@ -172,6 +231,14 @@ impl<S: Transport> Ctx<'_, S> {
             stamp: self.stamp,
             command,
             ..Control::default()
+        }
+    }
+
+    /// A command to the running process of agent `k`.
+    fn agent_control(&self, k: usize, command: u32) -> Control {
+        Control {
+            instance: self.members.borrow().current[k],
+            ..self.control(command)
         }
     }
 
@@ -188,9 +255,175 @@ impl<S: Transport> Ctx<'_, S> {
     fn stop_all(&self) {
         let stop = self.control(command::STOP);
         let _ = self.ports.world_control.send(stop, &[]);
-        for a in &self.ports.agents {
-            let _ = a.control.send(stop, &[]);
+        let m = self.members.borrow();
+        for (i, a) in self.ports.agents.iter().enumerate() {
+            let _ = a.control.send(
+                Control {
+                    instance: m.current[i],
+                    ..stop
+                },
+                &[],
+            );
+            if let Some(c) = m.candidates[i] {
+                let _ = a.control.send(
+                    Control {
+                        instance: c.instance,
+                        ..stop
+                    },
+                    &[],
+                );
+            }
         }
+    }
+
+    /// Why the hello of agent `k` (or the world, `k` = agent count) does not fit: the
+    /// refusal code, the value expected and the value sent.
+    fn misfit(&self, k: usize, hello: &Status) -> Option<(u32, u64, u64)> {
+        let c = self.c;
+        let mut checks: Vec<(u32, u64, u64)> = vec![(
+            refusal::VERSION,
+            u64::from(PROTOCOL_VERSION),
+            u64::from(hello.stamp.version),
+        )];
+        if k < c.uav_count() {
+            let space = ActionSpace::new(&c.motion, c.fas.ports);
+            let layout = ObservationLayout {
+                csi: c.fas.csi,
+                paths: c.report.paths,
+                ports: c.fas.ports,
+            };
+            let expect_kind = match c.learning.algo {
+                Algo::Heuristic => Some(kind::HEURISTIC),
+                _ => None,
+            };
+            let kind_ok = match expect_kind {
+                Some(want) => hello.kind == want,
+                None => hello.kind == kind::GRU || hello.kind == kind::MLP,
+            };
+            if !kind_ok {
+                checks.push((
+                    refusal::KIND,
+                    u64::from(expect_kind.unwrap_or(kind::GRU)),
+                    u64::from(hello.kind),
+                ));
+            }
+            checks.push((refusal::ACTIONS, space.count(k) as u64, hello.actions));
+            if hello.kind != kind::HEURISTIC {
+                checks.push((refusal::CHI, c.learning.hidden as u64, u64::from(hello.chi)));
+            }
+            checks.push((
+                refusal::OBSERVATION,
+                layout.len(k) as u64,
+                u64::from(hello.obs_len),
+            ));
+        }
+        checks.into_iter().find(|(_, e, g)| e != g)
+    }
+
+    /// Reads every agent's status inbox: a replacement's hello is answered, statuses of
+    /// the running processes and accepted replacements are kept for whoever waits for
+    /// them, anything else is logged and dropped.
+    fn route_statuses(&self) -> Result<(), BsRoleError> {
+        if !self.routing.get() {
+            return Ok(());
+        }
+        for (i, a) in self.ports.agents.iter().enumerate() {
+            while let Some(sample) = a.status.try_recv()? {
+                let st = *sample.user_header();
+                let name = a.status.name();
+                if let Err(e) = st
+                    .stamp
+                    .check_origin(name, self.run, Sender::Agent(i as u32))
+                {
+                    tracing::warn!("dropped a status: {e}");
+                    continue;
+                }
+                if st.what == status::JOIN {
+                    self.consider_join(i, &st)?;
+                    continue;
+                }
+                let mut m = self.members.borrow_mut();
+                let known = st.instance == m.current[i]
+                    || m.candidates[i].is_some_and(|c| c.instance == st.instance);
+                if known && st.stamp.version == PROTOCOL_VERSION {
+                    m.stash[i].push_back(st);
+                } else {
+                    tracing::warn!(
+                        "{name}: dropped status {} of instance {} (running: {})",
+                        st.what,
+                        st.instance,
+                        m.current[i]
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Answers a replacement's hello: refused (the running agent goes on) or accepted to
+    /// take over at the next epoch boundary.
+    fn consider_join(&self, k: usize, hello: &Status) -> Result<(), BsRoleError> {
+        let role = names::agent_role(k);
+        let control = &self.ports.agents[k].control;
+        let addressed = |c: Control| Control {
+            instance: hello.instance,
+            ..c
+        };
+        let pending = {
+            let m = self.members.borrow();
+            (hello.instance == m.current[k] || m.candidates[k].is_some()).then_some((
+                refusal::PENDING,
+                0,
+                1,
+            ))
+        };
+        if let Some((reason, expected, got)) = pending.or_else(|| self.misfit(k, hello)) {
+            control.send(
+                addressed(Control {
+                    reason,
+                    expected,
+                    got,
+                    ..self.control(command::REFUSE)
+                }),
+                &[],
+            )?;
+            tracing::warn!(
+                "refused a replacement of {role}: {} {} where {} is expected; {role} goes on",
+                refusal::what(reason),
+                refusal::show(reason, got),
+                refusal::show(reason, expected)
+            );
+            self.progress(Progress {
+                what: bs_to_launcher::what::SWAP_REFUSED,
+                agent: k as u32,
+                reason,
+                expected,
+                got,
+                ..Progress::default()
+            })?;
+            return Ok(());
+        }
+        control.send(addressed(self.control(command::ACCEPT)), &[])?;
+        tracing::info!(
+            "{role}: a {} replacement (instance {}) takes over at the next epoch boundary",
+            kind::name(hello.kind),
+            hello.instance
+        );
+        self.members.borrow_mut().candidates[k] = Some(Candidate {
+            instance: hello.instance,
+            kind: hello.kind,
+        });
+        Ok(())
+    }
+
+    /// A kept status of agent `k`'s process `instance` saying `what`, if one arrived.
+    fn take_status(&self, k: usize, instance: u32, what: u32) -> Option<Status> {
+        let mut m = self.members.borrow_mut();
+        let q = &mut m.stash[k];
+        let at = q
+            .iter()
+            .position(|s| s.instance == instance && s.what == what)?;
+        q.remove(at)
     }
 }
 
@@ -255,10 +488,19 @@ pub fn run<S: Transport>(
         waitset: &waitset,
         listeners: &listeners,
         timeout: Duration::from_secs_f64(c.cluster.hello_timeout_s),
-        broadcast_estimate: false,
+        broadcast_estimate: Cell::new(false),
+        members: RefCell::new(Members {
+            current: vec![0; k],
+            kinds: vec![0; k],
+            candidates: vec![None; k],
+            stash: vec![VecDeque::new(); k],
+        }),
+        routing: Cell::new(false),
+        last_census: Cell::new(Instant::now()),
     };
     let result = admit(&mut ctx).and_then(|()| {
         ctx.timeout = Duration::from_secs_f64(c.cluster.peer_timeout_s);
+        ctx.routing.set(true);
         schedule(&ctx, options)
     });
     ctx.stop_all();
@@ -267,20 +509,8 @@ pub fn run<S: Transport>(
 
 /// Waits for every hello and answers each; fails on the first refusal.
 fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
-    let c = ctx.c;
-    let k = c.uav_count();
-    let space = ActionSpace::new(&c.motion, c.fas.ports);
-    let layout = ObservationLayout {
-        csi: c.fas.csi,
-        paths: c.report.paths,
-        ports: c.fas.ports,
-    };
-    let expect_kind = match c.learning.algo {
-        Algo::Heuristic => Some(kind::HEURISTIC),
-        _ => None,
-    };
+    let k = ctx.c.uav_count();
     let mut joined = vec![false; k + 1];
-    let mut kinds = vec![0; k];
     while joined.iter().any(|j| !j) {
         let (slot, hello) = ctx.wait(
             || {
@@ -340,55 +570,23 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
                 what: hello.what,
             });
         }
-        let mut checks: Vec<(u32, u64, u64)> = vec![(
-            refusal::VERSION,
-            u64::from(PROTOCOL_VERSION),
-            u64::from(hello.stamp.version),
-        )];
-        if slot < k {
-            let learned = hello.kind != kind::HEURISTIC;
-            let kind_ok = match expect_kind {
-                Some(want) => hello.kind == want,
-                None => hello.kind == kind::GRU || hello.kind == kind::MLP,
-            };
-            if !kind_ok {
-                checks.push((
-                    refusal::KIND,
-                    u64::from(expect_kind.unwrap_or(kind::GRU)),
-                    u64::from(hello.kind),
-                ));
-            }
-            checks.push((refusal::ACTIONS, space.count(slot) as u64, hello.actions));
-            if learned {
-                checks.push((refusal::CHI, c.learning.hidden as u64, u64::from(hello.chi)));
-            }
-            checks.push((
-                refusal::OBSERVATION,
-                layout.len(slot) as u64,
-                u64::from(hello.obs_len),
-            ));
-            kinds[slot] = hello.kind;
-        }
-        if let Some(&(reason, expected, got)) = checks.iter().find(|(_, e, g)| e != g) {
+        let addressed = |c: Control| Control {
+            instance: hello.instance,
+            ..c
+        };
+        if let Some((reason, expected, got)) = ctx.misfit(slot, &hello) {
             let refuse = Control {
                 reason,
                 expected,
                 got,
                 ..ctx.control(command::REFUSE)
             };
-            control.send(refuse, &[])?;
+            control.send(addressed(refuse), &[])?;
             let what = refusal::what(reason);
-            let shown = |v: u64| {
-                if reason == refusal::KIND {
-                    kind::name(v as u32).to_string()
-                } else {
-                    v.to_string()
-                }
-            };
             tracing::error!(
                 "refused {role}: {what} {} where {} is expected",
-                shown(got),
-                shown(expected)
+                refusal::show(reason, got),
+                refusal::show(reason, expected)
             );
             return Err(BsRoleError::Refused {
                 role,
@@ -397,11 +595,17 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
                 expected,
             });
         }
-        control.send(ctx.control(command::ACCEPT), &[])?;
+        control.send(addressed(ctx.control(command::ACCEPT)), &[])?;
         tracing::info!("{role} joined ({})", kind::name(hello.kind));
         joined[slot] = true;
+        if slot < k {
+            let mut m = ctx.members.borrow_mut();
+            m.current[slot] = hello.instance;
+            m.kinds[slot] = hello.kind;
+        }
     }
-    ctx.broadcast_estimate = kinds.contains(&kind::HEURISTIC);
+    let heuristic = ctx.members.borrow().kinds.contains(&kind::HEURISTIC);
+    ctx.broadcast_estimate.set(heuristic);
     ctx.progress(Progress {
         what: bs_to_launcher::what::READY,
         ..Progress::default()
@@ -425,14 +629,13 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> BsRoleError + '_ {
 }
 
 impl Files {
-    fn create(dir: &Path) -> Result<Self, BsRoleError> {
+    /// Fresh files, or (resuming after `epoch`) the existing ones cut back to the rows of
+    /// epochs up to `epoch`: rows of an epoch that is to run again go.
+    fn open(dir: &Path, resume: Option<u64>) -> Result<Self, BsRoleError> {
         let metrics_path = dir.join("metrics.csv");
         let timing_path = dir.join("timing.csv");
-        let mut metrics =
-            BufWriter::new(File::create(&metrics_path).map_err(io_err(&metrics_path))?);
-        let mut timing = BufWriter::new(File::create(&timing_path).map_err(io_err(&timing_path))?);
-        writeln!(metrics, "{METRICS_HEADER}").map_err(io_err(&metrics_path))?;
-        writeln!(timing, "{TIMING_HEADER}").map_err(io_err(&timing_path))?;
+        let metrics = table(&metrics_path, METRICS_HEADER, resume)?;
+        let timing = table(&timing_path, TIMING_HEADER, resume)?;
         Ok(Self {
             metrics,
             timing,
@@ -445,10 +648,59 @@ impl Files {
     fn row(&mut self, m: &EpochMetrics, timing: &str) -> Result<(), BsRoleError> {
         writeln!(self.metrics, "{}", m.csv_row()).map_err(io_err(&self.metrics_path))?;
         self.metrics.flush().map_err(io_err(&self.metrics_path))?;
+        // On disk before the epoch counts as done (`checkpoints/latest`).
+        self.metrics
+            .get_ref()
+            .sync_data()
+            .map_err(io_err(&self.metrics_path))?;
         writeln!(self.timing, "{timing}").map_err(io_err(&self.timing_path))?;
         self.timing.flush().map_err(io_err(&self.timing_path))?;
         Ok(())
     }
+}
+
+/// Opens a CSV table for appending: created with `header`, or, resuming after `epoch`,
+/// rewritten (atomically) with the rows whose first field is at most `epoch`.
+fn table(path: &Path, header: &str, resume: Option<u64>) -> Result<BufWriter<File>, BsRoleError> {
+    let mut text = format!("{header}\n");
+    if let Some(epoch) = resume {
+        let old = std::fs::read_to_string(path).map_err(io_err(path))?;
+        let mut lines = old.lines();
+        if lines.next() != Some(header) {
+            return Err(BsRoleError::Resume {
+                path: path.display().to_string(),
+                why: format!("its header is not `{header}`"),
+            });
+        }
+        for line in lines {
+            let e = line.split(',').next().and_then(|f| f.parse::<u64>().ok());
+            match e {
+                Some(e) if e <= epoch => {
+                    text.push_str(line);
+                    text.push('\n');
+                }
+                Some(_) => {}
+                None => {
+                    return Err(BsRoleError::Resume {
+                        path: path.display().to_string(),
+                        why: format!("line `{line}` does not start with an epoch"),
+                    });
+                }
+            }
+        }
+    }
+    let tmp = path.with_extension("csv.tmp");
+    {
+        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
+        f.write_all(text.as_bytes()).map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    let f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .map_err(io_err(path))?;
+    Ok(BufWriter::new(f))
 }
 
 /// Wall-clock time of an epoch's parts.
@@ -470,13 +722,31 @@ fn schedule<S: Transport>(
     let learning = c.learning.algo != Algo::Heuristic;
     let mut learner = learning.then(|| BsLearner::<f32>::new(BsConfig::from_run(c)));
     let mut files = match &options.run_dir {
-        Some(dir) => Some(Files::create(dir)?),
+        Some(dir) => Some(Files::open(dir, options.resume_epoch)?),
         None => None,
     };
     let mut summary = RunSummary { epochs: Vec::new() };
-    let mut train_index = 0u64;
-    let mut updates = 0u64;
-    for epoch in 0..c.epochs.count as u64 {
+    let first = match options.resume_epoch {
+        None => 0,
+        Some(done) => {
+            if let (Some(learner), Some(files)) = (learner.as_mut(), files.as_ref()) {
+                let path = checkpoint_path(&files.checkpoints, done);
+                let saved = learner.load(&path)?;
+                if saved != done {
+                    return Err(BsRoleError::Resume {
+                        path: path.display().to_string(),
+                        why: format!("it holds epoch {saved}, not {done}"),
+                    });
+                }
+            }
+            tracing::info!(after_epoch = done, "resuming");
+            done + 1
+        }
+    };
+    let mut train_index = first * c.epochs.train_episodes as u64;
+    // Update rounds so far (applied and skipped): the number the next round goes out with.
+    let mut rounds = learner.as_ref().map_or(0, |l| l.updates + l.skipped);
+    for epoch in first..c.epochs.count as u64 {
         let started = Instant::now();
         let mut clock = Clock::default();
         let mut train = Totals::default();
@@ -493,18 +763,18 @@ fn schedule<S: Transport>(
                 learner.store_episode(id, score.rewards);
                 if let Some(ids) = learner.sample_batch() {
                     let t1 = Instant::now();
-                    let loss = update(ctx, learner, &ids, updates, &mut clock)?;
+                    let loss = update(ctx, learner, &ids, rounds, &mut clock)?;
                     clock.update += t1.elapsed();
                     clock.updates += 1;
-                    losses.push(loss);
-                    updates += 1;
+                    losses.extend(loss);
+                    rounds += 1;
                 }
             }
             ctx.progress(Progress {
                 what: bs_to_launcher::what::EPISODE,
                 epoch,
                 episodes: train_index,
-                updates,
+                updates: rounds,
                 ..Progress::default()
             })?;
         }
@@ -517,7 +787,10 @@ fn schedule<S: Transport>(
             eval.add(&score.totals);
         }
         let saved = checkpoint(ctx, learner.as_ref(), files.as_ref(), epoch)?;
+        swap_in(ctx, epoch)?;
         let epsilon = saved.first().map(|s| s.epsilon).unwrap_or(0.0);
+        let (updates, skipped_updates) =
+            learner.as_ref().map_or((0, 0), |l| (l.updates, l.skipped));
         let slowest = |f: fn(&Status) -> f64| saved.iter().map(f).fold(0.0, f64::max);
         let mse = eval.mse_m2();
         let metrics = EpochMetrics {
@@ -537,6 +810,7 @@ fn schedule<S: Transport>(
             deadline_miss_rate: eval.miss_rate(),
             violations_per_episode: eval.violations_per_episode(),
             train_mean_error_m: train.mean_error_m(),
+            skipped_updates,
         };
         let elapsed = started.elapsed().as_secs_f64();
         let timing = format!(
@@ -554,6 +828,7 @@ fn schedule<S: Transport>(
         );
         if let Some(f) = files.as_mut() {
             f.row(&metrics, &timing)?;
+            finish_epoch(&f.checkpoints, epoch)?;
         }
         tracing::info!(
             epoch,
@@ -569,6 +844,7 @@ fn schedule<S: Transport>(
             updates,
             mean_error: metrics.mean_error_m,
             epsilon,
+            skipped: skipped_updates,
             ..Progress::default()
         })?;
         summary.epochs.push(metrics);
@@ -577,7 +853,7 @@ fn schedule<S: Transport>(
         what: bs_to_launcher::what::DONE,
         epoch: c.epochs.count as u64,
         episodes: train_index,
-        updates,
+        updates: rounds,
         ..Progress::default()
     })?;
     Ok(summary)
@@ -606,19 +882,27 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                 };
                 let r = *s.user_header();
                 let name = reports.name();
-                r.stamp
-                    .check(name, ctx.run, Sender::World)
-                    .and_then(|_| expect_field(name, "episode", r.episode, code))
-                    .map_err(BsRoleError::from)?;
+                validate::reports(
+                    name,
+                    &r,
+                    s.payload(),
+                    ctx.run,
+                    (code, next_slot),
+                    ctx.c.uav_count(),
+                )?;
+                let begun = score.is_some();
+                if (r.what == what::BEGIN) == begun {
+                    return Err(WireError::Field {
+                        service: name.into(),
+                        field: "what",
+                        got: r.what.to_string(),
+                        expected: if begun { "a slot" } else { "the begin" }.into(),
+                    }
+                    .into());
+                }
                 if r.what == what::BEGIN {
-                    expect_field(name, "slot", next_slot, 0).map_err(BsRoleError::from)?;
                     return Ok(Some((r, false)));
                 }
-                expect_field(name, "slot", r.slot, next_slot)
-                    .and_then(|_| {
-                        check_payload(name, s.payload(), r.delivered as usize * REPORT_VALUES)
-                    })
-                    .map_err(BsRoleError::from)?;
                 delivered.clear();
                 for v in s.payload().chunks_exact(REPORT_VALUES) {
                     delivered.push((Vec3::new(v[2], v[3], v[4]), v[1]));
@@ -646,7 +930,7 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                 )
             }
         };
-        if ctx.broadcast_estimate && !done {
+        if ctx.broadcast_estimate.get() && !done {
             ctx.ports.estimate.send(
                 Estimate {
                     stamp: ctx.stamp,
@@ -670,13 +954,15 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
 }
 
 /// One update: the batch out, every agent's tensors in, the BS's step, the gradients out.
+/// Returns the loss, or None when a value was not finite: then nobody steps (the agents are
+/// told so instead of getting gradients) and the round is counted as skipped.
 fn update<S: Transport>(
     ctx: &Ctx<'_, S>,
     learner: &mut BsLearner<f32>,
     ids: &[EpisodeId],
     update_no: u64,
     clock: &mut Clock,
-) -> Result<f64, BsRoleError> {
+) -> Result<Option<f64>, BsRoleError> {
     let (t, h) = (ctx.c.motion.episode_slots, ctx.c.learning.hidden);
     let b = ids.len();
     let codes: Vec<u64> = ids.iter().map(|&id| episode_code(id)).collect();
@@ -690,7 +976,14 @@ fn update<S: Transport>(
         &[&codes],
     )?;
     let t0 = Instant::now();
+    let want = UpdateShape {
+        update: update_no,
+        batch: b,
+        slots: t,
+        chi: h,
+    };
     let mut samples: Vec<Option<_>> = ctx.ports.agents.iter().map(|_| None).collect();
+    let mut finite = true;
     ctx.wait(
         || format!("the agents' tensors of update {update_no}"),
         || {
@@ -699,16 +992,22 @@ fn update<S: Transport>(
                     continue;
                 }
                 if let Some(s) = a.tensors.try_recv()? {
-                    let x = *s.user_header();
-                    let name = a.tensors.name();
-                    x.stamp
-                        .check(name, ctx.run, Sender::Agent(i as u32))
-                        .and_then(|_| expect_field(name, "update", x.update, update_no))
-                        .and_then(|_| expect_field(name, "batch", x.batch as usize, b))
-                        .and_then(|_| expect_field(name, "slots", x.slots as usize, t))
-                        .and_then(|_| expect_field(name, "chi", x.chi as usize, h))
-                        .and_then(|_| check_payload(name, s.payload(), tensors_len(b, t, h)))
-                        .map_err(BsRoleError::from)?;
+                    let ok = validate::tensors(
+                        a.tensors.name(),
+                        s.user_header(),
+                        s.payload(),
+                        ctx.run,
+                        i,
+                        want,
+                    )?;
+                    if !ok {
+                        tracing::warn!(
+                            update = update_no,
+                            "{}: a value is not finite; the update is skipped",
+                            a.tensors.name()
+                        );
+                    }
+                    finite &= ok;
                     samples[i] = Some(s);
                 }
             }
@@ -731,24 +1030,46 @@ fn update<S: Transport>(
             }
         })
         .collect();
-    let upd = learner.update(ids, &batches)?;
+    let upd = match learner.update(ids, &batches) {
+        Ok(u) => Some(u),
+        Err(e) if e.is_non_finite() => {
+            if finite {
+                tracing::warn!(update = update_no, "{e}; the update is skipped");
+            }
+            None
+        }
+        Err(e) => return Err(e.into()),
+    };
     drop(batches);
     drop(samples);
     clock.bs_compute += t1.elapsed();
+    let header = Gradients {
+        stamp: ctx.stamp,
+        update: update_no,
+        batch: b as u32,
+        slots: t as u32,
+        chi: h as u32,
+        ..Gradients::default()
+    };
     for (i, a) in ctx.ports.agents.iter().enumerate() {
-        a.grads.send(
-            Gradients {
-                stamp: ctx.stamp,
-                update: update_no,
-                batch: b as u32,
-                slots: t as u32,
-                chi: h as u32,
-                sync_targets: u32::from(upd.sync_targets),
-            },
-            &[&upd.output.dq[i], &upd.output.dchi[i]],
-        )?;
+        match &upd {
+            Some(u) => a.grads.send(
+                Gradients {
+                    sync_targets: u32::from(u.sync_targets),
+                    ..header
+                },
+                &[&u.output.dq[i], &u.output.dchi[i]],
+            )?,
+            None => a.grads.send(
+                Gradients {
+                    skipped: 1,
+                    ..header
+                },
+                &[],
+            )?,
+        }
     }
-    Ok(upd.output.loss)
+    Ok(upd.map(|u| u.output.loss))
 }
 
 /// The file the BS's checkpoint of `epoch` goes in.
@@ -756,58 +1077,137 @@ pub fn checkpoint_path(dir: &Path, epoch: u64) -> PathBuf {
     epoch_dir(dir, epoch).join("bs.safetensors")
 }
 
-/// Every learner saves its networks for `epoch`; returns the agents' acknowledgements (with
-/// their ε: all agents act the same number of training steps).
+/// Every learner saves what it carries into the next epoch; returns the agents'
+/// acknowledgements (with their ε: all agents act the same number of training steps).
+/// The epoch counts as done only once [`finish_epoch`] has run.
 fn checkpoint<S: Transport>(
     ctx: &Ctx<'_, S>,
     learner: Option<&BsLearner<f32>>,
     files: Option<&Files>,
     epoch: u64,
 ) -> Result<Vec<Status>, BsRoleError> {
-    for a in &ctx.ports.agents {
+    let k = ctx.ports.agents.len();
+    for (i, a) in ctx.ports.agents.iter().enumerate() {
         a.control.send(
             Control {
                 epoch,
-                ..ctx.control(command::CHECKPOINT)
+                ..ctx.agent_control(i, command::CHECKPOINT)
             },
             &[],
         )?;
     }
     if let (Some(learner), Some(files)) = (learner, files) {
-        learner.save(&checkpoint_path(&files.checkpoints, epoch))?;
+        learner.save(&checkpoint_path(&files.checkpoints, epoch), epoch)?;
     }
-    let mut saved: Vec<Option<Status>> = vec![None; ctx.ports.agents.len()];
+    let mut saved: Vec<Option<Status>> = vec![None; k];
     ctx.wait(
         || format!("the agents' checkpoints of epoch {epoch}"),
         || {
-            for (i, a) in ctx.ports.agents.iter().enumerate() {
+            for i in 0..k {
                 if saved[i].is_some() {
                     continue;
                 }
-                if let Some(s) = a.status.try_recv()? {
-                    let st = *s.user_header();
-                    let name = a.status.name();
-                    st.stamp
-                        .check(name, ctx.run, Sender::Agent(i as u32))
-                        .and_then(|_| expect_field(name, "status", st.what, status::SAVED))
-                        .and_then(|_| expect_field(name, "epoch", st.epoch, epoch))
-                        .map_err(BsRoleError::from)?;
+                let current = ctx.members.borrow().current[i];
+                if let Some(st) = ctx.take_status(i, current, status::SAVED) {
+                    let name = ctx.ports.agents[i].status.name();
+                    expect_field(name, "epoch", st.epoch, epoch)?;
                     saved[i] = Some(st);
                 }
             }
             Ok(saved.iter().all(Option::is_some).then_some(()))
         },
     )?;
-    if let Some(files) = files {
-        std::fs::create_dir_all(&files.checkpoints).map_err(io_err(&files.checkpoints))?;
-        let latest = files.checkpoints.join("latest");
-        std::fs::write(&latest, format!("{epoch}\n")).map_err(io_err(&latest))?;
-        if epoch >= 2 {
-            let old = epoch_dir(&files.checkpoints, epoch - 2);
-            if old.exists() {
-                std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
-            }
+    Ok(saved.into_iter().flatten().collect())
+}
+
+/// The agents accepted as replacements take over: each loads the UAV's state of `epoch`
+/// (just saved by the agent it replaces) and saves itself as that epoch's checkpoint; then
+/// the replaced agent is stopped.
+fn swap_in<S: Transport>(ctx: &Ctx<'_, S>, epoch: u64) -> Result<(), BsRoleError> {
+    ctx.route_statuses()?;
+    for i in 0..ctx.ports.agents.len() {
+        let Some(cand) = ctx.members.borrow_mut().candidates[i].take() else {
+            continue;
+        };
+        let control = &ctx.ports.agents[i].control;
+        control.send(
+            Control {
+                epoch,
+                instance: cand.instance,
+                ..ctx.control(command::ACTIVATE)
+            },
+            &[],
+        )?;
+        // Until it says ACTIVE its statuses are still kept as a candidate's.
+        ctx.members.borrow_mut().candidates[i] = Some(cand);
+        let st = ctx.wait(
+            || format!("agent {i}'s replacement taking over at epoch {epoch}"),
+            || Ok(ctx.take_status(i, cand.instance, status::ACTIVE)),
+        )?;
+        expect_field(ctx.ports.agents[i].status.name(), "epoch", st.epoch, epoch)?;
+        control.send(ctx.agent_control(i, command::STOP), &[])?;
+        {
+            let mut m = ctx.members.borrow_mut();
+            m.candidates[i] = None;
+            m.current[i] = cand.instance;
+            m.kinds[i] = cand.kind;
+        }
+        tracing::info!(
+            "agent {i} is now a {} (instance {}) from epoch {}",
+            kind::name(cand.kind),
+            cand.instance,
+            epoch + 1
+        );
+        ctx.progress(Progress {
+            what: bs_to_launcher::what::SWAPPED,
+            agent: i as u32,
+            epoch,
+            got: u64::from(cand.kind),
+            ..Progress::default()
+        })?;
+    }
+    let heuristic = ctx.members.borrow().kinds.contains(&kind::HEURISTIC);
+    ctx.broadcast_estimate.set(heuristic);
+    Ok(())
+}
+
+/// Marks `epoch` done: `checkpoints/latest` names it (written atomically), and the
+/// checkpoints of two epochs back are removed.
+fn finish_epoch(checkpoints: &Path, epoch: u64) -> Result<(), BsRoleError> {
+    std::fs::create_dir_all(checkpoints).map_err(io_err(checkpoints))?;
+    let latest = checkpoints.join("latest");
+    let tmp = checkpoints.join("latest.tmp");
+    {
+        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
+        writeln!(f, "{epoch}").map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, &latest).map_err(io_err(&latest))?;
+    if epoch >= 2 {
+        let old = epoch_dir(checkpoints, epoch - 2);
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
         }
     }
-    Ok(saved.into_iter().flatten().collect())
+    Ok(())
+}
+
+/// The last finished epoch of a run folder's checkpoints (`checkpoints/latest`), if any.
+pub fn latest_epoch(run_dir: &Path) -> Result<Option<u64>, BsRoleError> {
+    let path = run_dir.join("checkpoints").join("latest");
+    match std::fs::read_to_string(&path) {
+        Ok(text) => text
+            .trim()
+            .parse()
+            .map(Some)
+            .map_err(|_| BsRoleError::Resume {
+                path: path.display().to_string(),
+                why: format!("`{}` is not an epoch number", text.trim()),
+            }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(source) => Err(BsRoleError::Io {
+            path: path.display().to_string(),
+            source,
+        }),
+    }
 }

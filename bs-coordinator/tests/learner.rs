@@ -393,9 +393,15 @@ fn checkpoints_restore_agents_and_the_bs_exactly() {
     let agent_path = dir.join("agent1.safetensors");
     let bs_path = dir.join("bs.safetensors");
     agents[1].save(&agent_path).unwrap();
-    bs.save(&bs_path).unwrap();
+    bs.save(&bs_path, 7).unwrap();
 
-    let (mut fresh_agents, mut fresh_bs, _, _) = setup(Algo::Ar);
+    // A fresh setup that has acted and stored nothing: memory, replay, streams and counts
+    // all come from the files.
+    let c = tiny(Algo::Ar);
+    let mut fresh_agents: Vec<Agent<f64>> = (0..c.uav_count())
+        .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
+        .collect();
+    let mut fresh_bs = BsLearner::<f64>::new(BsConfig::from_run(&c));
     // A different initialisation, so that a no-op load would be caught.
     let shifted: Vec<f64> = fresh_agents[1]
         .online
@@ -405,7 +411,11 @@ fn checkpoints_restore_agents_and_the_bs_exactly() {
         .collect();
     fresh_agents[1].online.set_flat_values(&shifted);
     fresh_agents[1].load(&agent_path).unwrap();
-    fresh_bs.load(&bs_path).unwrap();
+    assert_eq!(
+        fresh_bs.load(&bs_path).unwrap(),
+        7,
+        "the epoch saved beside"
+    );
     assert_eq!(
         fresh_agents[1].online.flat_values(),
         agents[1].online.flat_values()
@@ -418,6 +428,35 @@ fn checkpoints_restore_agents_and_the_bs_exactly() {
     assert_eq!(fresh_bs.online.flat_values(), bs.online.flat_values());
     assert_eq!(fresh_bs.adam, bs.adam);
     assert_eq!(fresh_bs.updates, 1);
+    assert_eq!(fresh_bs.replay, bs.replay);
+    assert_eq!(fresh_agents[1].steps, agents[1].steps);
+    assert_eq!(
+        fresh_agents[1].memory.ids(),
+        agents[1].memory.ids(),
+        "the episode memory, in its order"
+    );
+    // Both continue exactly alike: the same batch drawn, the same ε-greedy actions (the
+    // exploration streams resume where they were), the same forward tensors.
+    assert_eq!(fresh_bs.sample_batch(), bs.sample_batch());
+    let id = EpisodeId::train(2);
+    fresh_agents[1].begin_episode(id, true);
+    agents[1].begin_episode(id, true);
+    for s in 0..4 {
+        let obs: Vec<f32> = pattern(agents[1].config.obs_dim, 50.0 + s as f64)
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        assert_eq!(
+            fresh_agents[1].act(&obs).unwrap(),
+            agents[1].act(&obs).unwrap()
+        );
+    }
+    fresh_agents[1].end_episode().unwrap();
+    agents[1].end_episode().unwrap();
+    let a = fresh_agents[1].update_forward(&ids).unwrap();
+    let b = agents[1].update_forward(&ids).unwrap();
+    assert_eq!(a.q_taken, b.q_taken);
+    assert_eq!(a.chi, b.chi);
     let _ = rewards;
 
     // An agent of another index refuses a passive agent's checkpoint: the shapes differ.

@@ -8,7 +8,7 @@ use armarl_protocol::config::Preset;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::model_report::model_report;
-use crate::roles::{Role, RoleEnd, run_role};
+use crate::roles::{AgentSpec, Role, RoleEnd, is_fatal, run_role};
 use armarl_agents::role::AgentKind;
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::config::Algo;
@@ -69,6 +69,34 @@ pub enum Command {
         /// One line per epoch instead of a progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Continue the run in this folder from its last finished epoch (its launcher
+        /// died or was interrupted); the folder's config is used.
+        #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["config", "algo", "epochs", "seed", "out"])]
+        resume: Option<PathBuf>,
+        /// Fault injection for tests: `K:U` puts a NaN in agent K's tensors of update U.
+        #[arg(long, value_name = "K:U", hide = true)]
+        poison: Option<String>,
+    },
+    /// Replace one agent of a running multi-process run at its next epoch boundary: the new
+    /// process joins and takes over the UAV's memory; the old one is stopped after.
+    Swap {
+        /// The run folder of the running run.
+        run_dir: PathBuf,
+        /// Which agent (0 is the active radar UAV).
+        #[arg(long, value_name = "K")]
+        agent: usize,
+        /// The new agent's kind: gru | mlp | heuristic.
+        #[arg(long, value_name = "KIND")]
+        kind: Option<String>,
+        /// Start the new agent from this checkpoint's networks (its kind, unless --kind).
+        #[arg(long, value_name = "FILE")]
+        checkpoint: Option<PathBuf>,
+        /// The new agent's own config (default: the run's).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Seconds to wait for the swap (it happens at the next epoch boundary).
+        #[arg(long, value_name = "S", default_value_t = 600.0)]
+        timeout: f64,
     },
     /// (Started by `armarl train`.) The world role.
     #[command(hide = true)]
@@ -84,6 +112,18 @@ pub enum Command {
         /// The protocol version said in the hello (tests of the BS's refusal only).
         #[arg(long)]
         hello_version: Option<u32>,
+        /// This process's number among those started for the index.
+        #[arg(long, default_value_t = 0)]
+        instance: u32,
+        /// Join a running cluster to replace the agent of this index.
+        #[arg(long)]
+        replace: bool,
+        /// Start from this checkpoint's networks.
+        #[arg(long, value_name = "FILE")]
+        networks: Option<PathBuf>,
+        /// Fault injection: a NaN in the tensors of this update.
+        #[arg(long, value_name = "U")]
+        poison_update: Option<u64>,
         #[command(flatten)]
         role: RoleArgs,
     },
@@ -104,6 +144,9 @@ pub struct RoleArgs {
     /// The run folder.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Continue after this epoch's checkpoints.
+    #[arg(long, value_name = "E")]
+    pub resume_epoch: Option<u64>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -147,27 +190,47 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             in_process,
             quiet,
+            resume,
+            poison,
         } => {
-            let mut c = load_config(config.as_ref())?;
-            if let Some(a) = algo {
-                c.learning.algo = parse_algo(&a)?;
-            }
-            if let Some(e) = epochs {
-                c.epochs.count = e;
-            }
-            if let Some(s) = seed {
-                c.seeds.seed = s;
-            }
+            let (c, out) = match &resume {
+                Some(dir) => {
+                    let path = dir.join("config.toml");
+                    let c = RunConfig::load(&path).with_context(|| {
+                        format!(
+                            "loading {} (is {} a run folder?)",
+                            path.display(),
+                            dir.display()
+                        )
+                    })?;
+                    (c, dir.clone())
+                }
+                None => {
+                    let mut c = load_config(config.as_ref())?;
+                    if let Some(a) = algo {
+                        c.learning.algo = parse_algo(&a)?;
+                    }
+                    if let Some(e) = epochs {
+                        c.epochs.count = e;
+                    }
+                    if let Some(s) = seed {
+                        c.seeds.seed = s;
+                    }
+                    let out = out.unwrap_or_else(|| default_run_dir(&c));
+                    (c, out)
+                }
+            };
             if let Err(v) = c.validate() {
                 let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
                 anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
             }
-            let out = out.unwrap_or_else(|| default_run_dir(&c));
+            let poison = poison.as_deref().map(parse_poison).transpose()?;
             let outcome = crate::train::train(crate::train::TrainOptions {
-                config: c,
-                out,
                 in_process,
                 quiet,
+                resume: resume.is_some(),
+                poison,
+                ..crate::train::TrainOptions::new(c, out)
             })?;
             println!(
                 "final evaluation: mean error {:.3} m; the random policy on the same episodes: {:.3} m ({:.3}×)",
@@ -175,10 +238,47 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 outcome.random_error_m,
                 outcome.final_error_m / outcome.random_error_m
             );
+            if outcome.restarts > 0 {
+                println!(
+                    "the cluster was started again {} times after a process died (events.log)",
+                    outcome.restarts
+                );
+            }
             println!(
                 "results in {}: metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, checkpoints/, logs/",
                 outcome.run_dir.display()
             );
+        }
+        Command::Swap {
+            run_dir,
+            agent,
+            kind,
+            checkpoint,
+            config,
+            timeout,
+        } => {
+            let kind = kind
+                .map(|k| {
+                    AgentKind::parse(&k).with_context(|| {
+                        format!("--kind {k}: not an agent kind (gru | mlp | heuristic)")
+                    })
+                })
+                .transpose()?;
+            if !(timeout.is_finite() && timeout > 0.0) {
+                anyhow::bail!("--timeout {timeout}: not a positive number of seconds");
+            }
+            let outcome = crate::swap::swap(&crate::swap::SwapAsk {
+                run_dir,
+                agent,
+                kind,
+                checkpoint,
+                config,
+                timeout: std::time::Duration::from_secs_f64(timeout),
+            })?;
+            println!("{}", outcome.text);
+            if !outcome.swapped {
+                anyhow::bail!("agent {agent} was not swapped");
+            }
         }
         Command::World(args) => return run_role_process(Role::World, &args),
         Command::Bs(args) => return run_role_process(Role::Bs, &args),
@@ -186,22 +286,41 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             index,
             kind,
             hello_version,
+            instance,
+            replace,
+            networks,
+            poison_update,
             role,
         } => {
             let kind = AgentKind::parse(&kind).with_context(|| {
                 format!("--kind {kind}: not an agent kind (gru | mlp | heuristic)")
             })?;
             return run_role_process(
-                Role::Agent {
-                    index,
-                    kind,
+                Role::Agent(AgentSpec {
                     hello_version: hello_version.unwrap_or(PROTOCOL_VERSION),
-                },
+                    instance,
+                    replace,
+                    networks,
+                    poison_update,
+                    ..AgentSpec::new(index, kind)
+                }),
                 &role,
             );
         }
     }
     Ok(())
+}
+
+fn parse_poison(s: &str) -> anyhow::Result<(usize, u64)> {
+    let (k, u) = s
+        .split_once(':')
+        .with_context(|| format!("--poison {s}: not AGENT:UPDATE"))?;
+    Ok((
+        k.parse()
+            .with_context(|| format!("--poison {s}: agent {k}"))?,
+        u.parse()
+            .with_context(|| format!("--poison {s}: update {u}"))?,
+    ))
 }
 
 fn parse_algo(s: &str) -> anyhow::Result<Algo> {
@@ -233,11 +352,36 @@ fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .init();
-    let run = RunId::parse(&args.run_id)
-        .with_context(|| format!("--run-id {}: not 16 hex digits", args.run_id))?;
-    let c = RunConfig::load(&args.config)
-        .with_context(|| format!("loading {}", args.config.display()))?;
-    let end = run_role::<Ipc>(&role, &c, run, Some(&args.out), Shutdown::new())?;
+    let fatal = |e: anyhow::Error| -> ! {
+        tracing::error!("{e:#}");
+        eprintln!("error: {e:#}");
+        std::process::exit(crate::FATAL_EXIT)
+    };
+    let run = match RunId::parse(&args.run_id) {
+        Some(r) => r,
+        None => fatal(anyhow::anyhow!(
+            "--run-id {}: not 16 hex digits",
+            args.run_id
+        )),
+    };
+    let c = match RunConfig::load(&args.config) {
+        Ok(c) => c,
+        Err(e) => {
+            fatal(anyhow::Error::from(e).context(format!("loading {}", args.config.display())))
+        }
+    };
+    let end = match run_role::<Ipc>(
+        &role,
+        &c,
+        run,
+        Some(&args.out),
+        args.resume_epoch,
+        Shutdown::new(),
+    ) {
+        Ok(end) => end,
+        Err(e) if is_fatal(&e) => fatal(e),
+        Err(e) => return Err(e),
+    };
     if end == RoleEnd::Stopped {
         tracing::info!("{} stopped before the run was done", role.name());
         std::process::exit(crate::STOPPED_EXIT);

@@ -42,9 +42,29 @@ pub fn comm_row_csv(r: &CommRow, rate_bps: f64) -> String {
     )
 }
 
-/// Merges `comm/*.csv` of a finished run into `comm.csv`.
+/// Merges `comm/*.csv` of a finished run into `comm.csv`: one row per service and
+/// direction, summed over every process that used it (restarted clusters included).
 pub fn write_comm_csv(dir: &Path, c: &RunConfig) -> anyhow::Result<()> {
-    let rows = read_comm_parts(dir)?;
+    let mut merged: std::collections::BTreeMap<(String, String, String), CommRow> =
+        std::collections::BTreeMap::new();
+    for r in read_comm_parts(dir)? {
+        let key = (
+            short_service(&r.service).to_string(),
+            r.from.clone(),
+            r.to.clone(),
+        );
+        let e = merged.entry(key).or_insert_with(|| CommRow {
+            service: short_service(&r.service).to_string(),
+            messages: 0,
+            header_bytes: 0,
+            payload_bytes: 0,
+            ..r.clone()
+        });
+        e.messages += r.messages;
+        e.header_bytes += r.header_bytes;
+        e.payload_bytes += r.payload_bytes;
+    }
+    let rows: Vec<CommRow> = merged.into_values().collect();
     let rate = link_rate_bps(c);
     let mut text = format!("{COMM_HEADER}\n");
     for r in &rows {

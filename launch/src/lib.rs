@@ -5,16 +5,27 @@
 //! - [`cli`]: argument parsing and the commands.
 //! - [`model_report`]: the system model's key numbers at the initial geometry.
 //! - [`roles`]: one entry point per role, for role processes and in-process threads alike.
-//! - [`train`]: `armarl train`: start, supervise and collect a training cluster.
+//! - [`train`]: `armarl train`: a run's clusters, restarted from checkpoints when a process
+//!   dies, and its results; `--resume` continues a run whose launcher died.
+//! - [`cluster`]: one cluster's processes (or threads), supervised, with agent swaps.
+//! - [`swap`]: `armarl swap`: asks a running launcher to replace an agent.
+//! - [`housekeeping`]: the run folder's lock, and shared memory of dead runs.
 //! - [`comm`]: `comm.csv` from every role's send counts.
 //! - [`plot`]: the error-per-epoch plot (PNG and SVG).
 
 pub mod cli;
+pub mod cluster;
 pub mod comm;
+pub mod housekeeping;
 pub mod model_report;
 pub mod plot;
 pub mod roles;
+pub mod swap;
 pub mod train;
 
 /// Exit code of a role process stopped by a signal before the run was done.
 pub const STOPPED_EXIT: i32 = 130;
+
+/// Exit code of a role process that failed on its input (refused, a checkpoint or config
+/// that does not fit): the launcher does not restart it.
+pub const FATAL_EXIT: i32 = 3;

@@ -15,12 +15,42 @@ use armarl_protocol::transport::{CommRow, Shutdown, Transport, TransportError, W
 #[derive(Debug, Clone)]
 pub enum Role {
     World,
-    Agent {
-        index: usize,
-        kind: AgentKind,
-        hello_version: u32,
-    },
+    Agent(AgentSpec),
     Bs,
+}
+
+/// How one agent process is started.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentSpec {
+    pub index: usize,
+    pub kind: AgentKind,
+    /// Said in the hello: [`armarl_protocol::PROTOCOL_VERSION`] except in refusal tests.
+    pub hello_version: u32,
+    /// Its number among the processes started for this index within one cluster.
+    pub instance: u32,
+    /// Joins a running cluster to replace the agent of its index (`armarl swap`).
+    pub replace: bool,
+    /// Networks to start from.
+    pub networks: Option<PathBuf>,
+    /// Another config file than the run's (a swapped-in agent built for another setup).
+    pub config: Option<PathBuf>,
+    /// Fault injection (tests): a NaN in the forward tensors of this update.
+    pub poison_update: Option<u64>,
+}
+
+impl AgentSpec {
+    pub fn new(index: usize, kind: AgentKind) -> Self {
+        Self {
+            index,
+            kind,
+            hello_version: armarl_protocol::PROTOCOL_VERSION,
+            instance: 0,
+            replace: false,
+            networks: None,
+            config: None,
+            poison_update: None,
+        }
+    }
 }
 
 impl Role {
@@ -28,7 +58,7 @@ impl Role {
     pub fn name(&self) -> String {
         match self {
             Role::World => "world".into(),
-            Role::Agent { index, .. } => format!("agent-{index}"),
+            Role::Agent(a) => format!("agent-{}", a.index),
             Role::Bs => "bs".into(),
         }
     }
@@ -42,30 +72,34 @@ pub enum RoleEnd {
     Stopped,
 }
 
-/// Runs `role` of run `run` with results under `out` (if any).
+/// Runs `role` of run `run` with results under `out` (if any), continuing after epoch
+/// `resume_epoch`'s checkpoints if given.
 pub fn run_role<S: Transport>(
     role: &Role,
     c: &RunConfig,
     run: RunId,
     out: Option<&Path>,
+    resume_epoch: Option<u64>,
     shutdown: Shutdown,
 ) -> anyhow::Result<RoleEnd> {
-    let wire = Wire::<S>::open(run, shutdown)?;
+    let wire = Wire::<S>::open_as(run, &role.name(), shutdown)?;
     let result: anyhow::Result<()> = match role {
         Role::World => armarl_sim_world::role::run(c, &wire).map_err(anyhow::Error::from),
-        Role::Agent {
-            index,
-            kind,
-            hello_version,
-        } => {
-            let mut options = AgentRoleOptions::new(*index, *kind);
-            options.hello_version = *hello_version;
+        Role::Agent(a) => {
+            let mut options = AgentRoleOptions::new(a.index, a.kind);
+            options.hello_version = a.hello_version;
+            options.instance = a.instance;
+            options.replace = a.replace;
+            options.networks = a.networks.clone();
+            options.poison_update = a.poison_update;
+            options.resume_epoch = resume_epoch.filter(|_| !a.replace);
             options.checkpoint_dir = out.map(|o| o.join("checkpoints"));
             armarl_agents::role::run(c, &wire, &options).map_err(anyhow::Error::from)
         }
         Role::Bs => {
             let options = BsRoleOptions {
                 run_dir: out.map(Path::to_path_buf),
+                resume_epoch,
             };
             armarl_bs_coordinator::role::run(c, &wire, &options)
                 .map(|_| ())
@@ -80,6 +114,44 @@ pub fn run_role<S: Transport>(
         Err(e) if is_stop(&e) => Ok(RoleEnd::Stopped),
         Err(e) => Err(e.context(format!("{} failed", role.name()))),
     }
+}
+
+/// Whether a role failed on its input — a refused hello, a checkpoint that does not fit, a
+/// config that does not make a world — so that starting it again would fail again.
+pub fn is_fatal(e: &anyhow::Error) -> bool {
+    use armarl_agents::role::AgentRoleError;
+    use armarl_bs_coordinator::role::BsRoleError;
+    use armarl_nn::checkpoint::CheckpointError;
+    use armarl_protocol::join::JoinError;
+    use armarl_sim_world::role::WorldRoleError;
+    e.chain().any(|c| {
+        c.downcast_ref::<CheckpointError>().is_some()
+            || matches!(
+                c.downcast_ref::<JoinError>(),
+                Some(JoinError::Refused { .. })
+            )
+            || matches!(
+                c.downcast_ref::<BsRoleError>(),
+                Some(
+                    BsRoleError::Refused { .. }
+                        | BsRoleError::Resume { .. }
+                        | BsRoleError::Checkpoint(_)
+                )
+            )
+            || matches!(
+                c.downcast_ref::<AgentRoleError>(),
+                Some(
+                    AgentRoleError::Checkpoint(_)
+                        | AgentRoleError::Index { .. }
+                        | AgentRoleError::NoCheckpointDir { .. }
+                        | AgentRoleError::Join(JoinError::Refused { .. })
+                )
+            )
+            || matches!(
+                c.downcast_ref::<WorldRoleError>(),
+                Some(WorldRoleError::Config(_) | WorldRoleError::Join(JoinError::Refused { .. }))
+            )
+    })
 }
 
 /// Whether a role's error is a requested stop rather than a failure.
@@ -117,7 +189,6 @@ pub fn comm_dir(out: &Path) -> PathBuf {
 fn write_comm_part(out: &Path, role: &str, rows: &[CommRow]) -> anyhow::Result<()> {
     let dir = comm_dir(out);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let path = dir.join(format!("{role}.csv"));
     let mut text = String::from("service,from,to,messages,header_bytes,payload_bytes\n");
     for r in rows {
         text.push_str(&format!(
@@ -125,7 +196,30 @@ fn write_comm_part(out: &Path, role: &str, rows: &[CommRow]) -> anyhow::Result<(
             r.service, r.from, r.to, r.messages, r.header_bytes, r.payload_bytes
         ));
     }
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    // One file per process: a restarted or swapped-in role does not overwrite the counts
+    // of the process before it.
+    for n in 0.. {
+        let path = if n == 0 {
+            dir.join(format!("{role}.csv"))
+        } else {
+            dir.join(format!("{role}.{n}.csv"))
+        };
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(mut f) => {
+                use std::io::Write;
+                return f
+                    .write_all(text.as_bytes())
+                    .with_context(|| format!("writing {}", path.display()));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("creating {}", path.display())),
+        }
+    }
+    unreachable!("the file numbers are unbounded")
 }
 
 /// Every role's send counts of a finished run, read back from `comm/`.

@@ -125,6 +125,29 @@ impl TensorSet {
             .insert(format!("{prefix}.step"), adam.step.to_string());
     }
 
+    /// Adds a plain f32 tensor (an episode memory, say).
+    pub fn add_f32(&mut self, name: &str, shape: &[usize], data: &[f32]) {
+        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.push_raw(name, shape, bytes, Dtype::F32);
+    }
+
+    /// Adds a plain u32 tensor.
+    pub fn add_u32(&mut self, name: &str, shape: &[usize], data: &[u32]) {
+        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.push_raw(name, shape, bytes, Dtype::U32);
+    }
+
+    /// Adds a plain u64 tensor.
+    pub fn add_u64(&mut self, name: &str, shape: &[usize], data: &[u64]) {
+        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.push_raw(name, shape, bytes, Dtype::U64);
+    }
+
+    fn push_raw(&mut self, name: &str, shape: &[usize], bytes: Vec<u8>, dt: Dtype) {
+        self.tensors
+            .push((name.to_string(), shape.to_vec(), bytes, dt));
+    }
+
     pub fn add_metadata(&mut self, key: &str, value: &str) {
         self.metadata.insert(key.to_string(), value.to_string());
     }
@@ -201,15 +224,7 @@ impl Checkpoint {
 
     /// A metadata value that must be a non-negative integer.
     pub fn metadata_number(&self, key: &str) -> Result<u64, CheckpointError> {
-        let found = self.metadata(key);
-        found
-            .as_deref()
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| CheckpointError::Metadata {
-                path: self.path.clone(),
-                key: key.to_string(),
-                found: found.clone(),
-            })
+        self.metadata_parsed(key)
     }
 
     pub fn metadata(&self, key: &str) -> Option<String> {
@@ -232,6 +247,93 @@ impl Checkpoint {
             });
         }
         Ok(from_bytes(view.data()))
+    }
+
+    /// A plain tensor of `dtype` whose shape `check` accepts: its shape and raw bytes.
+    fn raw(
+        &self,
+        name: &str,
+        dt: Dtype,
+        check: &dyn Fn(&[usize]) -> bool,
+    ) -> Result<(Vec<usize>, Vec<u8>), CheckpointError> {
+        let st = self.tensors()?;
+        let view = st.tensor(name).map_err(|_| CheckpointError::Missing {
+            path: self.path.clone(),
+            name: name.to_string(),
+        })?;
+        if view.dtype() != dt || !check(view.shape()) {
+            return Err(CheckpointError::Mismatch {
+                path: self.path.clone(),
+                name: name.to_string(),
+                found: format!("{:?} {:?}", view.dtype(), view.shape()),
+                expected: format!("{dt:?} of another shape"),
+            });
+        }
+        Ok((view.shape().to_vec(), view.data().to_vec()))
+    }
+
+    /// A plain f32 tensor whose shape `check` accepts.
+    pub fn read_f32(
+        &self,
+        name: &str,
+        check: &dyn Fn(&[usize]) -> bool,
+    ) -> Result<(Vec<usize>, Vec<f32>), CheckpointError> {
+        let (shape, b) = self.raw(name, Dtype::F32, check)?;
+        let v = b
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok((shape, v))
+    }
+
+    /// A plain u32 tensor whose shape `check` accepts.
+    pub fn read_u32(
+        &self,
+        name: &str,
+        check: &dyn Fn(&[usize]) -> bool,
+    ) -> Result<(Vec<usize>, Vec<u32>), CheckpointError> {
+        let (shape, b) = self.raw(name, Dtype::U32, check)?;
+        let v = b
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok((shape, v))
+    }
+
+    /// A plain u64 tensor whose shape `check` accepts.
+    pub fn read_u64(
+        &self,
+        name: &str,
+        check: &dyn Fn(&[usize]) -> bool,
+    ) -> Result<(Vec<usize>, Vec<u64>), CheckpointError> {
+        let (shape, b) = self.raw(name, Dtype::U64, check)?;
+        let v = b
+            .chunks_exact(8)
+            .map(|c| {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(c);
+                u64::from_le_bytes(a)
+            })
+            .collect();
+        Ok((shape, v))
+    }
+
+    /// The path the checkpoint was read from.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// A metadata value that must parse as `T`, named in the error otherwise.
+    pub fn metadata_parsed<T: std::str::FromStr>(&self, key: &str) -> Result<T, CheckpointError> {
+        let found = self.metadata(key);
+        found
+            .as_deref()
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| CheckpointError::Metadata {
+                path: self.path.clone(),
+                key: key.to_string(),
+                found: found.clone(),
+            })
     }
 
     /// Loads every parameter of `module` by name; on any error the module is unchanged.

@@ -57,7 +57,7 @@ pub struct UpdateNo(pub u64);
 
 /// One training run; names its services and its shared-memory files, so that any number of
 /// clusters share one machine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct RunId(pub u64);
 
 impl RunId {

@@ -32,6 +32,8 @@ pub enum JoinError {
 pub struct Membership<S: Transport> {
     pub role: String,
     pub sender: Sender,
+    /// This process's number among the processes of its role (see [`Status::instance`]).
+    pub instance: u32,
     pub status: Outbox<S, u8, Status>,
     pub control: Inbox<S, u8, Control>,
 }
@@ -41,32 +43,37 @@ impl<S: Transport> Membership<S> {
         wire: &crate::transport::Wire<S>,
         role: &str,
         sender: Sender,
+        instance: u32,
     ) -> Result<Self, TransportError> {
         let run = wire.run();
         Ok(Self {
             role: role.into(),
             sender,
+            instance,
             status: wire.outbox(&names::status(run, role), 0, role, "bs")?,
             control: wire.inbox(&names::control(run, role))?,
         })
     }
 
-    /// The next control message from the BS, checked.
+    /// The next control message from the BS addressed to this process, checked; those
+    /// for another process of the role (an agent and its replacement share the service)
+    /// are skipped.
     pub fn poll(&self, run: RunId) -> Result<Option<Control>, JoinError> {
-        match self.control.try_recv()? {
-            None => Ok(None),
-            Some(sample) => {
-                let c = *sample.user_header();
-                c.stamp.check(self.control.name(), run, Sender::Bs)?;
-                Ok(Some(c))
+        while let Some(sample) = self.control.try_recv()? {
+            let c = *sample.user_header();
+            c.stamp.check(self.control.name(), run, Sender::Bs)?;
+            if c.instance == self.instance {
+                return Ok(Some(c));
             }
         }
+        Ok(None)
     }
 
     pub fn send_status(&self, mut s: Status, run: RunId) -> Result<(), TransportError> {
         if s.stamp == Stamp::default() {
             s.stamp = Stamp::new(run, self.sender);
         }
+        s.instance = self.instance;
         self.status.send(s, &[])
     }
 
@@ -80,7 +87,7 @@ impl<S: Transport> Membership<S> {
         shutdown: &Shutdown,
         timeout: Duration,
     ) -> Result<(), JoinError> {
-        debug_assert_eq!(hello.what, status::HELLO);
+        debug_assert!(hello.what == status::HELLO || hello.what == status::JOIN);
         await_subscriber(&self.status, shutdown, timeout)?;
         // The BS creates a role's control publisher before its status subscriber: the
         // answer's publisher exists now; connecting maps it, so the answer stays readable

@@ -13,6 +13,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -111,6 +112,55 @@ impl CommLog {
     }
 }
 
+/// The iceoryx2 config of a run: every file under the run's prefix.
+fn run_config(run: RunId) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    config.global.prefix =
+        FileName::new(run.shm_prefix().as_bytes()).map_err(|e| TransportError::Setup {
+            run,
+            what: format!("prefix: {e:?}"),
+        })?;
+    Ok(config)
+}
+
+/// The nodes of a run, by name (`?pid` for unnamed ones).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Census {
+    pub alive: Vec<String>,
+    /// Dead nodes found, whose stale resources were removed.
+    pub dead: Vec<String>,
+}
+
+/// Lists the nodes of run `run` and cleans up the dead ones.
+pub fn census<S: Service>(run: RunId) -> Result<Census, TransportError> {
+    let config = run_config(run)?;
+    let mut out = Census::default();
+    let label = |d: &Option<iceoryx2::node::NodeDetails>| match d {
+        Some(d) if !d.name().as_str().is_empty() => {
+            format!("{} (pid {})", d.name().as_str(), d.process_id().value())
+        }
+        Some(d) => format!("pid {}", d.process_id().value()),
+        None => "a node".to_string(),
+    };
+    Node::<S>::list(&config, |state| {
+        match state {
+            NodeState::Alive(v) => out.alive.push(label(v.details())),
+            NodeState::Dead(v) => {
+                let name = label(v.details());
+                let _ = v.try_remove_stale_resources();
+                out.dead.push(name);
+            }
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::Setup {
+        run,
+        what: format!("listing nodes: {e:?}"),
+    })?;
+    Ok(out)
+}
+
 /// One role's connection to the run: its iceoryx2 node, the run id and its send counts.
 pub struct Wire<S: Service> {
     node: Node<S>,
@@ -122,12 +172,17 @@ pub struct Wire<S: Service> {
 impl<S: Service> Wire<S> {
     /// Opens a node whose shared-memory files all start with the run's prefix.
     pub fn open(run: RunId, shutdown: Shutdown) -> Result<Self, TransportError> {
+        Self::open_as(run, "", shutdown)
+    }
+
+    /// Opens a node named `name` (its role: what [`Self::dead_peers`] reports).
+    pub fn open_as(run: RunId, name: &str, shutdown: Shutdown) -> Result<Self, TransportError> {
         let setup = |what: String| TransportError::Setup { run, what };
-        let mut config = Config::default();
-        config.global.prefix = FileName::new(run.shm_prefix().as_bytes())
-            .map_err(|e| setup(format!("prefix: {e:?}")))?;
+        let config = run_config(run)?;
+        let name = NodeName::new(name).map_err(|e| setup(format!("node name {name}: {e:?}")))?;
         let node = NodeBuilder::new()
             .config(&config)
+            .name(&name)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<S>()
             .map_err(|e| setup(format!("node: {e:?}")))?;
@@ -141,6 +196,12 @@ impl<S: Service> Wire<S> {
 
     pub fn run(&self) -> RunId {
         self.run
+    }
+
+    /// The nodes of this run whose process died without closing them (SIGKILL, a crash),
+    /// by name; their stale resources are removed, so that each is reported once.
+    pub fn dead_peers(&self) -> Vec<String> {
+        census::<S>(self.run).map(|c| c.dead).unwrap_or_default()
     }
 
     pub fn comm(&self) -> &CommLog {

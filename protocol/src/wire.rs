@@ -18,10 +18,15 @@ pub enum Sender {
     World,
     Bs,
     Agent(u32),
+    Launcher,
+    /// A command-line tool talking to a running cluster (`armarl swap`).
+    Tool,
 }
 
 const WORLD_CODE: u32 = 0xFFFF_0001;
 const BS_CODE: u32 = 0xFFFF_0002;
+const LAUNCHER_CODE: u32 = 0xFFFF_0003;
+const TOOL_CODE: u32 = 0xFFFF_0004;
 
 impl Sender {
     pub fn code(self) -> u32 {
@@ -29,6 +34,8 @@ impl Sender {
             Sender::World => WORLD_CODE,
             Sender::Bs => BS_CODE,
             Sender::Agent(k) => k,
+            Sender::Launcher => LAUNCHER_CODE,
+            Sender::Tool => TOOL_CODE,
         }
     }
 
@@ -36,6 +43,8 @@ impl Sender {
         match code {
             WORLD_CODE => Sender::World,
             BS_CODE => Sender::Bs,
+            LAUNCHER_CODE => Sender::Launcher,
+            TOOL_CODE => Sender::Tool,
             k => Sender::Agent(k),
         }
     }
@@ -47,6 +56,8 @@ impl std::fmt::Display for Sender {
             Sender::World => write!(f, "world"),
             Sender::Bs => write!(f, "bs"),
             Sender::Agent(k) => write!(f, "agent {k}"),
+            Sender::Launcher => write!(f, "launcher"),
+            Sender::Tool => write!(f, "tool"),
         }
     }
 }
@@ -322,6 +333,14 @@ pub mod names {
             ..point(run, "progress")
         }
     }
+    /// `armarl swap` → the launcher.
+    pub fn swap_request(run: RunId) -> Endpoint {
+        point(run, "swap/request")
+    }
+    /// The launcher → `armarl swap`.
+    pub fn swap_reply(run: RunId) -> Endpoint {
+        point(run, "swap/reply")
+    }
     /// The event service paired with a data service.
     pub fn event(data: &str) -> String {
         format!("{data}/event")
@@ -343,6 +362,12 @@ pub mod membership {
         pub const HELLO: u32 = 1;
         /// A checkpoint for the epoch in `epoch` is on disk.
         pub const SAVED: u32 = 2;
+        /// The hello of a process that is to replace the agent of its index at the next
+        /// epoch boundary (`armarl swap`); its `instance` differs from the running one's.
+        pub const JOIN: u32 = 3;
+        /// A swapped-in agent has loaded the UAV's state of `epoch` and saved itself as
+        /// that epoch's checkpoint: it is the agent from now on.
+        pub const ACTIVE: u32 = 4;
     }
 
     /// The kinds an agent process can be; the world says [`kind::WORLD`].
@@ -384,6 +409,10 @@ pub mod membership {
         /// backward halves of the epoch's updates (timing only, never in the metrics).
         pub forward_s: f64,
         pub backward_s: f64,
+        /// Which process of this role speaks: the launcher numbers the processes it starts
+        /// for one index, so that an agent and the one replacing it are told apart.
+        pub instance: u32,
+        pub _pad: u32,
     }
 
     /// What a control message says.
@@ -395,6 +424,9 @@ pub mod membership {
         /// Save a checkpoint for `epoch` and say [`super::status::SAVED`].
         pub const CHECKPOINT: u32 = 4;
         pub const STOP: u32 = 5;
+        /// To a swapped-in agent: take over from epoch `epoch`'s checkpoint and say
+        /// [`super::status::ACTIVE`].
+        pub const ACTIVATE: u32 = 6;
     }
 
     /// Why the BS refused a hello.
@@ -404,6 +436,8 @@ pub mod membership {
         pub const CHI: u32 = 3;
         pub const KIND: u32 = 4;
         pub const OBSERVATION: u32 = 5;
+        /// A replacement for this agent is already waiting (got 1, expected 0).
+        pub const PENDING: u32 = 6;
 
         pub fn what(code: u32) -> &'static str {
             match code {
@@ -412,7 +446,17 @@ pub mod membership {
                 CHI => "χ size",
                 KIND => "agent kind",
                 OBSERVATION => "observation length",
+                PENDING => "pending replacements",
                 _ => "unknown field",
+            }
+        }
+
+        /// A refused field's value as a person reads it (kinds by name).
+        pub fn show(code: u32, v: u64) -> String {
+            if code == KIND {
+                super::kind::name(v as u32).to_string()
+            } else {
+                v.to_string()
             }
         }
     }
@@ -430,6 +474,9 @@ pub mod membership {
         pub got: u64,
         pub episode: u64,
         pub epoch: u64,
+        /// The process addressed (its hello's `instance`); others of the role ignore it.
+        pub instance: u32,
+        pub _pad: u32,
     }
 }
 
@@ -540,6 +587,10 @@ pub mod bs_to_agent {
         pub chi: u32,
         /// 1: sync the target network after this step.
         pub sync_targets: u32,
+        /// 1: a tensor, the loss or a gradient of this update was not finite; nobody
+        /// steps, the payload is empty.
+        pub skipped: u32,
+        pub _pad: u32,
     }
 
     pub fn gradients_len(batch: usize, slots: usize, chi: usize) -> usize {
@@ -583,6 +634,11 @@ pub mod bs_to_launcher {
         pub const EPOCH: u32 = 3;
         /// Every epoch is done and written.
         pub const DONE: u32 = 4;
+        /// Agent `agent` was replaced at the end of epoch `epoch` (`armarl swap`).
+        pub const SWAPPED: u32 = 5;
+        /// A swap of agent `agent` was refused: `reason` (a [`super::membership::refusal`]
+        /// code), `expected`, `got`; the running agent goes on.
+        pub const SWAP_REFUSED: u32 = 6;
     }
 
     #[repr(C)]
@@ -591,12 +647,315 @@ pub mod bs_to_launcher {
     pub struct Progress {
         pub stamp: Stamp,
         pub what: u32,
-        pub _pad: u32,
+        pub agent: u32,
         pub epoch: u64,
         pub episodes: u64,
         pub updates: u64,
         pub mean_error: f64,
         pub epsilon: f64,
+        pub skipped: u64,
+        pub reason: u32,
+        pub _pad: u32,
+        pub expected: u64,
+        pub got: u64,
+    }
+}
+
+/// `armarl swap` → launcher, and the launcher's answer.
+pub mod swap {
+    use super::*;
+
+    /// Replace agent `agent` by a process of `kind`; payload (UTF-8): the checkpoint file
+    /// to start from (`checkpoint_len` bytes, none: fresh networks) then the config file
+    /// of the new agent (`config_len` bytes, none: the run's).
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+    #[type_name("armarl::SwapRequest")]
+    pub struct SwapRequest {
+        pub stamp: Stamp,
+        pub request: u64,
+        pub agent: u32,
+        pub kind: u32,
+        pub checkpoint_len: u32,
+        pub config_len: u32,
+    }
+
+    pub mod outcome {
+        /// The new agent took over at the end of epoch `epoch`.
+        pub const SWAPPED: u32 = 1;
+        /// The BS refused the new agent (`reason`, `expected`, `got`); nothing changed.
+        pub const REFUSED: u32 = 2;
+        /// The new agent could not start or failed before it joined (payload: why).
+        pub const FAILED: u32 = 3;
+        /// The launcher did not take the request (payload: why).
+        pub const REJECTED: u32 = 4;
+    }
+
+    /// Payload (UTF-8): a human-readable account.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+    #[type_name("armarl::SwapReply")]
+    pub struct SwapReply {
+        pub stamp: Stamp,
+        pub request: u64,
+        pub agent: u32,
+        pub outcome: u32,
+        pub epoch: u64,
+        pub reason: u32,
+        pub _pad: u32,
+        pub expected: u64,
+        pub got: u64,
+    }
+
+    /// Longest payload of either message.
+    pub const MAX_TEXT: usize = 8192;
+}
+
+/// The checks a receiver makes before it trusts a message, one function per message it
+/// receives: run id, protocol version and sender ([`Stamp::check`]), the numbers the
+/// lockstep expects (episode, slot, update), sizes, and finite values. Each error names the
+/// service, the field, the value received and the value expected. None of them panics,
+/// whatever the header and payload hold (`tests/fuzz_validators.rs`).
+pub mod validate {
+    use super::agent_to_bs::{Tensors, tensors_len};
+    use super::agent_to_world::Action;
+    use super::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
+    use super::membership::{Control, command};
+    use super::world_to_agent::Observation;
+    use super::world_to_bs::{REPORT_VALUES, SlotReports, what};
+    use super::*;
+
+    fn flag(service: &str, field: &'static str, v: u32) -> Result<(), WireError> {
+        if v > 1 {
+            return Err(WireError::Field {
+                service: service.into(),
+                field,
+                got: v.to_string(),
+                expected: "0 or 1".into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn finite3(service: &str, field: &'static str, v: [f64; 3]) -> Result<(), WireError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(WireError::Field {
+                service: service.into(),
+                field,
+                got: format!("{v:?}"),
+                expected: "finite coordinates".into(),
+            })
+        }
+    }
+
+    /// BS → a role: a command the receiver knows.
+    pub fn control(service: &str, c: &Control, run: RunId) -> Result<(), WireError> {
+        c.stamp.check(service, run, Sender::Bs)?;
+        if !(command::ACCEPT..=command::ACTIVATE).contains(&c.command) {
+            return Err(WireError::Field {
+                service: service.into(),
+                field: "command",
+                got: c.command.to_string(),
+                expected: format!("{}..={}", command::ACCEPT, command::ACTIVATE),
+            });
+        }
+        Ok(())
+    }
+
+    /// World → agent: `obs_len` finite values.
+    pub fn observation(
+        service: &str,
+        o: &Observation,
+        payload: &[f32],
+        run: RunId,
+        obs_len: usize,
+    ) -> Result<(), WireError> {
+        o.stamp.check(service, run, Sender::World)?;
+        flag(service, "last", o.last)?;
+        check_payload(service, payload, obs_len)
+    }
+
+    /// Agent k → world: the action for `(episode, slot)`, below `actions`.
+    pub fn action(
+        service: &str,
+        a: &Action,
+        run: RunId,
+        agent: usize,
+        (episode, slot): (u64, u32),
+        actions: u64,
+    ) -> Result<(), WireError> {
+        a.stamp.check(service, run, Sender::Agent(agent as u32))?;
+        expect_field(service, "episode", a.episode, episode)?;
+        expect_field(service, "slot", a.slot, slot)?;
+        if a.action >= actions {
+            return Err(WireError::Field {
+                service: service.into(),
+                field: "action",
+                got: a.action.to_string(),
+                expected: format!("below {actions}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// World → BS: the begin (slot 0, no reports) or slot `slot` of `episode`, with at most
+    /// `agents` reports of finite values from agents `0..agents`.
+    pub fn reports(
+        service: &str,
+        r: &SlotReports,
+        payload: &[f64],
+        run: RunId,
+        (episode, slot): (u64, u32),
+        agents: usize,
+    ) -> Result<(), WireError> {
+        r.stamp.check(service, run, Sender::World)?;
+        expect_field(service, "episode", r.episode, episode)?;
+        flag(service, "done", r.done)?;
+        finite3(service, "active", r.active)?;
+        match r.what {
+            what::BEGIN => {
+                expect_field(service, "slot", r.slot, 0)?;
+                check_payload(service, payload, 0)
+            }
+            what::SLOT => {
+                expect_field(service, "slot", r.slot, slot)?;
+                finite3(service, "truth", r.truth)?;
+                if r.delivered as usize > agents {
+                    return Err(WireError::Field {
+                        service: service.into(),
+                        field: "delivered",
+                        got: r.delivered.to_string(),
+                        expected: format!("at most {agents}"),
+                    });
+                }
+                check_payload(service, payload, r.delivered as usize * REPORT_VALUES)?;
+                for v in payload.chunks_exact(REPORT_VALUES) {
+                    let k = v[0];
+                    if k < 0.0 || k >= agents as f64 || k.fract() != 0.0 {
+                        return Err(WireError::Field {
+                            service: service.into(),
+                            field: "report's agent",
+                            got: k.to_string(),
+                            expected: format!("an index below {agents}"),
+                        });
+                    }
+                }
+                Ok(())
+            }
+            other => Err(WireError::Field {
+                service: service.into(),
+                field: "what",
+                got: other.to_string(),
+                expected: format!("{} (begin) or {} (slot)", what::BEGIN, what::SLOT),
+            }),
+        }
+    }
+
+    /// BS → agents: the estimate after `slot` of `episode`.
+    pub fn estimate(
+        service: &str,
+        e: &Estimate,
+        run: RunId,
+        (episode, slot): (u64, u32),
+    ) -> Result<(), WireError> {
+        e.stamp.check(service, run, Sender::Bs)?;
+        expect_field(service, "episode", e.episode, episode)?;
+        expect_field(service, "slot", e.slot, slot)?;
+        finite3(service, "position", e.position)
+    }
+
+    /// BS → agents: an update over `batch` episode codes, `1..=max_batch`.
+    pub fn update_request(
+        service: &str,
+        u: &UpdateRequest,
+        payload: &[u64],
+        run: RunId,
+        max_batch: usize,
+    ) -> Result<(), WireError> {
+        u.stamp.check(service, run, Sender::Bs)?;
+        let b = u.batch as usize;
+        if b == 0 || b > max_batch {
+            return Err(WireError::Field {
+                service: service.into(),
+                field: "batch",
+                got: b.to_string(),
+                expected: format!("1..={max_batch}"),
+            });
+        }
+        if payload.len() != b {
+            return Err(WireError::PayloadLength {
+                service: service.into(),
+                got: payload.len(),
+                expected: b,
+            });
+        }
+        Ok(())
+    }
+
+    /// What an update's shape must be: its number and `[batch, slots, chi]`.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct UpdateShape {
+        pub update: u64,
+        pub batch: usize,
+        pub slots: usize,
+        pub chi: usize,
+    }
+
+    fn shape(
+        service: &str,
+        (update, batch, slots, chi): (u64, u32, u32, u32),
+        want: UpdateShape,
+    ) -> Result<(), WireError> {
+        expect_field(service, "update", update, want.update)?;
+        expect_field(service, "batch", batch as usize, want.batch)?;
+        expect_field(service, "slots", slots as usize, want.slots)?;
+        expect_field(service, "chi", chi as usize, want.chi)
+    }
+
+    /// Agent k → BS: its forward tensors. Lengths are checked here; whether every value
+    /// is finite is returned, since a non-finite one skips the update instead of failing
+    /// the run.
+    pub fn tensors(
+        service: &str,
+        x: &Tensors,
+        payload: &[f32],
+        run: RunId,
+        agent: usize,
+        want: UpdateShape,
+    ) -> Result<bool, WireError> {
+        x.stamp.check(service, run, Sender::Agent(agent as u32))?;
+        shape(service, (x.update, x.batch, x.slots, x.chi), want)?;
+        let n = tensors_len(want.batch, want.slots, want.chi);
+        if payload.len() != n {
+            return Err(WireError::PayloadLength {
+                service: service.into(),
+                got: payload.len(),
+                expected: n,
+            });
+        }
+        Ok(payload.iter().all(|v| v.is_finite()))
+    }
+
+    /// BS → agent: the gradients of the update (none when it was skipped), finite.
+    pub fn gradients(
+        service: &str,
+        g: &Gradients,
+        payload: &[f32],
+        run: RunId,
+        want: UpdateShape,
+    ) -> Result<(), WireError> {
+        g.stamp.check(service, run, Sender::Bs)?;
+        shape(service, (g.update, g.batch, g.slots, g.chi), want)?;
+        flag(service, "sync_targets", g.sync_targets)?;
+        flag(service, "skipped", g.skipped)?;
+        let n = if g.skipped == 1 {
+            0
+        } else {
+            gradients_len(want.batch, want.slots, want.chi)
+        };
+        check_payload(service, payload, n)
     }
 }
 
@@ -607,7 +966,7 @@ mod tests {
     #[test]
     fn the_protocol_version_is_pinned() {
         // Changing a header's layout or meaning means raising this, on purpose.
-        assert_eq!(PROTOCOL_VERSION, 1);
+        assert_eq!(PROTOCOL_VERSION, 2);
     }
 
     #[test]

@@ -14,7 +14,7 @@ use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::membership::{Status, command, kind, status};
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
-use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, expect_field, names};
+use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, names, validate};
 
 use crate::{World, WorldParams};
 
@@ -50,7 +50,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
     let run = wire.run();
     let k = params.uav_count();
     let ports = Ports {
-        membership: Membership::open(wire, names::WORLD_ROLE, Sender::World)?,
+        membership: Membership::open(wire, names::WORLD_ROLE, Sender::World, 0)?,
         obs: (0..k)
             .map(|i| {
                 wire.outbox(
@@ -101,6 +101,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             || "the BS's next command to the world".into(),
             || ports.membership.poll(run).map_err(WorldRoleError::from),
         )?;
+        validate::control(ports.membership.control.name(), &control, run)?;
         match control.command {
             command::STOP => {
                 tracing::info!("world stopping on the BS's command");
@@ -183,11 +184,14 @@ fn run_episode<S: Transport>(
                     }
                     if let Some(sample) = inbox.try_recv()? {
                         let a = *sample.user_header();
-                        let checked = a
-                            .stamp
-                            .check(inbox.name(), run, Sender::Agent(i as u32))
-                            .and_then(|_| expect_field(inbox.name(), "episode", a.episode, episode))
-                            .and_then(|_| expect_field(inbox.name(), "slot", a.slot, slot as u32));
+                        let checked = validate::action(
+                            inbox.name(),
+                            &a,
+                            run,
+                            i,
+                            (episode, slot as u32),
+                            world.params().actions.count(i) as u64,
+                        );
                         match checked {
                             Ok(()) => actions[i] = Some(a.action),
                             Err(e) => tracing::warn!("dropped an action: {e}"),

@@ -18,6 +18,7 @@ use armarl_nn::{Adam, Module, Param, Real};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::EpisodeId;
+use armarl_protocol::wire::{episode_code, episode_from_code};
 use armarl_sim_world::streams::stream;
 use rand_chacha::ChaCha8Rng;
 
@@ -201,6 +202,13 @@ pub enum BsError {
     NonFiniteUpdate,
 }
 
+impl BsError {
+    /// A non-finite input or result: the update is skipped everywhere, the run goes on.
+    pub fn is_non_finite(&self) -> bool {
+        matches!(self, BsError::NotFinite { .. } | BsError::NonFiniteUpdate)
+    }
+}
+
 /// The learning half of the BS.
 pub struct BsLearner<T: Real> {
     pub config: BsConfig,
@@ -211,6 +219,8 @@ pub struct BsLearner<T: Real> {
     sampler: ChaCha8Rng,
     /// Updates applied so far.
     pub updates: u64,
+    /// Updates skipped because a tensor, the loss or a gradient was not finite.
+    pub skipped: u64,
     /// Forward caches kept between updates so that their buffers are reused.
     caches: Caches<T>,
 }
@@ -301,6 +311,7 @@ impl<T: Real> BsLearner<T> {
             target,
             adam,
             updates: 0,
+            skipped: 0,
             caches: Caches::default(),
         }
     }
@@ -471,8 +482,22 @@ impl<T: Real> BsLearner<T> {
         })
     }
 
-    /// One update on episodes `ids`: loss, BS step, and the agents' gradients.
+    /// One update on episodes `ids`: loss, BS step, and the agents' gradients. A
+    /// non-finite tensor, loss or gradient changes nothing but the [`Self::skipped`] count
+    /// (the error says which: [`BsError::is_non_finite`]).
     pub fn update(
+        &mut self,
+        ids: &[EpisodeId],
+        agents: &[AgentBatch<'_, T>],
+    ) -> Result<BsUpdate<T>, BsError> {
+        let result = self.try_update(ids, agents);
+        if matches!(&result, Err(e) if e.is_non_finite()) {
+            self.skipped += 1;
+        }
+        result
+    }
+
+    fn try_update(
         &mut self,
         ids: &[EpisodeId],
         agents: &[AgentBatch<'_, T>],
@@ -520,25 +545,39 @@ impl<T: Real> BsLearner<T> {
         })
     }
 
-    /// Saves the online and target coordinator and mixer and the optimizer state.
-    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+    /// Saves everything the BS learner carries from one epoch to the next, atomically: the
+    /// online and target coordinator and mixer, the optimizer state, the replay, the
+    /// sampler's stream position and the update count; `epoch` is written beside them.
+    pub fn save(&self, path: &Path, epoch: u64) -> Result<(), CheckpointError> {
         let mut set = TensorSet::new();
         set.add_module(&self.online);
         set.add_module_prefixed(&self.target, "target.");
         set.add_adam(&self.online, &self.adam, "adam");
         set.add_metadata("updates", &self.updates.to_string());
+        set.add_metadata("skipped_updates", &self.skipped.to_string());
+        set.add_metadata("epoch", &epoch.to_string());
         set.add_metadata("algo", &format!("{:?}", self.config.algo));
+        set.add_metadata("sampler_word_pos", &self.sampler.get_word_pos().to_string());
+        let t = self.config.slots;
+        let ids: Vec<u64> = self.replay.ids().map(|&id| episode_code(id)).collect();
+        let mut rewards = Vec::with_capacity(ids.len() * t);
+        for id in self.replay.ids() {
+            rewards.extend_from_slice(self.replay.rewards(id).unwrap_or(&[]));
+        }
+        set.add_u64("replay.episodes", &[ids.len()], &ids);
+        set.add_f32("replay.rewards", &[ids.len(), t], &rewards);
         set.save(path)
     }
 
-    /// Loads what [`Self::save`] wrote; on error nothing changes.
-    pub fn load(&mut self, path: &Path) -> Result<(), CheckpointError> {
+    /// Loads what [`Self::save`] wrote and returns its epoch; on error nothing changes and
+    /// the error names the file and what did not fit.
+    pub fn load(&mut self, path: &Path) -> Result<u64, CheckpointError> {
         let ck = Checkpoint::open(path)?;
         let algo = format!("{:?}", self.config.algo);
         if ck.metadata("algo").as_deref() != Some(algo.as_str()) {
             return Err(CheckpointError::Metadata {
                 path: path.display().to_string(),
-                key: "algo".into(),
+                key: format!("algo (this run is {algo})"),
                 found: ck.metadata("algo"),
             });
         }
@@ -549,10 +588,27 @@ impl<T: Real> BsLearner<T> {
         let mut adam = self.adam.clone();
         ck.load_adam(&online, &mut adam, "adam")?;
         let updates = ck.metadata_number("updates")?;
+        let skipped = ck.metadata_number("skipped_updates")?;
+        let epoch = ck.metadata_number("epoch")?;
+        let pos: u128 = ck.metadata_parsed("sampler_word_pos")?;
+        let t = self.config.slots;
+        let (_, ids) = ck.read_u64("replay.episodes", &|s| s.len() == 1)?;
+        let e = ids.len();
+        let (_, rewards) = ck.read_f32("replay.rewards", &|s| s == [e, t])?;
+        let mut replay = Replay::new(self.config.buffer);
+        for (i, &code) in ids.iter().enumerate() {
+            replay.insert(
+                episode_from_code(code),
+                rewards[i * t..(i + 1) * t].to_vec(),
+            );
+        }
         self.online = online;
         self.target = target;
         self.adam = adam;
         self.updates = updates;
-        Ok(())
+        self.skipped = skipped;
+        self.sampler.set_word_pos(pos);
+        self.replay = replay;
+        Ok(epoch)
     }
 }

@@ -31,6 +31,11 @@ impl Replay {
         self.rewards.is_empty()
     }
 
+    /// Stored ids, oldest first.
+    pub fn ids(&self) -> impl Iterator<Item = &EpisodeId> {
+        self.rewards.ids().iter()
+    }
+
     pub fn rewards(&self, id: &EpisodeId) -> Option<&[f32]> {
         self.rewards.get(id).map(Vec::as_slice)
     }
