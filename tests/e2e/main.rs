@@ -1,5 +1,6 @@
 //! End-to-end tests: the real `armarl` binary, started as a user would.
 
 mod config_errors;
+mod faults;
 mod model_report;
 mod train;

@@ -69,7 +69,7 @@ fn train(dir: &TempDir, name: &str, extra: &[&str]) -> (Output, PathBuf) {
     (wait_with_deadline(child, Duration::from_secs(180)), out)
 }
 
-fn wait_with_deadline(mut child: Child, deadline: Duration) -> Output {
+pub(crate) fn wait_with_deadline(mut child: Child, deadline: Duration) -> Output {
     let start = Instant::now();
     loop {
         if child.try_wait().expect("the child can be polled").is_some() {
@@ -87,7 +87,7 @@ fn wait_with_deadline(mut child: Child, deadline: Duration) -> Output {
     }
 }
 
-fn ok(out: &Output) {
+pub(crate) fn ok(out: &Output) {
     assert!(
         out.status.success(),
         "armarl failed:\nstdout:\n{}\nstderr:\n{}",
@@ -96,12 +96,12 @@ fn ok(out: &Output) {
     );
 }
 
-fn read(path: &Path) -> String {
+pub(crate) fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// Files of the run's prefix in the places iceoryx2 writes to.
-fn leftovers(run_dir: &Path) -> Vec<PathBuf> {
+pub(crate) fn leftovers(run_dir: &Path) -> Vec<PathBuf> {
     let run_id = read(&run_dir.join("run_id")).trim().to_string();
     let prefix = format!("armarl_{run_id}_");
     let mut found = Vec::new();
@@ -430,7 +430,7 @@ fn ctrl_c_stops_every_process_and_leaves_no_shared_memory() {
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }
 
-fn read_or_empty(path: &Path) -> String {
+pub(crate) fn read_or_empty(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
 }
 

@@ -1,0 +1,155 @@
+//! Every message validator against arbitrary headers and payloads: none panics; a message
+//! built to fit is accepted; a message whose stamp is off in any field is refused.
+
+use armarl_protocol::ids::RunId;
+use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
+use armarl_protocol::wire::agent_to_world::Action;
+use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
+use armarl_protocol::wire::membership::Control;
+use armarl_protocol::wire::validate::{self, UpdateShape};
+use armarl_protocol::wire::world_to_agent::Observation;
+use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
+use armarl_protocol::wire::{Sender, Stamp, episode_from_code};
+use proptest::prelude::*;
+
+const RUN: RunId = RunId(0x0123_4567_89ab_cdef);
+
+fn stamp() -> impl Strategy<Value = Stamp> {
+    prop_oneof![
+        // Mostly this run's, from any sender, at any version.
+        (any::<u32>(), any::<u32>()).prop_map(|(version, sender)| Stamp {
+            run_id: RUN.0,
+            version,
+            sender,
+        }),
+        (any::<u64>(), any::<u32>(), any::<u32>()).prop_map(|(run_id, version, sender)| Stamp {
+            run_id,
+            version,
+            sender,
+        }),
+    ]
+}
+
+/// Any f32 or f64 bit pattern: NaNs, infinities, subnormals included.
+fn f32s(max: usize) -> impl Strategy<Value = Vec<f32>> {
+    prop::collection::vec(any::<u32>().prop_map(f32::from_bits), 0..max)
+}
+
+fn f64s(max: usize) -> impl Strategy<Value = Vec<f64>> {
+    prop::collection::vec(
+        prop_oneof![
+            any::<u64>().prop_map(f64::from_bits),
+            (0u8..6).prop_map(f64::from)
+        ],
+        0..max,
+    )
+}
+
+fn shape() -> impl Strategy<Value = UpdateShape> {
+    (any::<u64>(), 0usize..5, 0usize..5, 0usize..5).prop_map(|(update, batch, slots, chi)| {
+        UpdateShape {
+            update,
+            batch,
+            slots,
+            chi,
+        }
+    })
+}
+
+fn f64x3() -> impl Strategy<Value = [f64; 3]> {
+    [
+        any::<u64>().prop_map(f64::from_bits),
+        any::<u64>().prop_map(f64::from_bits),
+        any::<u64>().prop_map(f64::from_bits),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    #[test]
+    fn no_header_or_payload_makes_a_validator_panic(
+        s in stamp(),
+        a in any::<u64>(), b in any::<u32>(), c in any::<u32>(), d in any::<u32>(),
+        e in any::<u32>(), w in any::<u64>(), pos in f64x3(), truth in f64x3(),
+        p32 in f32s(48), p64 in f64s(24), codes in prop::collection::vec(any::<u64>(), 0..8),
+        want in shape(), agents in 0usize..8, expect in (any::<u64>(), any::<u32>()),
+    ) {
+        let _ = validate::control("s", &Control { stamp: s, command: b, reason: c, expected: a, got: w, episode: a, epoch: w, instance: d, _pad: 0 }, RUN);
+        let _ = validate::observation("s", &Observation { stamp: s, episode: a, slot: b, last: c }, &p32, RUN, d as usize % 64);
+        let _ = validate::action("s", &Action { stamp: s, episode: a, slot: b, _pad: 0, action: w }, RUN, agents, expect, w ^ a);
+        let _ = validate::reports("s", &SlotReports {
+            stamp: s, episode: a, slot: b, what: c % 4, delivered: d % 16, missed: e, violations: e, done: c % 3, active: pos, truth,
+        }, &p64, RUN, expect, agents);
+        let _ = validate::estimate("s", &Estimate { stamp: s, episode: a, slot: b, _pad: 0, position: pos }, RUN, expect);
+        let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
+        let _ = validate::tensors("s", &Tensors { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, _pad: 0 }, &p32, RUN, agents, want);
+        let _ = validate::gradients("s", &Gradients { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, sync_targets: e % 3, skipped: e % 3, _pad: 0 }, &p32, RUN, want);
+        let _ = episode_from_code(a);
+    }
+
+    #[test]
+    fn fitting_messages_pass_and_a_wrong_stamp_is_refused(
+        want in shape(), agent in 0usize..5, bad in stamp(), fill in -1e3f32..1e3,
+    ) {
+        let n = tensors_len(want.batch, want.slots, want.chi);
+        let t = Tensors {
+            stamp: Stamp::new(RUN, Sender::Agent(agent as u32)),
+            update: want.update,
+            batch: want.batch as u32,
+            slots: want.slots as u32,
+            chi: want.chi as u32,
+            _pad: 0,
+        };
+        let payload = vec![fill; n];
+        prop_assert_eq!(validate::tensors("t", &t, &payload, RUN, agent, want), Ok(true));
+        let off = Tensors { stamp: bad, ..t };
+        prop_assert_eq!(
+            validate::tensors("t", &off, &payload, RUN, agent, want).is_ok(),
+            bad == t.stamp
+        );
+        let g = Gradients {
+            stamp: Stamp::new(RUN, Sender::Bs),
+            update: want.update,
+            batch: want.batch as u32,
+            slots: want.slots as u32,
+            chi: want.chi as u32,
+            ..Gradients::default()
+        };
+        let grads = vec![fill; gradients_len(want.batch, want.slots, want.chi)];
+        prop_assert!(validate::gradients("g", &g, &grads, RUN, want).is_ok());
+        prop_assert_eq!(
+            validate::gradients("g", &Gradients { stamp: bad, ..g }, &grads, RUN, want).is_ok(),
+            bad == g.stamp
+        );
+    }
+
+    #[test]
+    fn reports_pass_only_with_the_episode_slot_and_agents_expected(
+        episode in any::<u64>(), slot in 0u32..50, agents in 1usize..6, delivered in 0usize..6,
+        off_slot in 1u32..5,
+    ) {
+        let delivered = delivered.min(agents);
+        let r = SlotReports {
+            stamp: Stamp::new(RUN, Sender::World),
+            episode,
+            slot,
+            what: armarl_protocol::wire::world_to_bs::what::SLOT,
+            delivered: delivered as u32,
+            ..SlotReports::default()
+        };
+        let mut payload = Vec::new();
+        for k in 0..delivered {
+            payload.extend_from_slice(&[k as f64, 10.0, 1.0, 2.0, 3.0]);
+        }
+        prop_assert!(validate::reports("r", &r, &payload, RUN, (episode, slot), agents).is_ok());
+        prop_assert!(validate::reports("r", &r, &payload, RUN, (episode, slot + off_slot), agents).is_err());
+        prop_assert!(validate::reports("r", &r, &payload, RUN, (episode ^ 1, slot), agents).is_err());
+        if delivered > 0 {
+            let mut bad = payload.clone();
+            bad[0] = agents as f64;
+            prop_assert!(validate::reports("r", &r, &bad, RUN, (episode, slot), agents).is_err());
+            prop_assert!(validate::reports("r", &r, &payload[..payload.len() - REPORT_VALUES + 1], RUN, (episode, slot), agents).is_err());
+        }
+    }
+}

@@ -1,0 +1,398 @@
+//! Faults: processes killed at random moments, a killed launcher resumed, agents swapped
+//! (and a misfit refused), a NaN in an update, a corrupt checkpoint — the real binaries,
+//! with the metrics of an uninterrupted run of the same seed as the reference.
+
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use armarl_tests::{TempDir, armarl_bin};
+
+use crate::train::{leftovers, ok, read, read_or_empty, wait_with_deadline};
+
+/// Epochs of the fault runs: long enough for three kills and their restarts.
+const EPOCHS: usize = 40;
+
+fn config(ports: usize) -> String {
+    format!(
+        r#"preset = "default"
+[motion]
+episode_slots = 10
+heading_changes_deg = [-30.0, 0.0, 30.0]
+climb_angles_deg = [0.0]
+[fas]
+ports = {ports}
+[learning]
+hidden = 16
+coordinator_dim = 16
+mixer_embed = 8
+batch_episodes = 4
+[epochs]
+count = {EPOCHS}
+train_episodes = 20
+eval_episodes = 5
+[cluster]
+hello_timeout_s = 15.0
+peer_timeout_s = 15.0
+[cluster.restart.bs]
+policy = "on-failure"
+max_restarts = 3
+backoff_s = 0.1
+[cluster.restart.world]
+policy = "on-failure"
+max_restarts = 3
+backoff_s = 0.1
+[cluster.restart.agents]
+policy = "on-failure"
+max_restarts = 3
+backoff_s = 0.1
+"#
+    )
+}
+
+/// A seeded stream for the kill moments (splitmix64): "random", and the same each run.
+struct Moments(u64);
+
+impl Moments {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+fn start(dir: &Path, out: &Path, extra: &[&str]) -> Child {
+    let config = dir.join("faults.toml");
+    if !config.exists() {
+        std::fs::write(&config, config_text()).unwrap();
+    }
+    Command::new(armarl_bin())
+        .args(["train", "--quiet", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("armarl starts")
+}
+
+fn config_text() -> String {
+    config(4)
+}
+
+/// The uninterrupted run every fault run is compared with (run once per test binary).
+fn reference() -> &'static str {
+    static METRICS: OnceLock<String> = OnceLock::new();
+    METRICS.get_or_init(|| {
+        let dir = TempDir::new("faults-reference");
+        let out = dir.path().join("run");
+        let child = start(dir.path(), &out, &[]);
+        ok(&wait_with_deadline(child, Duration::from_secs(300)));
+        read(&out.join("metrics.csv"))
+    })
+}
+
+fn rows(out: &Path) -> usize {
+    read_or_empty(&out.join("metrics.csv"))
+        .lines()
+        .count()
+        .saturating_sub(1)
+}
+
+fn wait_until(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The pid of a running role from `<run>/processes`.
+fn pid_of(out: &Path, role: &str) -> Option<i32> {
+    read_or_empty(&out.join("processes"))
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f.len() == 4 && f[0] == role && f[3] == "running").then(|| f[2].parse().ok())?
+        })
+        .next()
+}
+
+fn sigkill(pid: i32) {
+    let status = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success(), "kill -KILL {pid}");
+}
+
+fn restarts(out: &Path) -> Vec<String> {
+    read_or_empty(&out.join("events.log"))
+        .lines()
+        .filter(|l| l.contains(" restart "))
+        .map(str::to_string)
+        .collect()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// The last metrics row's column `name`.
+fn last(metrics: &str, name: &str) -> String {
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    let at = header.iter().position(|h| *h == name).unwrap();
+    metrics
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(at)
+        .unwrap()
+        .to_string()
+}
+
+#[test]
+fn an_agent_the_world_and_the_bs_killed_at_random_moments_leave_identical_metrics() {
+    let reference = reference();
+    let dir = TempDir::new("faults-kills");
+    let out = dir.path().join("run");
+    let seed = 0x5EED_0005;
+    let mut moments = Moments(seed);
+    let agent = format!("agent-{}", moments.below(5));
+    let child = start(dir.path(), &out, &[]);
+    let victims = [agent.as_str(), "world", "bs"];
+    for (i, victim) in victims.iter().enumerate() {
+        // Somewhere in the next few epochs, at a random point within one.
+        let after = 3 + 10 * i + moments.below(5) as usize;
+        wait_until(
+            &format!("{after} epochs before killing {victim}"),
+            Duration::from_secs(120),
+            || rows(&out) >= after,
+        );
+        std::thread::sleep(Duration::from_millis(moments.below(150)));
+        let mut pid = None;
+        wait_until(&format!("{victim}'s pid"), Duration::from_secs(30), || {
+            pid = pid_of(&out, victim);
+            pid.is_some()
+        });
+        sigkill(pid.unwrap());
+        wait_until(
+            &format!("the restart after killing {victim}"),
+            Duration::from_secs(60),
+            || restarts(&out).len() > i,
+        );
+    }
+    let output = wait_with_deadline(child, Duration::from_secs(300));
+    ok(&output);
+    let events = restarts(&out);
+    assert_eq!(events.len(), 3, "kill seed {seed:#x}: {events:?}");
+    for (e, victim) in events.iter().zip(victims) {
+        assert!(e.contains(victim) && e.contains("SIGKILL"), "{e}");
+    }
+    let metrics = read(&out.join("metrics.csv"));
+    assert_eq!(
+        metrics, reference,
+        "kill seed {seed:#x}: the metrics differ from the uninterrupted run's"
+    );
+    assert_eq!(last(&metrics, "skipped_updates"), "0");
+    assert!(
+        read(&out.join("summary.txt")).contains("restarted after a process died: 3"),
+        "{}",
+        read(&out.join("summary.txt"))
+    );
+    assert!(stdout(&output).contains("started again 3 times"));
+    let left = leftovers(&out);
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
+
+#[test]
+fn a_killed_launcher_is_resumed_to_identical_metrics() {
+    let reference = reference();
+    let dir = TempDir::new("faults-launcher");
+    let out = dir.path().join("run");
+    let mut child = start(dir.path(), &out, &[]);
+    let after = 8 + Moments(0x1A_0C4E).below(10) as usize;
+    wait_until(
+        "epochs before killing the launcher",
+        Duration::from_secs(120),
+        || rows(&out) >= after,
+    );
+    let old_run = read(&out.join("run_id")).trim().to_string();
+    child.kill().expect("SIGKILL the launcher");
+    let _ = child.wait();
+    // Its roles stop on their parent-death signal; the resume checks they are gone.
+    let resumed = Command::new(armarl_bin())
+        .args(["train", "--quiet", "--resume"])
+        .arg(&out)
+        .output()
+        .expect("armarl starts");
+    ok(&resumed);
+    assert_eq!(
+        read(&out.join("metrics.csv")),
+        reference,
+        "the resumed run's metrics differ from the uninterrupted run's"
+    );
+    let events = read(&out.join("events.log"));
+    assert!(events.contains("resumed after epoch"), "{events}");
+    // Nothing of the killed launcher's cluster is left in shared memory.
+    let prefix = format!("armarl_{old_run}_");
+    let stale: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect();
+    assert!(stale.is_empty(), "{stale:?}");
+    assert!(leftovers(&out).is_empty());
+    // Resuming a finished run runs nothing more.
+    let again = Command::new(armarl_bin())
+        .args(["train", "--quiet", "--resume"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&again);
+    assert_eq!(read(&out.join("metrics.csv")), reference);
+}
+
+#[test]
+fn swapping_agent_2_to_mlp_continues_the_run_and_a_misfit_changes_nothing() {
+    let reference = reference();
+    let dir = TempDir::new("faults-swap");
+    let out = dir.path().join("run");
+    let eight = dir.path().join("eight-ports.toml");
+    std::fs::write(&eight, config(8)).unwrap();
+    let child = start(dir.path(), &out, &[]);
+    wait_until("two epochs", Duration::from_secs(120), || rows(&out) >= 2);
+    let swap = |extra: &[&str]| {
+        Command::new(armarl_bin())
+            .arg("swap")
+            .arg(&out)
+            .args(["--agent", "2", "--timeout", "120"])
+            .args(extra)
+            .output()
+            .expect("armarl swap starts")
+    };
+    // 8 ports: 24 actions where the run's agent 2 has 12. Refused; agent 2 goes on.
+    let refused = swap(&["--kind", "gru", "--config", eight.to_str().unwrap()]);
+    assert!(!refused.status.success());
+    let text = stdout(&refused);
+    assert!(
+        text.contains("action count 24 where 12 is expected") && text.contains("goes on"),
+        "{text}\n{}",
+        stderr(&refused)
+    );
+    // Agent 0's checkpoint does not fit agent 2 (another observation): the new process
+    // fails on it, naming the file, and agent 2 goes on.
+    let ck0 = std::fs::read_dir(out.join("checkpoints"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path().join("agent-0.safetensors"))
+        .find_map(|p| {
+            // Copied: the run keeps only its last two epochs' checkpoints.
+            let copy = dir.path().join("agent-0.safetensors");
+            std::fs::copy(&p, &copy).ok().map(|_| copy)
+        })
+        .expect("an epoch checkpoint of agent 0");
+    let failed = swap(&["--checkpoint", ck0.to_str().unwrap()]);
+    assert!(!failed.status.success());
+    let text = stdout(&failed);
+    assert!(
+        text.contains("agent-0.safetensors") && text.contains("agent.fc1.weight"),
+        "{text}\n{}",
+        stderr(&failed)
+    );
+    // An MLP in its place: it takes over at the next boundary.
+    let swapped = swap(&["--kind", "mlp"]);
+    ok(&swapped);
+    let text = stdout(&swapped);
+    let from: usize = text
+        .split("from epoch ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no epoch in `{text}`"));
+    assert!(text.contains("agent 2 is now a mlp agent"), "{text}");
+    let output = wait_with_deadline(child, Duration::from_secs(300));
+    ok(&output);
+    let metrics = read(&out.join("metrics.csv"));
+    let got: Vec<&str> = metrics.lines().collect();
+    let want: Vec<&str> = reference.lines().collect();
+    assert_eq!(got.len(), EPOCHS + 1, "every epoch has its row:\n{metrics}");
+    // Up to the swap the run is the reference: the refusal and the failure changed nothing.
+    assert_eq!(got[..=from], want[..=from], "before epoch {from}");
+    assert_ne!(
+        got[from + 1..],
+        want[from + 1..],
+        "agent 2 is another network"
+    );
+    for row in &got[1..] {
+        let error: f64 = row.split(',').nth(3).unwrap().parse().unwrap();
+        assert!(error.is_finite() && error > 0.0, "{row}");
+    }
+    // The last checkpoint of agent 2 is an MLP's.
+    let last = out
+        .join("checkpoints")
+        .join(format!("epoch-{:04}", EPOCHS - 1))
+        .join("agent-2.safetensors");
+    let bytes = std::fs::read(&last).unwrap();
+    let header = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]);
+    assert!(header.contains(r#""kind":"mlp""#), "{header}");
+    assert!(leftovers(&out).is_empty());
+}
+
+#[test]
+fn a_nan_in_an_agents_tensors_skips_that_update_everywhere_and_is_counted() {
+    let reference = reference();
+    let dir = TempDir::new("faults-nan");
+    let out = dir.path().join("run");
+    let child = start(dir.path(), &out, &["--poison", "2:30"]);
+    ok(&wait_with_deadline(child, Duration::from_secs(300)));
+    let metrics = read(&out.join("metrics.csv"));
+    assert_eq!(last(&metrics, "skipped_updates"), "1");
+    let applied: u64 = last(&metrics, "updates").parse().unwrap();
+    let want: u64 = last(reference, "updates").parse().unwrap();
+    assert_eq!(applied + 1, want, "one round skipped, none lost");
+    for k in 0..5 {
+        let log = read(&out.join("logs").join(format!("agent-{k}.log")));
+        assert!(
+            log.contains("the BS skipped this update") && log.contains("update=30"),
+            "agent {k}:\n{log}"
+        );
+    }
+    let bs = read(&out.join("logs").join("bs.log"));
+    assert!(bs.contains("tensors/2: a value is not finite"), "{bs}");
+    // Before update 30 the run is the reference.
+    assert_eq!(metrics.lines().nth(1), reference.lines().nth(1));
+
+    // A corrupt checkpoint is refused naming the file and why, and not restarted.
+    let bs_ck = out
+        .join("checkpoints")
+        .join(format!("epoch-{:04}", EPOCHS - 1))
+        .join("bs.safetensors");
+    std::fs::write(&bs_ck, b"not a checkpoint").unwrap();
+    let resumed = Command::new(armarl_bin())
+        .args(["train", "--quiet", "--resume"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!resumed.status.success());
+    let err = stderr(&resumed);
+    assert!(
+        err.contains(&bs_ck.display().to_string())
+            && err.contains("not a safetensors file")
+            && err.contains("not restarted"),
+        "{err}"
+    );
+}
