@@ -293,10 +293,12 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                         }
                         what::SWAPPED => {
                             let line = cluster.swapped(p, plan.agents, &answers_tx);
+                            crate::train::append_event(dir, &line);
                             say(&bar, line);
                         }
                         what::SWAP_REFUSED => {
                             let line = cluster.swap_refused(p, &answers_tx);
+                            crate::train::append_event(dir, &line);
                             say(&bar, line);
                         }
                         _ => {}
@@ -308,8 +310,12 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                             cluster.start_swap(&ask)
                         };
                         match answer {
-                            Ok(line) => say(&bar, line),
+                            Ok(line) => {
+                                crate::train::append_event(dir, &line);
+                                say(&bar, line);
+                            }
                             Err(why) => {
+                                crate::train::append_event(dir, &format!("swap of agent {} rejected: {why}", ask.agent));
                                 say(&bar, format!("swap of agent {} not started: {why}", ask.agent));
                                 let _ = answers_tx.send(Answer {
                                     header: reply(&ask, outcome::REJECTED),
@@ -333,7 +339,9 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                                         Ok(_) => "it exited before taking over".to_string(),
                                         Err((e, _)) => format!("{e}\n{}", cluster.log_tail(member)),
                                     };
-                                    say(&bar, format!("the replacement of {name} failed: {why}"));
+                                    let line = format!("swap: the replacement of {name} failed: {why}");
+                                    crate::train::append_event(dir, line.lines().next().unwrap_or(""));
+                                    say(&bar, line);
                                     let _ = answers_tx.send(Answer {
                                         header: SwapReply {
                                             request,

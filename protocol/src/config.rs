@@ -803,6 +803,19 @@ impl RunConfig {
             );
         }
 
+        // TOML integers are i64: anything larger could not be written to config.toml.
+        const TOML_MAX: u64 = i64::MAX as u64;
+        for (key, x) in [
+            ("seeds.seed", self.seeds.seed),
+            ("seeds.eval_seed", self.seeds.eval_seed),
+            ("learning.eps_anneal_steps", l.eps_anneal_steps),
+            ("learning.target_sync_updates", l.target_sync_updates as u64),
+        ] {
+            if x > TOML_MAX {
+                v.push(key, x as f64, &format!("0 to {TOML_MAX} (a TOML integer)"));
+            }
+        }
+
         v.finish()
     }
 }

@@ -15,6 +15,10 @@ use crate::train::{leftovers, ok, read, read_or_empty, wait_with_deadline};
 const EPOCHS: usize = 40;
 
 fn config(ports: usize) -> String {
+    config_with(ports, 15.0)
+}
+
+fn config_with(ports: usize, peer_timeout_s: f64) -> String {
     format!(
         r#"preset = "default"
 [motion]
@@ -34,7 +38,7 @@ train_episodes = 20
 eval_episodes = 5
 [cluster]
 hello_timeout_s = 15.0
-peer_timeout_s = 15.0
+peer_timeout_s = {peer_timeout_s}
 [cluster.restart.bs]
 policy = "on-failure"
 max_restarts = 3
@@ -68,13 +72,13 @@ impl Moments {
 }
 
 fn start(dir: &Path, out: &Path, extra: &[&str]) -> Child {
-    let config = dir.join("faults.toml");
-    if !config.exists() {
-        std::fs::write(&config, config_text()).unwrap();
+    let file = dir.join("faults.toml");
+    if !file.exists() {
+        std::fs::write(&file, config(4)).unwrap();
     }
     Command::new(armarl_bin())
         .args(["train", "--quiet", "--config"])
-        .arg(&config)
+        .arg(&file)
         .arg("--out")
         .arg(out)
         .args(extra)
@@ -82,10 +86,6 @@ fn start(dir: &Path, out: &Path, extra: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("armarl starts")
-}
-
-fn config_text() -> String {
-    config(4)
 }
 
 /// The uninterrupted run every fault run is compared with (run once per test binary).
@@ -395,4 +395,154 @@ fn a_nan_in_an_agents_tensors_skips_that_update_everywhere_and_is_counted() {
             && err.contains("not restarted"),
         "{err}"
     );
+}
+
+fn signal(pid: i32, sig: &str) {
+    let status = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success(), "kill {sig} {pid}");
+}
+
+#[test]
+fn a_hung_agent_is_noticed_within_the_peer_timeout_and_the_run_still_ends_identically() {
+    let reference = reference();
+    let dir = TempDir::new("faults-hung");
+    let out = dir.path().join("run");
+    // Only the waiting differs from the reference's config; the metrics do not depend on it.
+    std::fs::write(dir.path().join("faults.toml"), config_with(4, 2.0)).unwrap();
+    let child = start(dir.path(), &out, &[]);
+    wait_until("five epochs", Duration::from_secs(120), || rows(&out) >= 5);
+    let mut pid = None;
+    wait_until("agent 1's pid", Duration::from_secs(30), || {
+        pid = pid_of(&out, "agent-1");
+        pid.is_some()
+    });
+    let stopped = Instant::now();
+    signal(pid.unwrap(), "-STOP");
+    wait_until("the restart", Duration::from_secs(60), || {
+        !restarts(&out).is_empty()
+    });
+    let output = wait_with_deadline(child, Duration::from_secs(300));
+    ok(&output);
+    let noticed = stopped.elapsed();
+    let logs: String = ["bs", "world"]
+        .iter()
+        .map(|r| read_or_empty(&out.join("logs").join(format!("{r}.log"))))
+        .collect();
+    assert!(
+        logs.contains("and nothing came"),
+        "a peer timed out waiting for the stopped agent:\n{logs}"
+    );
+    assert!(
+        noticed < Duration::from_secs(120),
+        "the whole run, hang included, took {noticed:?}"
+    );
+    assert_eq!(read(&out.join("metrics.csv")), reference);
+    assert_eq!(restarts(&out).len(), 1, "{:?}", restarts(&out));
+}
+
+/// Starts one role process by hand (no launcher), its output into `<dir>/<name>.log`.
+fn role(dir: &Path, run: &str, name: &str, args: &[&str]) -> Child {
+    let log = std::fs::File::create(dir.join(format!("{name}.log"))).unwrap();
+    Command::new(armarl_bin())
+        .args(args)
+        .args(["--run-id", run, "--config"])
+        .arg(dir.join("faults.toml"))
+        .arg("--out")
+        .arg(dir)
+        .stdin(Stdio::null())
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .expect("a role starts")
+}
+
+fn shm_files(run: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("armarl_{run}_");
+    let mut found = Vec::new();
+    for d in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        if let Ok(entries) = std::fs::read_dir(d) {
+            found.extend(
+                entries
+                    .flatten()
+                    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                    .map(|e| e.path()),
+            );
+        }
+    }
+    found
+}
+
+#[test]
+fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
+    let dir = TempDir::new("faults-bs-liveness");
+    std::fs::write(dir.path().join("faults.toml"), config(4)).unwrap();
+    let run = format!(
+        "{:016x}",
+        0xB5_0000_0000_0000u64 | u64::from(std::process::id())
+    );
+    let mut bs = role(dir.path(), &run, "bs", &["bs"]);
+    let mut others = vec![role(dir.path(), &run, "world", &["world"])];
+    for k in 0..5 {
+        let k = k.to_string();
+        others.push(role(
+            dir.path(),
+            &run,
+            &format!("agent-{k}"),
+            &["agent", "--index", &k, "--kind", "gru"],
+        ));
+    }
+    wait_until("an epoch", Duration::from_secs(120), || {
+        rows(dir.path()) >= 1
+    });
+    let victim = others.remove(3);
+    let killed = Instant::now();
+    signal(victim.id() as i32, "-KILL");
+    let status = loop {
+        if let Some(s) = bs.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            killed.elapsed() < Duration::from_secs(10),
+            "the BS did not notice the dead agent"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let noticed = killed.elapsed();
+    assert!(!status.success());
+    let log = read(&dir.path().join("bs.log"));
+    assert!(
+        log.contains("peers died without closing their connection: agent-2"),
+        "{log}"
+    );
+    // Well before the 15 s peer timeout: the node census runs every second.
+    assert!(
+        noticed < Duration::from_secs(5),
+        "noticed after {noticed:?}"
+    );
+    for mut c in others {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    let mut v = victim;
+    let _ = v.wait();
+    // What the killed processes left is a dead run's: the next run's launcher removes it.
+    assert!(
+        !shm_files(&run).is_empty(),
+        "the killed run left nothing to clean"
+    );
+    let out = dir.path().join("next");
+    let tiny = dir.path().join("tiny.toml");
+    std::fs::write(&tiny, config(4).replace("count = 40", "count = 1")).unwrap();
+    let next = Command::new(armarl_bin())
+        .args(["train", "--quiet", "--config"])
+        .arg(&tiny)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&next);
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
