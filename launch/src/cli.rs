@@ -239,9 +239,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 outcome.final_error_m / outcome.random_error_m
             );
             if outcome.restarts > 0 {
+                let times = if outcome.restarts == 1 {
+                    "once"
+                } else {
+                    "times"
+                };
+                let n = if outcome.restarts == 1 {
+                    String::new()
+                } else {
+                    format!("{} ", outcome.restarts)
+                };
                 println!(
-                    "the cluster was started again {} times after a process died (events.log)",
-                    outcome.restarts
+                    "the cluster was started again {n}{times} after a process died (events.log)"
                 );
             }
             println!(

@@ -938,6 +938,31 @@ pub enum ConfigLoadError {
 mod tests {
     use super::*;
 
+    #[test]
+    fn restart_backoff_doubles_up_to_the_limit_and_never_means_never() {
+        let p = RestartPolicy {
+            policy: Restart::OnFailure,
+            max_restarts: 3,
+            backoff_s: 0.5,
+        };
+        let waits: Vec<Option<f64>> = (0..4)
+            .map(|n| p.backoff(n).map(|d| d.as_secs_f64()))
+            .collect();
+        assert_eq!(waits, [Some(0.5), Some(1.0), Some(2.0), None]);
+        let never = RestartPolicy {
+            policy: Restart::Never,
+            ..p
+        };
+        assert_eq!(never.backoff(0), None);
+        let text = "preset = \"default\"\n[cluster.restart.world]\npolicy = \"never\"\nmax_restarts = 0\nbackoff_s = 0.0\n";
+        let c = RunConfig::from_toml_str(text).unwrap();
+        assert_eq!(c.cluster.restart.world.policy, Restart::Never);
+        assert_eq!(c.cluster.restart.bs, RestartPolicy::ON_FAILURE);
+        let (key, _) =
+            key_error("preset = \"default\"\n[cluster.restart.bs]\npolicy = \"always\"\n");
+        assert_eq!(key, "cluster.restart.bs.policy");
+    }
+
     fn key_error(text: &str) -> (String, String) {
         match RunConfig::from_toml_str(text) {
             Err(ConfigLoadError::Key { key, message }) => (key, message),

@@ -126,6 +126,16 @@ fn pid_of(out: &Path, role: &str) -> Option<i32> {
         .next()
 }
 
+/// Waits for `role` to be listed as running, and returns its pid.
+fn running_pid(out: &Path, role: &str) -> i32 {
+    let mut pid = None;
+    wait_until(&format!("{role}'s pid"), Duration::from_secs(30), || {
+        pid = pid_of(out, role);
+        pid.is_some()
+    });
+    pid.expect("waited for")
+}
+
 fn sigkill(pid: i32) {
     let status = Command::new("kill")
         .args(["-KILL", &pid.to_string()])
@@ -137,7 +147,10 @@ fn sigkill(pid: i32) {
 fn restarts(out: &Path) -> Vec<String> {
     read_or_empty(&out.join("events.log"))
         .lines()
-        .filter(|l| l.contains(" restart "))
+        .filter(|l| {
+            l.split_once(' ')
+                .is_some_and(|(_, e)| e.starts_with("restart "))
+        })
         .map(str::to_string)
         .collect()
 }
@@ -183,12 +196,7 @@ fn an_agent_the_world_and_the_bs_killed_at_random_moments_leave_identical_metric
             || rows(&out) >= after,
         );
         std::thread::sleep(Duration::from_millis(moments.below(150)));
-        let mut pid = None;
-        wait_until(&format!("{victim}'s pid"), Duration::from_secs(30), || {
-            pid = pid_of(&out, victim);
-            pid.is_some()
-        });
-        sigkill(pid.unwrap());
+        sigkill(running_pid(&out, victim));
         wait_until(
             &format!("the restart after killing {victim}"),
             Duration::from_secs(60),
@@ -414,13 +422,9 @@ fn a_hung_agent_is_noticed_within_the_peer_timeout_and_the_run_still_ends_identi
     std::fs::write(dir.path().join("faults.toml"), config_with(4, 2.0)).unwrap();
     let child = start(dir.path(), &out, &[]);
     wait_until("five epochs", Duration::from_secs(120), || rows(&out) >= 5);
-    let mut pid = None;
-    wait_until("agent 1's pid", Duration::from_secs(30), || {
-        pid = pid_of(&out, "agent-1");
-        pid.is_some()
-    });
+    let pid = running_pid(&out, "agent-1");
     let stopped = Instant::now();
-    signal(pid.unwrap(), "-STOP");
+    signal(pid, "-STOP");
     wait_until("the restart", Duration::from_secs(60), || {
         !restarts(&out).is_empty()
     });
@@ -545,4 +549,30 @@ fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
         .unwrap();
     ok(&next);
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+#[test]
+fn a_process_whose_policy_is_never_fails_the_run_saying_so() {
+    let dir = TempDir::new("faults-never");
+    let out = dir.path().join("run");
+    let text = config(4).replace(
+        "[cluster.restart.agents]\npolicy = \"on-failure\"",
+        "[cluster.restart.agents]\npolicy = \"never\"",
+    );
+    assert!(text.contains("policy = \"never\""));
+    std::fs::write(dir.path().join("faults.toml"), text).unwrap();
+    let child = start(dir.path(), &out, &[]);
+    wait_until("two epochs", Duration::from_secs(120), || rows(&out) >= 2);
+    sigkill(running_pid(&out, "agent-4"));
+    let output = wait_with_deadline(child, Duration::from_secs(120));
+    assert!(!output.status.success());
+    let err = stderr(&output);
+    assert!(
+        err.contains("agent-4 exited with signal: 9") && err.contains("restart policy is never"),
+        "{err}"
+    );
+    assert!(restarts(&out).is_empty());
+    // The finished epochs are kept: the run can be resumed.
+    assert!(rows(&out) >= 2);
+    assert!(leftovers(&out).is_empty());
 }
