@@ -17,7 +17,7 @@ use armarl_protocol::transport::{
 use armarl_protocol::wire::bs_to_launcher::{Progress, what};
 use armarl_protocol::wire::membership::{kind, refusal};
 use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest, outcome};
-use armarl_protocol::wire::{Sender, Stamp, WireError, expect_field, names};
+use armarl_protocol::wire::{Sender, Stamp, WireError, names, validate};
 use indicatif::{ProgressBar, ProgressStyle};
 use tokio::sync::mpsc;
 
@@ -802,40 +802,20 @@ fn listen<S: Transport>(
     }
 }
 
-/// A swap request, checked: origin, text lengths, UTF-8 paths.
+/// A swap request, checked ([`validate::swap_request`]).
 fn read_swap(
     service: &str,
     h: &SwapRequest,
     payload: &[u8],
     run: RunId,
 ) -> Result<SwapAsk, WireError> {
-    h.stamp.check(service, run, Sender::Tool)?;
-    let (a, b) = (h.checkpoint_len as usize, h.config_len as usize);
-    expect_field(
-        service,
-        "payload length",
-        payload.len(),
-        a.saturating_add(b),
-    )?;
-    let path = |bytes: &[u8], field: &'static str| -> Result<Option<PathBuf>, WireError> {
-        if bytes.is_empty() {
-            return Ok(None);
-        }
-        std::str::from_utf8(bytes)
-            .map(|s| Some(PathBuf::from(s)))
-            .map_err(|_| WireError::Field {
-                service: service.into(),
-                field,
-                got: format!("{} bytes that are not UTF-8", bytes.len()),
-                expected: "a UTF-8 path".into(),
-            })
-    };
+    let (checkpoint, config) = validate::swap_request(service, h, payload, run)?;
     Ok(SwapAsk {
         request: h.request,
         agent: h.agent,
         kind: h.kind,
-        checkpoint: path(&payload[..a], "checkpoint")?,
-        config: path(&payload[a..], "config")?,
+        checkpoint: checkpoint.map(PathBuf::from),
+        config: config.map(PathBuf::from),
     })
 }
 

@@ -136,6 +136,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         // A fresh run: nothing of an earlier one in this folder may be resumed from.
         let _ = std::fs::remove_file(dir.join("checkpoints").join("latest"));
         let _ = std::fs::remove_dir_all(dir.join("comm"));
+        let _ = std::fs::remove_file(dir.join("events.log"));
     }
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -938,6 +938,41 @@ pub mod validate {
         Ok(payload.iter().all(|v| v.is_finite()))
     }
 
+    /// `armarl swap` → launcher: from the tool, the two paths' lengths adding up to the
+    /// payload, each UTF-8. Returns the checkpoint and config paths (None where empty).
+    pub fn swap_request<'p>(
+        service: &str,
+        h: &super::swap::SwapRequest,
+        payload: &'p [u8],
+        run: RunId,
+    ) -> Result<(Option<&'p str>, Option<&'p str>), WireError> {
+        h.stamp.check(service, run, Sender::Tool)?;
+        let (a, b) = (h.checkpoint_len as usize, h.config_len as usize);
+        expect_field(
+            service,
+            "payload length",
+            payload.len(),
+            a.saturating_add(b),
+        )?;
+        let text = |bytes: &'p [u8], field: &'static str| -> Result<Option<&'p str>, WireError> {
+            if bytes.is_empty() {
+                return Ok(None);
+            }
+            std::str::from_utf8(bytes)
+                .map(Some)
+                .map_err(|_| WireError::Field {
+                    service: service.into(),
+                    field,
+                    got: format!("{} bytes that are not UTF-8", bytes.len()),
+                    expected: "a UTF-8 path".into(),
+                })
+        };
+        Ok((
+            text(&payload[..a], "checkpoint")?,
+            text(&payload[a..], "config")?,
+        ))
+    }
+
     /// BS → agent: the gradients of the update (none when it was skipped), finite.
     pub fn gradients(
         service: &str,

@@ -6,6 +6,7 @@ use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
 use armarl_protocol::wire::membership::Control;
+use armarl_protocol::wire::swap::SwapRequest;
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
@@ -85,7 +86,30 @@ proptest! {
         let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
         let _ = validate::tensors("s", &Tensors { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, _pad: 0 }, &p32, RUN, agents, want);
         let _ = validate::gradients("s", &Gradients { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, sync_targets: e % 3, skipped: e % 3, _pad: 0 }, &p32, RUN, want);
+        let bytes: Vec<u8> = p32.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let _ = validate::swap_request("s", &SwapRequest { stamp: s, request: a, agent: b, kind: c, checkpoint_len: d % 256, config_len: e % 256 }, &bytes, RUN);
+        let _ = validate::swap_request("s", &SwapRequest { stamp: s, request: a, agent: b, kind: c, checkpoint_len: d, config_len: e }, &bytes, RUN);
         let _ = episode_from_code(a);
+    }
+
+    #[test]
+    fn a_swap_request_splits_its_paths_and_refuses_a_wrong_length(
+        ck in "[a-z/._-]{0,40}", cfg in "[a-z/._-]{0,40}", off in 1u32..4,
+    ) {
+        let h = SwapRequest {
+            stamp: Stamp::new(RUN, Sender::Tool),
+            checkpoint_len: ck.len() as u32,
+            config_len: cfg.len() as u32,
+            ..SwapRequest::default()
+        };
+        let payload = [ck.as_bytes(), cfg.as_bytes()].concat();
+        let (a, b) = validate::swap_request("s", &h, &payload, RUN).unwrap();
+        prop_assert_eq!(a.unwrap_or(""), ck.as_str());
+        prop_assert_eq!(b.unwrap_or(""), cfg.as_str());
+        let long = SwapRequest { config_len: h.config_len + off, ..h };
+        prop_assert!(validate::swap_request("s", &long, &payload, RUN).is_err());
+        let from_bs = SwapRequest { stamp: Stamp::new(RUN, Sender::Bs), ..h };
+        prop_assert!(validate::swap_request("s", &from_bs, &payload, RUN).is_err());
     }
 
     #[test]
