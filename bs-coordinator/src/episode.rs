@@ -183,6 +183,27 @@ pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
     ))
 }
 
+/// The formation heuristic's tallies over the run's evaluation episodes, added up the way
+/// the BS adds an epoch's (`mse_m2()` is `metrics.csv`'s MSE).
+pub fn heuristic_policy_totals(c: &RunConfig) -> Result<Totals, WorldConfigError> {
+    let params = WorldParams::new(c)?;
+    let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
+        .map(|k| HeuristicPolicy::new(c, k))
+        .collect();
+    let mut totals = Totals::default();
+    for e in 0..c.epochs.eval_episodes as u64 {
+        let score = play(
+            c,
+            &params,
+            EpisodeId::eval(e),
+            &mut |k: usize, o: &[f32], u: Vec3| policies[k].act(o, u),
+        )
+        .expect("the heuristic chooses from each agent's own action set");
+        totals.add(&score.totals);
+    }
+    Ok(totals)
+}
+
 /// Mean positioning error (m) of `choose` over the run's evaluation episodes;
 /// `begin(id)` runs before each episode (a learned policy starts its episode there).
 pub fn evaluate(

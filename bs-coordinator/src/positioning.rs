@@ -285,6 +285,73 @@ pub fn theorem1_error(sigma: f64, gdop_trace: f64) -> f64 {
     (sigma * sigma * gdop_trace).sqrt()
 }
 
+/// The floor line of the error plots (MODEL.md): Theorem 1's MSE `σ² Tr((WᵀW)⁻¹)` (m²) at
+/// the geometry Prop. 1 favours — every passive UAV at `L_min` from the target (at its start
+/// point, the active UAV at its own), spread for the smallest GDOP — with the simulation's
+/// own ranging model, which gives every passive UAV there the same `σ`. The GDOP depends
+/// only on the directions; the best spread is found by a seeded random search (pairwise
+/// spacing at least `L_min`, i.e. 60° apart) refined by shrinking perturbations.
+pub fn floor_mse(c: &armarl_protocol::RunConfig) -> Option<f64> {
+    use rand::{Rng, SeedableRng};
+    let g = &c.geometry;
+    let target = Vec3::from(g.target_start);
+    let active = Vec3::from(g.active_start);
+    let l = c.constraints.l_min_m;
+    let n = g.passive_start.len();
+    let sigma = SensingModel::new(&c.sensing).sigma((target - active).norm(), l);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x0F1_0012);
+    let unit = |rng: &mut rand_chacha::ChaCha8Rng| loop {
+        let v = Vec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let r = v.norm();
+        if r > 1e-3 && r <= 1.0 {
+            return v / r;
+        }
+    };
+    let spread_ok = |d: &[Vec3]| {
+        d.iter()
+            .enumerate()
+            .all(|(i, a)| d[i + 1..].iter().all(|b| (a - b).norm() >= 1.0 - 1e-9))
+    };
+    let gdop = |d: &[Vec3]| {
+        let passives: Vec<Vec3> = d.iter().map(|u| target + u * l).collect();
+        gdop_trace(active, &passives, target).filter(|x| x.is_finite())
+    };
+    let mut best: Option<(f64, Vec<Vec3>)> = None;
+    for _ in 0..4000 {
+        let d: Vec<Vec3> = (0..n).map(|_| unit(&mut rng)).collect();
+        if !spread_ok(&d) {
+            continue;
+        }
+        if let Some(x) = gdop(&d)
+            && best.as_ref().is_none_or(|b| x < b.0)
+        {
+            best = Some((x, d));
+        }
+    }
+    let (mut value, mut dirs) = best?;
+    let mut step = 0.2;
+    for _ in 0..3000 {
+        let k = rng.random_range(0..n);
+        let mut trial = dirs.clone();
+        let v = trial[k] + unit(&mut rng) * step;
+        trial[k] = v / v.norm();
+        if spread_ok(&trial)
+            && let Some(x) = gdop(&trial)
+            && x < value
+        {
+            value = x;
+            dirs = trial;
+        } else {
+            step = (step * 0.998).max(1e-4);
+        }
+    }
+    Some(sigma * sigma * value)
+}
+
 /// Proposition 1: `ξ_min = 3 d_0 L_min ρ / (2(α_0 β √p_0 + Bρ))`, in the paper's constants
 /// (ρ the noise amplitude, β the reflection amplitude, B the constant of `e = Bσ`).
 pub fn prop1_min_error(
@@ -301,6 +368,31 @@ pub fn prop1_min_error(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn the_floor_is_below_theorem_1_at_the_start_and_grows_with_the_ranging_noise() {
+        let c = RunConfig::default_preset();
+        let floor = floor_mse(&c).expect("a floor");
+        let g = &c.geometry;
+        let (t, a) = (Vec3::from(g.target_start), Vec3::from(g.active_start));
+        let passives: Vec<Vec3> = g.passive_start.iter().map(|p| Vec3::from(*p)).collect();
+        let model = SensingModel::new(&c.sensing);
+        let worst_sigma = passives
+            .iter()
+            .map(|p| model.sigma((t - a).norm(), (t - p).norm()))
+            .fold(0.0, f64::max);
+        let start = worst_sigma.powi(2) * gdop_trace(a, &passives, t).unwrap();
+        assert!(
+            floor > 0.0 && floor < start,
+            "floor {floor} vs start {start}"
+        );
+        // Closer passive UAVs may only lower it; weaker sensing raises it.
+        let mut weak = c.clone();
+        weak.sensing.active_power_w /= 100.0;
+        assert!(floor_mse(&weak).unwrap() > floor);
+        assert_eq!(floor_mse(&c), Some(floor), "seeded: the same every time");
+    }
+
     use super::*;
     use armarl_protocol::RunConfig;
     use rand::SeedableRng;

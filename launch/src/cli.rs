@@ -77,6 +77,28 @@ pub enum Command {
         #[arg(long, value_name = "K:U", hide = true)]
         poison: Option<String>,
     },
+    /// Regenerate one of the paper's figures: every run of `experiments/NAME.toml` as a
+    /// training cluster (skipping runs whose results are already in `results/`), then the
+    /// seeds aggregated with 95% intervals, the figure (PNG, SVG) and the paper's claims.
+    Experiment {
+        /// The experiment: `experiments/NAME.toml`, or a spec file's path.
+        name: String,
+        /// Number of seeds (1..=K; overrides the spec's).
+        #[arg(long, value_name = "K")]
+        seeds: Option<u64>,
+        /// Epochs per run (overrides the config's; another config, so other runs).
+        #[arg(long, value_name = "E")]
+        epochs: Option<usize>,
+        /// Clusters run at once.
+        #[arg(long, value_name = "J", default_value_t = 1)]
+        jobs: usize,
+        /// Where results are kept, one folder per experiment.
+        #[arg(long, value_name = "DIR", default_value = "results")]
+        results: PathBuf,
+        /// Where runs train before their small results are kept.
+        #[arg(long, value_name = "DIR", default_value = "runs/experiments")]
+        work: PathBuf,
+    },
     /// Replace one agent of a running multi-process run at its next epoch boundary: the new
     /// process joins and takes over the UAV's memory; the old one is stopped after.
     Swap {
@@ -257,6 +279,42 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 "results in {}: metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, checkpoints/, logs/",
                 outcome.run_dir.display()
             );
+        }
+        Command::Experiment {
+            name,
+            seeds,
+            epochs,
+            jobs,
+            results,
+            work,
+        } => {
+            let spec_path = if name.ends_with(".toml") || name.contains('/') {
+                PathBuf::from(&name)
+            } else {
+                PathBuf::from("experiments").join(format!("{name}.toml"))
+            };
+            let outcome = crate::experiment::run(&crate::experiment::ExperimentOptions {
+                spec_path,
+                results,
+                work,
+                seeds,
+                epochs,
+                jobs,
+            })?;
+            println!(
+                "{}: {} runs trained, {} reused; aggregate.csv/final.csv, claims.md and the figure are in {}",
+                name,
+                outcome.ran,
+                outcome.reused,
+                outcome.dir.display()
+            );
+            if !outcome.failed.is_empty() {
+                anyhow::bail!(
+                    "{} runs failed (the others are kept; run the command again to retry them):\n{}",
+                    outcome.failed.len(),
+                    outcome.failed.join("\n")
+                );
+            }
         }
         Command::Swap {
             run_dir,

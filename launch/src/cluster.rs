@@ -238,13 +238,7 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
     let mut failure: Option<(String, String, bool)> = None;
     let mut interrupted = false;
     let mut stopping = false;
-    let say = |bar: &ProgressBar, line: String| {
-        if plan.quiet {
-            eprintln!("{line}");
-        } else {
-            bar.println(line);
-        }
-    };
+    let say = crate::experiment::say;
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
     loop {

@@ -12,10 +12,14 @@
 //! - [`housekeeping`]: the run folder's lock, and shared memory of dead runs.
 //! - [`comm`]: `comm.csv` from every role's send counts.
 //! - [`plot`]: the error-per-epoch plot (PNG and SVG).
+//! - [`experiment`]: `armarl experiment`: a paper figure as a set of cached training runs.
+//! - [`figures`]: an experiment's aggregates, figure and measured claims.
 
 pub mod cli;
 pub mod cluster;
 pub mod comm;
+pub mod experiment;
+pub mod figures;
 pub mod housekeeping;
 pub mod model_report;
 pub mod plot;

@@ -1,6 +1,7 @@
 //! End-to-end tests: the real `armarl` binary, started as a user would.
 
 mod config_errors;
+mod experiment;
 mod faults;
 mod model_report;
 mod train;

@@ -1,0 +1,502 @@
+//! An experiment's results: the seeds aggregated per point (`aggregate.csv` per epoch for
+//! a curve, `final.csv` per series and x), the figure as PNG and SVG with 95% intervals,
+//! the formation heuristic and the floor line, and the paper's claims measured
+//! (`claims.csv`, `claims.md`).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, anyhow};
+use armarl_bs_coordinator::episode::heuristic_policy_totals;
+use armarl_bs_coordinator::positioning::floor_mse;
+use plotters::prelude::*;
+
+use crate::experiment::{Kind, Point, Spec, Summary, group, show};
+
+/// Each point's `(seed, final value)`s, keyed by `(series, x)`.
+pub type Finals = BTreeMap<(usize, Option<usize>), Vec<(u64, f64)>>;
+
+/// Everything the figure and the tables are drawn from.
+#[derive(Debug, Clone, Default)]
+pub struct Stats {
+    /// `(series, epoch)` → over the seeds (curves).
+    pub per_epoch: BTreeMap<(usize, usize), Summary>,
+    /// `(series, x)` → the seeds' final values.
+    pub finals: Finals,
+    /// `(series, x)` → the heuristic's value and the floor.
+    pub references: BTreeMap<(usize, Option<usize>), (f64, f64)>,
+    /// Runs whose results are missing.
+    pub missing: usize,
+}
+
+/// One column of a run's `metrics.csv`, per epoch.
+fn column(path: &Path, name: &str) -> anyhow::Result<Vec<f64>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let at = header
+        .iter()
+        .position(|h| *h == name)
+        .ok_or_else(|| anyhow!("{} has no column {name}", path.display()))?;
+    lines
+        .map(|l| {
+            l.split(',')
+                .nth(at)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| anyhow!("{}: bad row `{l}`", path.display()))
+        })
+        .collect()
+}
+
+/// The heuristic's and the floor's values in the spec's metric.
+fn references(spec: &Spec, p: &Point) -> anyhow::Result<(f64, f64)> {
+    let totals = heuristic_policy_totals(&p.config).context("evaluating the heuristic")?;
+    let floor = floor_mse(&p.config).unwrap_or(f64::NAN);
+    Ok(match spec.metric.as_str() {
+        "mse_m2" => (totals.mse_m2(), floor),
+        "rmse_m" => (totals.mse_m2().sqrt(), floor.sqrt()),
+        // An error in metres: Theorem 1's error, the root of its MSE.
+        _ => (totals.mean_error_m(), floor.sqrt()),
+    })
+}
+
+/// Reads every finished run of the spec.
+pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<Stats> {
+    let mut stats = Stats::default();
+    let mut curves: Vec<((usize, usize), f64)> = Vec::new();
+    for p in points {
+        let key = (p.series, p.x);
+        if let std::collections::btree_map::Entry::Vacant(e) = stats.references.entry(key) {
+            e.insert(references(spec, p)?);
+        }
+        let metrics = dir.join(&p.hash).join("metrics.csv");
+        if !metrics.exists() {
+            stats.missing += 1;
+            continue;
+        }
+        let values = column(&metrics, &spec.metric)?;
+        if values.is_empty() {
+            stats.missing += 1;
+            continue;
+        }
+        let tail = &values[values.len().saturating_sub(spec.final_epochs)..];
+        let fin = tail.iter().sum::<f64>() / tail.len() as f64;
+        stats.finals.entry(key).or_default().push((p.seed, fin));
+        if spec.kind == Kind::Curve {
+            curves.extend(
+                values
+                    .iter()
+                    .enumerate()
+                    .map(|(e, &v)| ((p.series, e + 1), v)),
+            );
+        }
+    }
+    stats.per_epoch = group(curves)
+        .into_iter()
+        .map(|(k, v)| (k, Summary::of(&v)))
+        .collect();
+    Ok(stats)
+}
+
+fn x_value(spec: &Spec, x: Option<usize>) -> String {
+    match (&spec.sweep, x) {
+        (Some(s), Some(i)) => show(&s.values[i]),
+        _ => String::new(),
+    }
+}
+
+fn x_number(spec: &Spec, x: Option<usize>) -> f64 {
+    match (&spec.sweep, x) {
+        (Some(s), Some(i)) => match &s.values[i] {
+            toml::Value::Integer(v) => *v as f64,
+            toml::Value::Float(v) => *v,
+            _ => i as f64,
+        },
+        _ => 0.0,
+    }
+}
+
+/// One measured claim.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    pub what: String,
+    pub at: String,
+    pub paper_percent: f64,
+    /// `100 (a − b) / b` per seed, over the seeds both have.
+    pub ours: Option<Summary>,
+}
+
+impl Measured {
+    pub fn same_direction(&self) -> Option<bool> {
+        self.ours
+            .map(|s| s.mean.signum() == self.paper_percent.signum())
+    }
+
+    /// Whether the 95% interval excludes no difference.
+    pub fn confident(&self) -> Option<bool> {
+        self.ours
+            .filter(|s| s.n > 1)
+            .map(|s| s.ci_low > 0.0 || s.ci_high < 0.0)
+    }
+}
+
+pub fn claims(spec: &Spec, stats: &Stats) -> Vec<Measured> {
+    spec.claims
+        .iter()
+        .map(|c| {
+            let index = |v: &toml::Value| spec.series.values.iter().position(|s| s == v);
+            let x =
+                c.at.as_ref()
+                    .and_then(|at| spec.sweep.as_ref()?.values.iter().position(|v| v == at));
+            let seeds = |s: Option<usize>| -> BTreeMap<u64, f64> {
+                s.and_then(|s| stats.finals.get(&(s, x)))
+                    .map(|v| v.iter().copied().collect())
+                    .unwrap_or_default()
+            };
+            let (a, b) = (seeds(index(&c.series)), seeds(index(&c.versus)));
+            let diffs: Vec<f64> = a
+                .iter()
+                .filter_map(|(seed, va)| b.get(seed).map(|vb| 100.0 * (va - vb) / vb))
+                .collect();
+            Measured {
+                what: c.what.clone(),
+                at: c.at.as_ref().map(show).unwrap_or_default(),
+                paper_percent: c.paper_percent,
+                ours: (!diffs.is_empty()).then(|| Summary::of(&diffs)),
+            }
+        })
+        .collect()
+}
+
+fn f(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.4}")
+    } else {
+        String::new()
+    }
+}
+
+/// Writes the CSVs, the figure and the claims.
+pub fn write_all(spec: &Spec, name: &str, dir: &Path, stats: &Stats) -> anyhow::Result<()> {
+    let write = |file: &str, text: String| {
+        let path = dir.join(file);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    if spec.kind == Kind::Curve {
+        let mut t = String::from("series,label,epoch,n,mean,std,ci95_low,ci95_high\n");
+        for (&(s, e), v) in &stats.per_epoch {
+            t.push_str(&format!(
+                "{},{},{e},{},{},{},{},{}\n",
+                show(&spec.series.values[s]),
+                spec.series_label(s),
+                v.n,
+                f(v.mean),
+                f(v.std),
+                f(v.ci_low),
+                f(v.ci_high)
+            ));
+        }
+        write("aggregate.csv", t)?;
+    }
+    let x_key = spec.sweep.as_ref().map(|s| s.key.as_str()).unwrap_or("x");
+    let mut t = format!("series,label,{x_key},n,mean,std,ci95_low,ci95_high,heuristic,floor\n");
+    for (&(s, x), (heuristic, floor)) in &stats.references {
+        let values: Vec<f64> = stats
+            .finals
+            .get(&(s, x))
+            .map(|v| v.iter().map(|p| p.1).collect())
+            .unwrap_or_default();
+        let v = (!values.is_empty()).then(|| Summary::of(&values));
+        t.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            show(&spec.series.values[s]),
+            spec.series_label(s),
+            x_value(spec, x),
+            v.map_or(0, |v| v.n),
+            v.map_or(String::new(), |v| f(v.mean)),
+            v.map_or(String::new(), |v| f(v.std)),
+            v.map_or(String::new(), |v| f(v.ci_low)),
+            v.map_or(String::new(), |v| f(v.ci_high)),
+            f(*heuristic),
+            f(*floor)
+        ));
+    }
+    write("final.csv", t)?;
+    let measured = claims(spec, stats);
+    let mut csv = String::from(
+        "claim,at,paper_percent,n,ours_percent,ci95_low,ci95_high,same_direction,ci_excludes_zero\n",
+    );
+    let mut md = String::from(
+        "| claim | at | paper | ours (mean, 95% CI over seeds) | seeds | same direction | CI excludes 0 |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    let yes = |b: Option<bool>| match b {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "—",
+    };
+    for m in &measured {
+        let (n, mean, lo, hi) = m.ours.map_or((0, f64::NAN, f64::NAN, f64::NAN), |s| {
+            (s.n, s.mean, s.ci_low, s.ci_high)
+        });
+        csv.push_str(&format!(
+            "{},{},{},{n},{},{},{},{},{}\n",
+            m.what,
+            m.at,
+            m.paper_percent,
+            f(mean),
+            f(lo),
+            f(hi),
+            yes(m.same_direction()),
+            yes(m.confident())
+        ));
+        let ours = if n == 0 {
+            "not run".to_string()
+        } else if n == 1 {
+            format!("{mean:+.1}%")
+        } else {
+            format!("{mean:+.1}% [{lo:+.1}, {hi:+.1}]")
+        };
+        md.push_str(&format!(
+            "| {} | {} | {:+.1}% | {ours} | {n} | {} | {} |\n",
+            m.what,
+            if m.at.is_empty() { "final" } else { &m.at },
+            m.paper_percent,
+            yes(m.same_direction()),
+            yes(m.confident())
+        ));
+    }
+    write("claims.csv", csv)?;
+    write("claims.md", md)?;
+    let png = dir.join(format!("{name}.png"));
+    let svg = dir.join(format!("{name}.svg"));
+    draw(
+        BitMapBackend::new(&png, (900, 560)).into_drawing_area(),
+        spec,
+        stats,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    draw(
+        SVGBackend::new(&svg, (900, 560)).into_drawing_area(),
+        spec,
+        stats,
+    )
+    .with_context(|| format!("drawing {}", svg.display()))?;
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(
+    area: DrawingArea<DB, plotters::coord::Shift>,
+    spec: &Spec,
+    stats: &Stats,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
+    area.fill(&WHITE).map_err(err)?;
+    let series = spec.series.values.len();
+    // Each series: (x, mean, low, high) in x order.
+    let lines: Vec<Vec<(f64, f64, f64, f64)>> = (0..series)
+        .map(|s| match spec.kind {
+            Kind::Curve => stats
+                .per_epoch
+                .iter()
+                .filter(|((si, _), _)| *si == s)
+                .map(|(&(_, e), v)| (e as f64, v.mean, v.ci_low, v.ci_high))
+                .collect(),
+            Kind::Sweep => stats
+                .finals
+                .iter()
+                .filter(|((si, _), _)| *si == s)
+                .map(|(&(_, x), v)| {
+                    let v = Summary::of(&v.iter().map(|p| p.1).collect::<Vec<_>>());
+                    (x_number(spec, x), v.mean, v.ci_low, v.ci_high)
+                })
+                .collect(),
+        })
+        .collect();
+    let refs: Vec<(usize, f64, f64, f64)> = stats
+        .references
+        .iter()
+        .map(|(&(s, x), &(h, fl))| (s, x_number(spec, x), h, fl))
+        .collect();
+    // The means and references set the range; an interval may reach up to twice the
+    // largest mean (a wider one is cut off at the top rather than flatten every line).
+    let finite = |v: &f64| v.is_finite();
+    let mean_max = lines
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .chain(refs.iter().flat_map(|r| [r.2, r.3]))
+        .filter(finite)
+        .fold(0.0, f64::max)
+        .max(1e-6);
+    let ci_max = lines
+        .iter()
+        .flatten()
+        .map(|p| p.3)
+        .filter(finite)
+        .fold(0.0, f64::max)
+        .min(2.0 * mean_max);
+    let y_max = mean_max.max(ci_max) * 1.08;
+    let (x_min, x_max) = match spec.kind {
+        Kind::Curve => (
+            0.0,
+            lines.iter().flatten().map(|p| p.0).fold(1.0, f64::max) + 0.5,
+        ),
+        Kind::Sweep => {
+            let xs: Vec<f64> = (0..spec.sweep.as_ref().map_or(0, |s| s.values.len()))
+                .map(|i| x_number(spec, Some(i)))
+                .collect();
+            let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let pad = ((hi - lo) * 0.05).max(0.01);
+            (lo - pad, hi + pad)
+        }
+    };
+    let x_label = match spec.kind {
+        Kind::Curve => "Number of training epochs".to_string(),
+        Kind::Sweep => spec
+            .sweep
+            .as_ref()
+            .map(|s| {
+                if s.label.is_empty() {
+                    s.key.clone()
+                } else {
+                    s.label.clone()
+                }
+            })
+            .unwrap_or_default(),
+    };
+    let mut chart = ChartBuilder::on(&area)
+        .caption(
+            format!("{}: {}", spec.figure, spec.title),
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x_min..x_max, 0.0..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(spec.y_label.clone())
+        .draw()
+        .map_err(err)?;
+    for (s, line) in lines.iter().enumerate() {
+        let color = Palette99::pick(s).to_rgba();
+        let band: Vec<(f64, f64)> = line
+            .iter()
+            .filter(|p| p.2.is_finite() && p.3.is_finite())
+            .map(|p| (p.0, p.3))
+            .chain(
+                line.iter()
+                    .rev()
+                    .filter(|p| p.2.is_finite() && p.3.is_finite())
+                    .map(|p| (p.0, p.2.max(0.0))),
+            )
+            .collect();
+        if spec.kind == Kind::Curve && band.len() > 2 {
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    band,
+                    color.mix(0.18).filled(),
+                )))
+                .map_err(err)?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                line.iter().map(|p| (p.0, p.1)),
+                color.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(spec.series_label(s))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        if spec.kind == Kind::Sweep {
+            chart
+                .draw_series(line.iter().filter(|p| p.2.is_finite()).map(|p| {
+                    ErrorBar::new_vertical(p.0, p.2.max(0.0), p.1, p.3, color.stroke_width(1), 8)
+                }))
+                .map_err(err)?;
+            chart
+                .draw_series(
+                    line.iter()
+                        .map(|p| Circle::new((p.0, p.1), 4, color.filled())),
+                )
+                .map_err(err)?;
+        }
+    }
+    // The heuristic and the floor: one line each where every series shares them.
+    for (what, pick, dash) in [
+        ("heuristic", 2usize, 10u32),
+        ("floor (Theorem 1 at Prop. 1's geometry)", 3, 4),
+    ] {
+        let value = |r: &(usize, f64, f64, f64)| if pick == 2 { r.2 } else { r.3 };
+        let mut by_x: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+        for r in &refs {
+            by_x.entry((r.1 * 1e6) as i64).or_default().push(value(r));
+        }
+        let shared = by_x.values().all(|v| {
+            v.iter()
+                .all(|y| (y - v[0]).abs() <= 1e-9 * v[0].abs().max(1.0))
+        });
+        let groups: Vec<(String, Vec<(f64, f64)>)> = if shared {
+            let pts: Vec<(f64, f64)> = by_x.iter().map(|(x, v)| (*x as f64 / 1e6, v[0])).collect();
+            vec![(what.to_string(), pts)]
+        } else {
+            (0..series)
+                .map(|s| {
+                    let pts = refs
+                        .iter()
+                        .filter(|r| r.0 == s)
+                        .map(|r| (r.1, value(r)))
+                        .collect();
+                    (format!("{what} ({})", spec.series_label(s)), pts)
+                })
+                .collect()
+        };
+        for (i, (label, mut pts)) in groups.into_iter().enumerate() {
+            pts.retain(|p| p.1.is_finite());
+            if pts.is_empty() {
+                continue;
+            }
+            if spec.kind == Kind::Curve || pts.len() == 1 {
+                let y = pts[0].1;
+                pts = vec![(x_min, y), (x_max, y)];
+            }
+            let base = if pick == 2 {
+                BLACK
+            } else {
+                RGBColor(130, 130, 130)
+            };
+            let color = if shared {
+                base.to_rgba()
+            } else {
+                Palette99::pick(i).to_rgba()
+            };
+            chart
+                .draw_series(DashedLineSeries::new(
+                    pts,
+                    dash,
+                    dash / 2 + 2,
+                    color.stroke_width(1),
+                ))
+                .map_err(err)?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    area.present().map_err(err)?;
+    Ok(())
+}

@@ -1,0 +1,146 @@
+//! `armarl experiment`: a tiny spec through the real command — the aggregated CSV's rows and
+//! interval columns, valid PNG and SVG figures, the claims table, kept results without
+//! checkpoints, and a second invocation that runs nothing.
+
+use armarl_tests::{TempDir, armarl_bin};
+
+use crate::train::{ok, read};
+
+const SPEC: &str = r#"
+title = "tiny sweep"
+figure = "Paper Fig. 9"
+kind = "sweep"
+seeds = 2
+
+[config]
+preset = "default"
+[config.motion]
+episode_slots = 8
+heading_changes_deg = [-30.0, 0.0, 30.0]
+climb_angles_deg = [0.0]
+[config.learning]
+hidden = 8
+coordinator_dim = 8
+mixer_embed = 4
+batch_episodes = 2
+[config.epochs]
+count = 1
+train_episodes = 4
+eval_episodes = 2
+
+[series]
+key = "learning.algo"
+values = ["ar", "vd"]
+labels = ["AR-MARL", "VD-MARL"]
+
+[sweep]
+key = "fas.ports"
+values = [4, 8]
+label = "Number of antenna ports N"
+
+[[claims]]
+what = "AR-MARL vs VD-MARL"
+paper_percent = -9.2
+series = "ar"
+versus = "vd"
+at = 8
+"#;
+
+fn experiment(dir: &TempDir) -> std::process::Output {
+    let spec = dir.write("tiny-sweep.toml", SPEC);
+    std::process::Command::new(armarl_bin())
+        .arg("experiment")
+        .arg(&spec)
+        .args(["--jobs", "2", "--results"])
+        .arg(dir.path().join("results"))
+        .arg("--work")
+        .arg(dir.path().join("work"))
+        .output()
+        .expect("armarl runs")
+}
+
+#[test]
+fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
+    let dir = TempDir::new("experiment");
+    let first = experiment(&dir);
+    ok(&first);
+    let err = String::from_utf8_lossy(&first.stderr);
+    assert!(err.contains("8 runs, 0 already done, 8 to run"), "{err}");
+    let out = dir.path().join("results").join("tiny-sweep");
+
+    let csv = read(&out.join("final.csv"));
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("series,label,fas.ports,n,mean,std,ci95_low,ci95_high,heuristic,floor")
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4, "2 series × 2 values:\n{csv}");
+    for r in &rows {
+        assert_eq!(r[3], "2", "two seeds per point: {r:?}");
+        let v: Vec<f64> = r[4..].iter().map(|x| x.parse().unwrap()).collect();
+        let (mean, std, lo, hi, heuristic, floor) = (v[0], v[1], v[2], v[3], v[4], v[5]);
+        assert!(mean > 0.0 && std >= 0.0, "{r:?}");
+        // t(1) = 12.706: the interval is mean ± 12.706 · std / √2.
+        let half = 12.706 * std / 2f64.sqrt();
+        assert!(
+            (hi - mean - half).abs() < 1e-3 && (mean - lo - half).abs() < 1e-3,
+            "{r:?}"
+        );
+        assert!(heuristic > 0.0 && floor > 0.0 && floor < heuristic, "{r:?}");
+    }
+    assert_eq!(
+        rows.iter().map(|r| (r[0], r[2])).collect::<Vec<_>>(),
+        [("ar", "4"), ("ar", "8"), ("vd", "4"), ("vd", "8")]
+    );
+
+    let png = std::fs::read(out.join("tiny-sweep.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = read(&out.join("tiny-sweep.svg"));
+    assert!(svg.starts_with("<svg") && svg.contains("AR-MARL") && svg.contains("VD-MARL"));
+    assert!(svg.contains("Number of antenna ports N"));
+
+    let claims = read(&out.join("claims.csv"));
+    assert!(claims.lines().count() == 2, "{claims}");
+    assert!(
+        claims
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("AR-MARL vs VD-MARL,8,-9.2,2,")
+    );
+
+    // Each run keeps its small results only.
+    let runs: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .collect();
+    assert_eq!(runs.len(), 8);
+    for r in &runs {
+        for f in ["config.toml", "metrics.csv", "comm.csv", "summary.txt"] {
+            assert!(
+                r.path().join(f).exists(),
+                "{} lacks {f}",
+                r.path().display()
+            );
+        }
+        assert!(!r.path().join("checkpoints").exists());
+    }
+    assert!(
+        !dir.path()
+            .join("work")
+            .join("tiny-sweep")
+            .read_dir()
+            .unwrap()
+            .any(|_| true)
+    );
+
+    // Again: nothing to run, the same table.
+    let second = experiment(&dir);
+    ok(&second);
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("8 runs, 8 already done, 0 to run"), "{err}");
+    assert!(String::from_utf8_lossy(&second.stdout).contains("0 runs trained"));
+    assert_eq!(read(&out.join("final.csv")), csv);
+}
