@@ -461,19 +461,33 @@ fn run_one(
     p: &Point,
 ) -> anyhow::Result<f64> {
     let work = options.work.join(name).join(&p.hash);
-    if work.exists() {
-        std::fs::remove_dir_all(&work).with_context(|| format!("clearing {}", work.display()))?;
-    }
-    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
     let config = work.join("run-config.toml");
-    std::fs::write(&config, p.config.to_toml_string())?;
+    let text = p.config.to_toml_string();
+    let run = work.join("run");
+    // A run interrupted earlier (Ctrl-C, a lost machine) continues from its last epoch.
+    let resume = std::fs::read_to_string(&config).ok().as_deref() == Some(text.as_str())
+        && run.join("checkpoints").join("latest").exists();
+    if !resume {
+        if work.exists() {
+            std::fs::remove_dir_all(&work)
+                .with_context(|| format!("clearing {}", work.display()))?;
+        }
+        std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+        std::fs::write(&config, &text)?;
+    }
     let log = work.join("train.log");
-    let file = std::fs::File::create(&log)?;
-    let status = Command::new(exe)
-        .args(["train", "--quiet", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(work.join("run"))
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log)?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["train", "--quiet"]);
+    if resume {
+        cmd.arg("--resume").arg(&run);
+    } else {
+        cmd.arg("--config").arg(&config).arg("--out").arg(&run);
+    }
+    let status = cmd
         .stdin(Stdio::null())
         .stdout(file.try_clone()?)
         .stderr(file)
@@ -486,7 +500,6 @@ fn run_one(
             crate::cluster::last_lines(&log, 10)
         );
     }
-    let run = work.join("run");
     let own = dir.join(&p.hash);
     copy_kept(&run, &own)?;
     let errors = crate::plot::read_errors(&own)?;
