@@ -321,25 +321,26 @@ where
         .iter()
         .map(|(&(s, x), &(h, fl))| (s, x_number(spec, x), h, fl))
         .collect();
-    // The means and references set the range; an interval may reach up to twice the
-    // largest mean (a wider one is cut off at the top rather than flatten every line).
-    let finite = |v: &f64| v.is_finite();
-    let mean_max = lines
-        .iter()
-        .flatten()
-        .map(|p| p.1)
-        .chain(refs.iter().flat_map(|r| [r.2, r.3]))
-        .filter(finite)
-        .fold(0.0, f64::max)
-        .max(1e-6);
-    let ci_max = lines
-        .iter()
-        .flatten()
-        .map(|p| p.3)
-        .filter(finite)
-        .fold(0.0, f64::max)
-        .min(2.0 * mean_max);
-    let y_max = mean_max.max(ci_max) * 1.08;
+    // A log axis: MSE spans orders of magnitude between a diverged episode, the schemes
+    // and the floor. Every value drawn is clamped into the range.
+    let positive = |v: &f64| v.is_finite() && *v > 0.0;
+    let all = || {
+        lines
+            .iter()
+            .flatten()
+            .flat_map(|p| [p.1, p.2, p.3])
+            .chain(refs.iter().flat_map(|r| [r.2, r.3]))
+            .filter(positive)
+    };
+    let y_max = all().fold(1e-9, f64::max) * 1.5;
+    let y_min = all().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
+    let clamp = move |v: f64| {
+        if v.is_finite() {
+            v.clamp(y_min, y_max)
+        } else {
+            y_min
+        }
+    };
     let (x_min, x_max) = match spec.kind {
         Kind::Curve => (
             0.0,
@@ -377,12 +378,21 @@ where
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(65)
-        .build_cartesian_2d(x_min..x_max, 0.0..y_max)
+        .build_cartesian_2d(x_min..x_max, (y_min..y_max).log_scale())
         .map_err(err)?;
     chart
         .configure_mesh()
         .x_desc(x_label)
-        .y_desc(spec.y_label.clone())
+        .y_desc(format!("{} (log scale)", spec.y_label))
+        .y_label_formatter(&|y| {
+            if *y >= 1e4 {
+                format!("{y:.0e}")
+            } else if *y >= 1.0 {
+                format!("{y:.0}")
+            } else {
+                format!("{y:.2}")
+            }
+        })
         .draw()
         .map_err(err)?;
     for (s, line) in lines.iter().enumerate() {
@@ -390,12 +400,12 @@ where
         let band: Vec<(f64, f64)> = line
             .iter()
             .filter(|p| p.2.is_finite() && p.3.is_finite())
-            .map(|p| (p.0, p.3))
+            .map(|p| (p.0, clamp(p.3)))
             .chain(
                 line.iter()
                     .rev()
                     .filter(|p| p.2.is_finite() && p.3.is_finite())
-                    .map(|p| (p.0, p.2.max(0.0))),
+                    .map(|p| (p.0, clamp(p.2))),
             )
             .collect();
         if spec.kind == Kind::Curve && band.len() > 2 {
@@ -408,7 +418,7 @@ where
         }
         chart
             .draw_series(LineSeries::new(
-                line.iter().map(|p| (p.0, p.1)),
+                line.iter().map(|p| (p.0, clamp(p.1))),
                 color.stroke_width(2),
             ))
             .map_err(err)?
@@ -419,7 +429,14 @@ where
         if spec.kind == Kind::Sweep {
             chart
                 .draw_series(line.iter().filter(|p| p.2.is_finite()).map(|p| {
-                    ErrorBar::new_vertical(p.0, p.2.max(0.0), p.1, p.3, color.stroke_width(1), 8)
+                    ErrorBar::new_vertical(
+                        p.0,
+                        clamp(p.2),
+                        clamp(p.1),
+                        clamp(p.3),
+                        color.stroke_width(1),
+                        8,
+                    )
                 }))
                 .map_err(err)?;
             chart
@@ -461,6 +478,9 @@ where
         };
         for (i, (label, mut pts)) in groups.into_iter().enumerate() {
             pts.retain(|p| p.1.is_finite());
+            for p in pts.iter_mut() {
+                p.1 = clamp(p.1);
+            }
             if pts.is_empty() {
                 continue;
             }
