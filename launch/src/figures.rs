@@ -512,7 +512,11 @@ where
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        // Sweeps rise to the right; the space under them is empty on the log axis.
+        .position(match spec.kind {
+            Kind::Curve => SeriesLabelPosition::UpperRight,
+            Kind::Sweep => SeriesLabelPosition::LowerRight,
+        })
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
