@@ -477,9 +477,9 @@ impl<T: Real> Agent<T> {
                 actions.extend_from_slice(&r.actions);
             }
         }
-        set.add_u64("memory.episodes", &[ids.len()], &ids);
-        set.add_f32("memory.obs", &[ids.len(), t, d], &obs);
-        set.add_u32("memory.actions", &[ids.len(), t], &actions);
+        set.add_plain("memory.episodes", &[ids.len()], &ids);
+        set.add_plain("memory.obs", &[ids.len(), t, d], &obs);
+        set.add_plain("memory.actions", &[ids.len(), t], &actions);
         set.save(path)
     }
 
@@ -553,10 +553,10 @@ impl<T: Real> Agent<T> {
         let explore: u128 = ck.metadata_parsed("explore_rng_word_pos")?;
         let port: u128 = ck.metadata_parsed("port_rng_word_pos")?;
         let (t, d) = (self.config.slots, self.config.obs_dim);
-        let (_, ids) = ck.read_u64("memory.episodes", &|s| s.len() == 1)?;
+        let (_, ids) = ck.read_plain("memory.episodes", &|s| s.len() == 1)?;
         let e = ids.len();
-        let (_, obs) = ck.read_f32("memory.obs", &|s| s == [e, t, d])?;
-        let (_, actions) = ck.read_u32("memory.actions", &|s| s == [e, t])?;
+        let (_, obs) = ck.read_plain("memory.obs", &|s| s == [e, t, d])?;
+        let (_, actions) = ck.read_plain("memory.actions", &|s| s == [e, t])?;
         let mut memory = EpisodeMemory::new(self.config.buffer_episodes);
         for (i, &code) in ids.iter().enumerate() {
             memory.insert(

@@ -10,7 +10,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use armarl_nn::checkpoint::{CheckpointError, epoch_dir};
+use armarl_nn::checkpoint::{CheckpointError, epoch_dir, write_atomic};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
@@ -689,13 +689,7 @@ fn table(path: &Path, header: &str, resume: Option<u64>) -> Result<BufWriter<Fil
             }
         }
     }
-    let tmp = path.with_extension("csv.tmp");
-    {
-        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
-        f.write_all(text.as_bytes()).map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
-    }
-    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    write_atomic(path, text.as_bytes()).map_err(io_err(path))?;
     let f = std::fs::OpenOptions::new()
         .append(true)
         .open(path)
@@ -1176,13 +1170,7 @@ fn swap_in<S: Transport>(ctx: &Ctx<'_, S>, epoch: u64) -> Result<(), BsRoleError
 fn finish_epoch(checkpoints: &Path, epoch: u64) -> Result<(), BsRoleError> {
     std::fs::create_dir_all(checkpoints).map_err(io_err(checkpoints))?;
     let latest = checkpoints.join("latest");
-    let tmp = checkpoints.join("latest.tmp");
-    {
-        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
-        writeln!(f, "{epoch}").map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
-    }
-    std::fs::rename(&tmp, &latest).map_err(io_err(&latest))?;
+    write_atomic(&latest, format!("{epoch}\n").as_bytes()).map_err(io_err(&latest))?;
     if epoch >= 2 {
         let old = epoch_dir(checkpoints, epoch - 2);
         if old.exists() {

@@ -572,11 +572,9 @@ impl Cluster {
                 text.push_str(&format!("{},{instance},{pid},{standing}\n", m.role.name()));
             }
         }
-        let path = self.plan_dir.join("processes");
-        let tmp = self.plan_dir.join("processes.tmp");
-        if std::fs::write(&tmp, text).is_ok() {
-            let _ = std::fs::rename(&tmp, &path);
-        }
+        // Best effort: the file is for people and `armarl swap`, not for recovery.
+        let _ =
+            armarl_nn::checkpoint::write_atomic(&self.plan_dir.join("processes"), text.as_bytes());
     }
 
     /// Starts the replacement a swap asks for; it says hello itself and the BS answers.
@@ -591,11 +589,7 @@ impl Cluster {
                 "agent {index} is not one of this run's agents (0..{k})"
             ));
         }
-        if self.members.iter().any(|m| {
-            !m.ended
-                && matches!(m.standing, Standing::Candidate { .. })
-                && matches!(&m.role, Role::Agent(a) if a.index == index)
-        }) {
+        if self.candidate(ask.agent).is_some() {
             return Err(format!("a replacement of agent {index} is already waiting"));
         }
         let kind = match (ask.kind, &ask.checkpoint) {

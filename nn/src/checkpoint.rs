@@ -125,22 +125,10 @@ impl TensorSet {
             .insert(format!("{prefix}.step"), adam.step.to_string());
     }
 
-    /// Adds a plain f32 tensor (an episode memory, say).
-    pub fn add_f32(&mut self, name: &str, shape: &[usize], data: &[f32]) {
-        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
-        self.push_raw(name, shape, bytes, Dtype::F32);
-    }
-
-    /// Adds a plain u32 tensor.
-    pub fn add_u32(&mut self, name: &str, shape: &[usize], data: &[u32]) {
-        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
-        self.push_raw(name, shape, bytes, Dtype::U32);
-    }
-
-    /// Adds a plain u64 tensor.
-    pub fn add_u64(&mut self, name: &str, shape: &[usize], data: &[u64]) {
-        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
-        self.push_raw(name, shape, bytes, Dtype::U64);
+    /// Adds a plain tensor of f32, u32 or u64 (memories, counters, stream positions).
+    pub fn add_plain<P: Plain>(&mut self, name: &str, shape: &[usize], data: &[P]) {
+        let bytes = data.iter().flat_map(|x| x.le_bytes()).collect();
+        self.push_raw(name, shape, bytes, P::DTYPE);
     }
 
     fn push_raw(&mut self, name: &str, shape: &[usize], bytes: Vec<u8>, dt: Dtype) {
@@ -179,16 +167,59 @@ impl TensorSet {
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent).map_err(io)?;
         }
-        let tmp = path.with_extension("safetensors.tmp");
-        {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(&bytes).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        write_atomic(path, &bytes).map_err(io)
     }
 }
+
+/// Replaces `path` with `bytes` so that a reader (or a restart after a crash) sees either
+/// the old file or the whole new one: the bytes go to `<path>.tmp` beside it, are fsynced,
+/// renamed over `path`, and the folder is fsynced so the rename itself is on disk.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::File::open(dir)?.sync_all()
+}
+
+/// A scalar type stored as a plain (non-parameter) tensor, little-endian.
+pub trait Plain: Copy {
+    const DTYPE: Dtype;
+    const SIZE: usize;
+    fn le_bytes(self) -> impl Iterator<Item = u8>;
+    /// From exactly `SIZE` bytes.
+    fn from_le(bytes: &[u8]) -> Self;
+}
+
+macro_rules! plain {
+    ($t:ty, $dtype:expr) => {
+        impl Plain for $t {
+            const DTYPE: Dtype = $dtype;
+            const SIZE: usize = std::mem::size_of::<$t>();
+            fn le_bytes(self) -> impl Iterator<Item = u8> {
+                self.to_le_bytes().into_iter()
+            }
+            fn from_le(bytes: &[u8]) -> Self {
+                let mut a = [0u8; std::mem::size_of::<$t>()];
+                a.copy_from_slice(bytes);
+                <$t>::from_le_bytes(a)
+            }
+        }
+    };
+}
+plain!(f32, Dtype::F32);
+plain!(u32, Dtype::U32);
+plain!(u64, Dtype::U64);
 
 /// The folder of a run's checkpoints of one epoch: `<checkpoints>/epoch-NNNN`.
 pub fn epoch_dir(checkpoints: &Path, epoch: u64) -> std::path::PathBuf {
@@ -272,50 +303,14 @@ impl Checkpoint {
         Ok((view.shape().to_vec(), view.data().to_vec()))
     }
 
-    /// A plain f32 tensor whose shape `check` accepts.
-    pub fn read_f32(
+    /// A plain tensor of f32, u32 or u64 whose shape `check` accepts.
+    pub fn read_plain<P: Plain>(
         &self,
         name: &str,
         check: &dyn Fn(&[usize]) -> bool,
-    ) -> Result<(Vec<usize>, Vec<f32>), CheckpointError> {
-        let (shape, b) = self.raw(name, Dtype::F32, check)?;
-        let v = b
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        Ok((shape, v))
-    }
-
-    /// A plain u32 tensor whose shape `check` accepts.
-    pub fn read_u32(
-        &self,
-        name: &str,
-        check: &dyn Fn(&[usize]) -> bool,
-    ) -> Result<(Vec<usize>, Vec<u32>), CheckpointError> {
-        let (shape, b) = self.raw(name, Dtype::U32, check)?;
-        let v = b
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        Ok((shape, v))
-    }
-
-    /// A plain u64 tensor whose shape `check` accepts.
-    pub fn read_u64(
-        &self,
-        name: &str,
-        check: &dyn Fn(&[usize]) -> bool,
-    ) -> Result<(Vec<usize>, Vec<u64>), CheckpointError> {
-        let (shape, b) = self.raw(name, Dtype::U64, check)?;
-        let v = b
-            .chunks_exact(8)
-            .map(|c| {
-                let mut a = [0u8; 8];
-                a.copy_from_slice(c);
-                u64::from_le_bytes(a)
-            })
-            .collect();
-        Ok((shape, v))
+    ) -> Result<(Vec<usize>, Vec<P>), CheckpointError> {
+        let (shape, b) = self.raw(name, P::DTYPE, check)?;
+        Ok((shape, b.chunks_exact(P::SIZE).map(P::from_le).collect()))
     }
 
     /// The path the checkpoint was read from.

@@ -70,3 +70,49 @@ fn mismatched_or_corrupt_checkpoints_are_refused_with_the_reason() {
     assert!(err.to_string().contains(path.to_str().unwrap()));
     std::fs::remove_file(&path).unwrap();
 }
+
+#[test]
+fn plain_tensors_round_trip_and_are_checked_by_type_and_shape() {
+    let path = temp("plain");
+    let mut set = TensorSet::new();
+    set.add_plain("ids", &[3], &[7u64, u64::MAX, 0]);
+    set.add_plain("obs", &[2, 2], &[0.5f32, -1.0, f32::MIN_POSITIVE, 3.25]);
+    set.add_plain("acts", &[2], &[11u32, u32::MAX]);
+    set.save(&path).unwrap();
+    let ck = Checkpoint::open(&path).unwrap();
+    assert_eq!(
+        ck.read_plain::<u64>("ids", &|s| s.len() == 1).unwrap(),
+        (vec![3], vec![7, u64::MAX, 0])
+    );
+    assert_eq!(
+        ck.read_plain::<f32>("obs", &|s| s == [2, 2]).unwrap().1,
+        vec![0.5, -1.0, f32::MIN_POSITIVE, 3.25]
+    );
+    assert_eq!(
+        ck.read_plain::<u32>("acts", &|_| true).unwrap().1,
+        vec![11, u32::MAX]
+    );
+    // The wrong type or a shape the reader does not accept is refused, not reinterpreted.
+    assert!(ck.read_plain::<u32>("ids", &|_| true).is_err());
+    assert!(ck.read_plain::<f32>("obs", &|s| s == [4]).is_err());
+}
+
+#[test]
+fn a_save_replaces_the_file_whole_and_leaves_no_temporary() {
+    let path = temp("replace");
+    let dir = path.parent().unwrap().to_path_buf();
+    for value in [1.0f32, 2.0] {
+        let mut set = TensorSet::new();
+        set.add_plain("x", &[1], &[value]);
+        set.save(&path).unwrap();
+        let ck = Checkpoint::open(&path).unwrap();
+        assert_eq!(ck.read_plain::<f32>("x", &|_| true).unwrap().1, vec![value]);
+    }
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, vec!["ck.safetensors".to_string()]);
+    armarl_nn::checkpoint::write_atomic(&dir.join("latest"), b"7\n").unwrap();
+    assert_eq!(std::fs::read(dir.join("latest")).unwrap(), b"7\n");
+}

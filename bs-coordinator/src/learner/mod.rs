@@ -564,8 +564,8 @@ impl<T: Real> BsLearner<T> {
         for id in self.replay.ids() {
             rewards.extend_from_slice(self.replay.rewards(id).unwrap_or(&[]));
         }
-        set.add_u64("replay.episodes", &[ids.len()], &ids);
-        set.add_f32("replay.rewards", &[ids.len(), t], &rewards);
+        set.add_plain("replay.episodes", &[ids.len()], &ids);
+        set.add_plain("replay.rewards", &[ids.len(), t], &rewards);
         set.save(path)
     }
 
@@ -592,9 +592,9 @@ impl<T: Real> BsLearner<T> {
         let epoch = ck.metadata_number("epoch")?;
         let pos: u128 = ck.metadata_parsed("sampler_word_pos")?;
         let t = self.config.slots;
-        let (_, ids) = ck.read_u64("replay.episodes", &|s| s.len() == 1)?;
+        let (_, ids) = ck.read_plain("replay.episodes", &|s| s.len() == 1)?;
         let e = ids.len();
-        let (_, rewards) = ck.read_f32("replay.rewards", &|s| s == [e, t])?;
+        let (_, rewards) = ck.read_plain("replay.rewards", &|s| s == [e, t])?;
         let mut replay = Replay::new(self.config.buffer);
         for (i, &code) in ids.iter().enumerate() {
             replay.insert(
