@@ -9,7 +9,10 @@ use std::path::Path;
 use anyhow::{Context, anyhow};
 use armarl_bs_coordinator::episode::heuristic_policy_totals;
 use armarl_bs_coordinator::positioning::floor_mse;
+use plotters::coord::Shift;
 use plotters::prelude::*;
+
+use crate::plot::{Figure, save_png_and_svg};
 
 use crate::experiment::{Kind, Point, Spec, Summary, group, show};
 
@@ -268,259 +271,254 @@ pub fn write_all(spec: &Spec, name: &str, dir: &Path, stats: &Stats) -> anyhow::
     }
     write("claims.csv", csv)?;
     write("claims.md", md)?;
-    let png = dir.join(format!("{name}.png"));
-    let svg = dir.join(format!("{name}.svg"));
-    draw(
-        BitMapBackend::new(&png, (900, 560)).into_drawing_area(),
-        spec,
-        stats,
+    save_png_and_svg(
+        &ExperimentFigure { spec, stats },
+        &dir.join(name),
+        (900, 560),
     )
-    .with_context(|| format!("drawing {}", png.display()))?;
-    draw(
-        SVGBackend::new(&svg, (900, 560)).into_drawing_area(),
-        spec,
-        stats,
-    )
-    .with_context(|| format!("drawing {}", svg.display()))?;
-    Ok(())
 }
 
-fn draw<DB: DrawingBackend>(
-    area: DrawingArea<DB, plotters::coord::Shift>,
-    spec: &Spec,
-    stats: &Stats,
-) -> anyhow::Result<()>
-where
-    DB::ErrorType: 'static,
-{
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
-    area.fill(&WHITE).map_err(err)?;
-    let series = spec.series.values.len();
-    // Each series: (x, mean, low, high) in x order.
-    let lines: Vec<Vec<(f64, f64, f64, f64)>> = (0..series)
-        .map(|s| match spec.kind {
-            Kind::Curve => stats
-                .per_epoch
-                .iter()
-                .filter(|((si, _), _)| *si == s)
-                .map(|(&(_, e), v)| (e as f64, v.mean, v.ci_low, v.ci_high))
-                .collect(),
-            Kind::Sweep => stats
-                .finals
-                .iter()
-                .filter(|((si, _), _)| *si == s)
-                .map(|(&(_, x), v)| {
-                    let v = Summary::of(&v.iter().map(|p| p.1).collect::<Vec<_>>());
-                    (x_number(spec, x), v.mean, v.ci_low, v.ci_high)
-                })
-                .collect(),
-        })
-        .collect();
-    let refs: Vec<(usize, f64, f64, f64)> = stats
-        .references
-        .iter()
-        .map(|(&(s, x), &(h, fl))| (s, x_number(spec, x), h, fl))
-        .collect();
-    // A log axis: MSE spans orders of magnitude between a diverged episode, the schemes
-    // and the floor. Every value drawn is clamped into the range.
-    let positive = |v: &f64| v.is_finite() && *v > 0.0;
-    let all = || {
-        lines
+struct ExperimentFigure<'a> {
+    spec: &'a Spec,
+    stats: &'a Stats,
+}
+
+impl Figure for ExperimentFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let (spec, stats) = (self.spec, self.stats);
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
+        area.fill(&WHITE).map_err(err)?;
+        let series = spec.series.values.len();
+        // Each series: (x, mean, low, high) in x order.
+        let lines: Vec<Vec<(f64, f64, f64, f64)>> = (0..series)
+            .map(|s| match spec.kind {
+                Kind::Curve => stats
+                    .per_epoch
+                    .iter()
+                    .filter(|((si, _), _)| *si == s)
+                    .map(|(&(_, e), v)| (e as f64, v.mean, v.ci_low, v.ci_high))
+                    .collect(),
+                Kind::Sweep => stats
+                    .finals
+                    .iter()
+                    .filter(|((si, _), _)| *si == s)
+                    .map(|(&(_, x), v)| {
+                        let v = Summary::of(&v.iter().map(|p| p.1).collect::<Vec<_>>());
+                        (x_number(spec, x), v.mean, v.ci_low, v.ci_high)
+                    })
+                    .collect(),
+            })
+            .collect();
+        let refs: Vec<(usize, f64, f64, f64)> = stats
+            .references
             .iter()
-            .flatten()
-            .flat_map(|p| [p.1, p.2, p.3])
-            .chain(refs.iter().flat_map(|r| [r.2, r.3]))
-            .filter(positive)
-    };
-    let y_max = all().fold(1e-9, f64::max) * 1.5;
-    let y_min = all().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
-    let clamp = move |v: f64| {
-        if v.is_finite() {
-            v.clamp(y_min, y_max)
-        } else {
-            y_min
-        }
-    };
-    let (x_min, x_max) = match spec.kind {
-        Kind::Curve => (
-            0.0,
-            lines.iter().flatten().map(|p| p.0).fold(1.0, f64::max) + 0.5,
-        ),
-        Kind::Sweep => {
-            let xs: Vec<f64> = (0..spec.sweep.as_ref().map_or(0, |s| s.values.len()))
-                .map(|i| x_number(spec, Some(i)))
-                .collect();
-            let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
-            let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let pad = ((hi - lo) * 0.05).max(0.01);
-            (lo - pad, hi + pad)
-        }
-    };
-    let x_label = match spec.kind {
-        Kind::Curve => "Number of training epochs".to_string(),
-        Kind::Sweep => spec
-            .sweep
-            .as_ref()
-            .map(|s| {
-                if s.label.is_empty() {
-                    s.key.clone()
+            .map(|(&(s, x), &(h, fl))| (s, x_number(spec, x), h, fl))
+            .collect();
+        // A log axis: MSE spans orders of magnitude between a diverged episode, the schemes
+        // and the floor. Every value drawn is clamped into the range.
+        let positive = |v: &f64| v.is_finite() && *v > 0.0;
+        let all = || {
+            lines
+                .iter()
+                .flatten()
+                .flat_map(|p| [p.1, p.2, p.3])
+                .chain(refs.iter().flat_map(|r| [r.2, r.3]))
+                .filter(positive)
+        };
+        let y_max = all().fold(1e-9, f64::max) * 1.5;
+        let y_min = all().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
+        let clamp = move |v: f64| {
+            if v.is_finite() {
+                v.clamp(y_min, y_max)
+            } else {
+                y_min
+            }
+        };
+        let (x_min, x_max) = match spec.kind {
+            Kind::Curve => (
+                0.0,
+                lines.iter().flatten().map(|p| p.0).fold(1.0, f64::max) + 0.5,
+            ),
+            Kind::Sweep => {
+                let xs: Vec<f64> = (0..spec.sweep.as_ref().map_or(0, |s| s.values.len()))
+                    .map(|i| x_number(spec, Some(i)))
+                    .collect();
+                let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let pad = ((hi - lo) * 0.05).max(0.01);
+                (lo - pad, hi + pad)
+            }
+        };
+        let x_label = match spec.kind {
+            Kind::Curve => "Number of training epochs".to_string(),
+            Kind::Sweep => spec
+                .sweep
+                .as_ref()
+                .map(|s| {
+                    if s.label.is_empty() {
+                        s.key.clone()
+                    } else {
+                        s.label.clone()
+                    }
+                })
+                .unwrap_or_default(),
+        };
+        let mut chart = ChartBuilder::on(&area)
+            .caption(
+                format!("{}: {}", spec.figure, spec.title),
+                ("sans-serif", 20),
+            )
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(65)
+            .build_cartesian_2d(x_min..x_max, (y_min..y_max).log_scale())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(format!("{} (log scale)", spec.y_label))
+            .y_label_formatter(&|y| {
+                if *y >= 1e4 {
+                    format!("{y:.0e}")
+                } else if *y >= 1.0 {
+                    format!("{y:.0}")
                 } else {
-                    s.label.clone()
+                    format!("{y:.2}")
                 }
             })
-            .unwrap_or_default(),
-    };
-    let mut chart = ChartBuilder::on(&area)
-        .caption(
-            format!("{}: {}", spec.figure, spec.title),
-            ("sans-serif", 20),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(x_min..x_max, (y_min..y_max).log_scale())
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(format!("{} (log scale)", spec.y_label))
-        .y_label_formatter(&|y| {
-            if *y >= 1e4 {
-                format!("{y:.0e}")
-            } else if *y >= 1.0 {
-                format!("{y:.0}")
-            } else {
-                format!("{y:.2}")
-            }
-        })
-        .draw()
-        .map_err(err)?;
-    for (s, line) in lines.iter().enumerate() {
-        let color = Palette99::pick(s).to_rgba();
-        let band: Vec<(f64, f64)> = line
-            .iter()
-            .filter(|p| p.2.is_finite() && p.3.is_finite())
-            .map(|p| (p.0, clamp(p.3)))
-            .chain(
-                line.iter()
-                    .rev()
-                    .filter(|p| p.2.is_finite() && p.3.is_finite())
-                    .map(|p| (p.0, clamp(p.2))),
-            )
-            .collect();
-        if spec.kind == Kind::Curve && band.len() > 2 {
-            chart
-                .draw_series(std::iter::once(Polygon::new(
-                    band,
-                    color.mix(0.18).filled(),
-                )))
-                .map_err(err)?;
-        }
-        chart
-            .draw_series(LineSeries::new(
-                line.iter().map(|p| (p.0, clamp(p.1))),
-                color.stroke_width(2),
-            ))
-            .map_err(err)?
-            .label(spec.series_label(s))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-        if spec.kind == Kind::Sweep {
-            chart
-                .draw_series(line.iter().filter(|p| p.2.is_finite()).map(|p| {
-                    ErrorBar::new_vertical(
-                        p.0,
-                        clamp(p.2),
-                        clamp(p.1),
-                        clamp(p.3),
-                        color.stroke_width(1),
-                        8,
-                    )
-                }))
-                .map_err(err)?;
-            chart
-                .draw_series(
+            .draw()
+            .map_err(err)?;
+        for (s, line) in lines.iter().enumerate() {
+            let color = Palette99::pick(s).to_rgba();
+            let band: Vec<(f64, f64)> = line
+                .iter()
+                .filter(|p| p.2.is_finite() && p.3.is_finite())
+                .map(|p| (p.0, clamp(p.3)))
+                .chain(
                     line.iter()
-                        .map(|p| Circle::new((p.0, p.1), 4, color.filled())),
+                        .rev()
+                        .filter(|p| p.2.is_finite() && p.3.is_finite())
+                        .map(|p| (p.0, clamp(p.2))),
                 )
-                .map_err(err)?;
-        }
-    }
-    // The heuristic and the floor: one line each where every series shares them.
-    for (what, pick, dash) in [
-        ("heuristic", 2usize, 10u32),
-        ("floor (Theorem 1 at Prop. 1's geometry)", 3, 4),
-    ] {
-        let value = |r: &(usize, f64, f64, f64)| if pick == 2 { r.2 } else { r.3 };
-        let mut by_x: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
-        for r in &refs {
-            by_x.entry((r.1 * 1e6) as i64).or_default().push(value(r));
-        }
-        let shared = by_x.values().all(|v| {
-            v.iter()
-                .all(|y| (y - v[0]).abs() <= 1e-9 * v[0].abs().max(1.0))
-        });
-        let groups: Vec<(String, Vec<(f64, f64)>)> = if shared {
-            let pts: Vec<(f64, f64)> = by_x.iter().map(|(x, v)| (*x as f64 / 1e6, v[0])).collect();
-            vec![(what.to_string(), pts)]
-        } else {
-            (0..series)
-                .map(|s| {
-                    let pts = refs
-                        .iter()
-                        .filter(|r| r.0 == s)
-                        .map(|r| (r.1, value(r)))
-                        .collect();
-                    (format!("{what} ({})", spec.series_label(s)), pts)
-                })
-                .collect()
-        };
-        for (i, (label, mut pts)) in groups.into_iter().enumerate() {
-            pts.retain(|p| p.1.is_finite());
-            for p in pts.iter_mut() {
-                p.1 = clamp(p.1);
+                .collect();
+            if spec.kind == Kind::Curve && band.len() > 2 {
+                chart
+                    .draw_series(std::iter::once(Polygon::new(
+                        band,
+                        color.mix(0.18).filled(),
+                    )))
+                    .map_err(err)?;
             }
-            if pts.is_empty() {
-                continue;
-            }
-            if spec.kind == Kind::Curve || pts.len() == 1 {
-                let y = pts[0].1;
-                pts = vec![(x_min, y), (x_max, y)];
-            }
-            let base = if pick == 2 {
-                BLACK
-            } else {
-                RGBColor(130, 130, 130)
-            };
-            let color = if shared {
-                base.to_rgba()
-            } else {
-                Palette99::pick(i).to_rgba()
-            };
             chart
-                .draw_series(DashedLineSeries::new(
-                    pts,
-                    dash,
-                    dash / 2 + 2,
-                    color.stroke_width(1),
+                .draw_series(LineSeries::new(
+                    line.iter().map(|p| (p.0, clamp(p.1))),
+                    color.stroke_width(2),
                 ))
                 .map_err(err)?
-                .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+                .label(spec.series_label(s))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            if spec.kind == Kind::Sweep {
+                chart
+                    .draw_series(line.iter().filter(|p| p.2.is_finite()).map(|p| {
+                        ErrorBar::new_vertical(
+                            p.0,
+                            clamp(p.2),
+                            clamp(p.1),
+                            clamp(p.3),
+                            color.stroke_width(1),
+                            8,
+                        )
+                    }))
+                    .map_err(err)?;
+                chart
+                    .draw_series(
+                        line.iter()
+                            .map(|p| Circle::new((p.0, p.1), 4, color.filled())),
+                    )
+                    .map_err(err)?;
+            }
         }
+        // The heuristic and the floor: one line each where every series shares them.
+        for (what, pick, dash) in [
+            ("heuristic", 2usize, 10u32),
+            ("floor (Theorem 1 at Prop. 1's geometry)", 3, 4),
+        ] {
+            let value = |r: &(usize, f64, f64, f64)| if pick == 2 { r.2 } else { r.3 };
+            let mut by_x: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+            for r in &refs {
+                by_x.entry((r.1 * 1e6) as i64).or_default().push(value(r));
+            }
+            let shared = by_x.values().all(|v| {
+                v.iter()
+                    .all(|y| (y - v[0]).abs() <= 1e-9 * v[0].abs().max(1.0))
+            });
+            let groups: Vec<(String, Vec<(f64, f64)>)> = if shared {
+                let pts: Vec<(f64, f64)> =
+                    by_x.iter().map(|(x, v)| (*x as f64 / 1e6, v[0])).collect();
+                vec![(what.to_string(), pts)]
+            } else {
+                (0..series)
+                    .map(|s| {
+                        let pts = refs
+                            .iter()
+                            .filter(|r| r.0 == s)
+                            .map(|r| (r.1, value(r)))
+                            .collect();
+                        (format!("{what} ({})", spec.series_label(s)), pts)
+                    })
+                    .collect()
+            };
+            for (i, (label, mut pts)) in groups.into_iter().enumerate() {
+                pts.retain(|p| p.1.is_finite());
+                for p in pts.iter_mut() {
+                    p.1 = clamp(p.1);
+                }
+                if pts.is_empty() {
+                    continue;
+                }
+                if spec.kind == Kind::Curve || pts.len() == 1 {
+                    let y = pts[0].1;
+                    pts = vec![(x_min, y), (x_max, y)];
+                }
+                let base = if pick == 2 {
+                    BLACK
+                } else {
+                    RGBColor(130, 130, 130)
+                };
+                let color = if shared {
+                    base.to_rgba()
+                } else {
+                    Palette99::pick(i).to_rgba()
+                };
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        pts,
+                        dash,
+                        dash / 2 + 2,
+                        color.stroke_width(1),
+                    ))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            }
+        }
+        chart
+            .configure_series_labels()
+            // Sweeps rise to the right; the space under them is empty on the log axis.
+            .position(match spec.kind {
+                Kind::Curve => SeriesLabelPosition::UpperRight,
+                Kind::Sweep => SeriesLabelPosition::LowerRight,
+            })
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        area.present().map_err(err)?;
+        Ok(())
     }
-    chart
-        .configure_series_labels()
-        // Sweeps rise to the right; the space under them is empty on the log axis.
-        .position(match spec.kind {
-            Kind::Curve => SeriesLabelPosition::UpperRight,
-            Kind::Sweep => SeriesLabelPosition::LowerRight,
-        })
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    area.present().map_err(err)?;
-    Ok(())
 }

@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Context, anyhow};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 /// `(epoch, mean_error_m)` of every row of `metrics.csv`.
@@ -29,6 +30,30 @@ pub fn read_errors(dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
         .collect()
 }
 
+/// A figure drawn by one piece of code onto any plotters backend, so that its PNG and its
+/// SVG are the same picture.
+pub trait Figure {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Draws `figure` into `<stem>.png` and `<stem>.svg`, `size` pixels.
+pub fn save_png_and_svg(figure: &impl Figure, stem: &Path, size: (u32, u32)) -> anyhow::Result<()> {
+    let with = |ext: &str| {
+        let mut p = stem.as_os_str().to_owned();
+        p.push(ext);
+        std::path::PathBuf::from(p)
+    };
+    let (png, svg) = (with(".png"), with(".svg"));
+    figure
+        .draw(BitMapBackend::new(&png, size).into_drawing_area())
+        .with_context(|| format!("drawing {}", png.display()))?;
+    figure
+        .draw(SVGBackend::new(&svg, size).into_drawing_area())
+        .with_context(|| format!("drawing {}", svg.display()))
+}
+
 /// Writes `error_per_epoch.png` and `.svg` of `points` (from [`read_errors`]) into the run
 /// folder, with a horizontal line for each `(label, error)` reference.
 pub fn plot_errors(
@@ -36,80 +61,71 @@ pub fn plot_errors(
     points: &[(f64, f64)],
     references: &[(&str, f64)],
 ) -> anyhow::Result<()> {
-    let png = dir.join("error_per_epoch.png");
-    let svg = dir.join("error_per_epoch.svg");
-    draw(
-        BitMapBackend::new(&png, (800, 500)).into_drawing_area(),
-        points,
-        references,
-    )
-    .with_context(|| format!("drawing {}", png.display()))?;
-    draw(
-        SVGBackend::new(&svg, (800, 500)).into_drawing_area(),
-        points,
-        references,
-    )
-    .with_context(|| format!("drawing {}", svg.display()))?;
-    Ok(())
+    let figure = ErrorPlot { points, references };
+    save_png_and_svg(&figure, &dir.join("error_per_epoch"), (800, 500))
 }
 
-fn draw<DB: DrawingBackend>(
-    area: DrawingArea<DB, plotters::coord::Shift>,
-    points: &[(f64, f64)],
-    references: &[(&str, f64)],
-) -> anyhow::Result<()>
-where
-    DB::ErrorType: 'static,
-{
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
-    area.fill(&WHITE).map_err(err)?;
-    let x_max = points.iter().map(|p| p.0).fold(1.0, f64::max);
-    let y_max = points
-        .iter()
-        .map(|p| p.1)
-        .chain(references.iter().map(|r| r.1))
-        .filter(|v| v.is_finite())
-        .fold(1.0, f64::max)
-        * 1.1;
-    let mut chart = ChartBuilder::on(&area)
-        .caption("Positioning error per epoch", ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0.0..x_max.max(1.0) + 0.5, 0.0..y_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("Epoch")
-        .y_desc("Mean positioning error (m)")
-        .draw()
-        .map_err(err)?;
-    chart
-        .draw_series(LineSeries::new(points.iter().copied(), &BLUE))
-        .map_err(err)?
-        .label("evaluation")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-    chart
-        .draw_series(points.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
-        .map_err(err)?;
-    let x_end = x_max.max(1.0) + 0.5;
-    for (i, (label, y)) in references.iter().enumerate() {
-        let color = Palette99::pick(i + 1).to_rgba();
+struct ErrorPlot<'a> {
+    points: &'a [(f64, f64)],
+    references: &'a [(&'a str, f64)],
+}
+
+impl Figure for ErrorPlot<'_> {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let (points, references) = (self.points, self.references);
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
+        area.fill(&WHITE).map_err(err)?;
+        let x_max = points.iter().map(|p| p.0).fold(1.0, f64::max);
+        let y_max = points
+            .iter()
+            .map(|p| p.1)
+            .chain(references.iter().map(|r| r.1))
+            .filter(|v| v.is_finite())
+            .fold(1.0, f64::max)
+            * 1.1;
+        let mut chart = ChartBuilder::on(&area)
+            .caption("Positioning error per epoch", ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..x_max.max(1.0) + 0.5, 0.0..y_max)
+            .map_err(err)?;
         chart
-            .draw_series(LineSeries::new(
-                [(0.0, *y), (x_end, *y)],
-                color.stroke_width(1),
-            ))
+            .configure_mesh()
+            .x_desc("Epoch")
+            .y_desc("Mean positioning error (m)")
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(points.iter().copied(), &BLUE))
             .map_err(err)?
-            .label(format!("{label}: {y:.2} m"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            .label("evaluation")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart
+            .draw_series(points.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+            .map_err(err)?;
+        let x_end = x_max.max(1.0) + 0.5;
+        for (i, (label, y)) in references.iter().enumerate() {
+            let color = Palette99::pick(i + 1).to_rgba();
+            chart
+                .draw_series(LineSeries::new(
+                    [(0.0, *y), (x_end, *y)],
+                    color.stroke_width(1),
+                ))
+                .map_err(err)?
+                .label(format!("{label}: {y:.2} m"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        area.present().map_err(err)?;
+        Ok(())
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    area.present().map_err(err)?;
-    Ok(())
 }
