@@ -171,11 +171,21 @@ pub fn random_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
 /// Mean positioning error (m) of MODEL.md's formation heuristic over the run's evaluation
 /// episodes: the classical baseline.
 pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
+    Ok(heuristic_evaluation(c)?.mean_error_m)
+}
+
+/// The formation heuristic's tallies over the run's evaluation episodes, added up the way
+/// the BS adds an epoch's (`mse_m2()` is `metrics.csv`'s MSE).
+pub fn heuristic_policy_totals(c: &RunConfig) -> Result<Totals, WorldConfigError> {
+    Ok(heuristic_evaluation(c)?.totals)
+}
+
+fn heuristic_evaluation(c: &RunConfig) -> Result<Evaluation, WorldConfigError> {
     let params = WorldParams::new(c)?;
     let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
         .map(|k| HeuristicPolicy::new(c, k))
         .collect();
-    Ok(evaluate(
+    Ok(evaluation(
         c,
         &params,
         |_| {},
@@ -183,25 +193,13 @@ pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
     ))
 }
 
-/// The formation heuristic's tallies over the run's evaluation episodes, added up the way
-/// the BS adds an epoch's (`mse_m2()` is `metrics.csv`'s MSE).
-pub fn heuristic_policy_totals(c: &RunConfig) -> Result<Totals, WorldConfigError> {
-    let params = WorldParams::new(c)?;
-    let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
-        .map(|k| HeuristicPolicy::new(c, k))
-        .collect();
-    let mut totals = Totals::default();
-    for e in 0..c.epochs.eval_episodes as u64 {
-        let score = play(
-            c,
-            &params,
-            EpisodeId::eval(e),
-            &mut |k: usize, o: &[f32], u: Vec3| policies[k].act(o, u),
-        )
-        .expect("the heuristic chooses from each agent's own action set");
-        totals.add(&score.totals);
-    }
-    Ok(totals)
+/// A policy's score over the run's evaluation episodes.
+#[derive(Debug, Clone, Default)]
+pub struct Evaluation {
+    /// The mean over episodes of each episode's mean positioning error (m).
+    pub mean_error_m: f64,
+    /// The episodes' tallies added up, as the BS adds an epoch's.
+    pub totals: Totals,
 }
 
 /// Mean positioning error (m) of `choose` over the run's evaluation episodes;
@@ -209,17 +207,29 @@ pub fn heuristic_policy_totals(c: &RunConfig) -> Result<Totals, WorldConfigError
 pub fn evaluate(
     c: &RunConfig,
     params: &WorldParams,
+    begin: impl FnMut(EpisodeId),
+    choose: impl FnMut(usize, &[f32], Vec3) -> u64,
+) -> f64 {
+    evaluation(c, params, begin, choose).mean_error_m
+}
+
+/// [`evaluate`], with the episodes' tallies as well.
+pub fn evaluation(
+    c: &RunConfig,
+    params: &WorldParams,
     mut begin: impl FnMut(EpisodeId),
     mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
-) -> f64 {
+) -> Evaluation {
     let n = c.epochs.eval_episodes as u64;
-    let mut total = 0.0;
+    let mut out = Evaluation::default();
     for e in 0..n {
         let id = EpisodeId::eval(e);
         begin(id);
         let score = play(c, params, id, &mut choose)
             .expect("the policies choose from each agent's own action set");
-        total += score.mean_error_m();
+        out.mean_error_m += score.mean_error_m();
+        out.totals.add(&score.totals);
     }
-    total / n as f64
+    out.mean_error_m /= n as f64;
+    out
 }
