@@ -7,7 +7,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use armarl_tests::{TempDir, armarl_bin};
+use armarl_tests::{SmallConfig, TempDir, armarl_bin};
 
 use crate::train::{leftovers, ok, read, read_or_empty, wait_with_deadline};
 
@@ -19,40 +19,16 @@ fn config(ports: usize) -> String {
 }
 
 fn config_with(ports: usize, peer_timeout_s: f64) -> String {
-    format!(
-        r#"preset = "default"
-[motion]
-episode_slots = 10
-heading_changes_deg = [-30.0, 0.0, 30.0]
-climb_angles_deg = [0.0]
-[fas]
-ports = {ports}
-[learning]
-hidden = 16
-coordinator_dim = 16
-mixer_embed = 8
-batch_episodes = 4
-[epochs]
-count = {EPOCHS}
-train_episodes = 20
-eval_episodes = 5
-[cluster]
-hello_timeout_s = 15.0
-peer_timeout_s = {peer_timeout_s}
-[cluster.restart.bs]
-policy = "on-failure"
-max_restarts = 3
-backoff_s = 0.1
-[cluster.restart.world]
-policy = "on-failure"
-max_restarts = 3
-backoff_s = 0.1
-[cluster.restart.agents]
-policy = "on-failure"
-max_restarts = 3
-backoff_s = 0.1
-"#
-    )
+    SmallConfig {
+        ports,
+        epochs: EPOCHS,
+        train: 20,
+        eval: 5,
+        peer_timeout_s,
+        restart_backoff_s: Some(0.1),
+        ..SmallConfig::default()
+    }
+    .toml()
 }
 
 /// A seeded stream for the kill moments (splitmix64): "random", and the same each run.

@@ -11,7 +11,7 @@ use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest, gradients_len};
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
-use armarl_tests::{TempDir, armarl_bin};
+use armarl_tests::{SmallConfig, TempDir, armarl_bin};
 
 /// Epochs, training and evaluation episodes, batch of the tiny config.
 const EPOCHS: usize = 2;
@@ -23,28 +23,17 @@ const HIDDEN: usize = 16;
 const PORTS: usize = 4;
 
 fn tiny(ports: usize) -> String {
-    format!(
-        r#"preset = "default"
-[motion]
-episode_slots = {SLOTS}
-heading_changes_deg = [-30.0, 0.0, 30.0]
-climb_angles_deg = [0.0]
-[fas]
-ports = {ports}
-[learning]
-hidden = {HIDDEN}
-coordinator_dim = 16
-mixer_embed = 8
-batch_episodes = {BATCH}
-[epochs]
-count = {EPOCHS}
-train_episodes = {TRAIN}
-eval_episodes = {EVAL}
-[cluster]
-hello_timeout_s = 15.0
-peer_timeout_s = 15.0
-"#
-    )
+    SmallConfig {
+        ports,
+        slots: SLOTS,
+        hidden: HIDDEN,
+        batch: BATCH,
+        epochs: EPOCHS,
+        train: TRAIN,
+        eval: EVAL,
+        ..SmallConfig::default()
+    }
+    .toml()
 }
 
 /// Runs `armarl train` to its end, with a hard deadline.

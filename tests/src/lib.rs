@@ -89,3 +89,81 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// A small training config, as the TOML a test passes to `armarl train --config`: the
+/// default preset with short episodes, three headings, small networks and few episodes.
+#[derive(Debug, Clone)]
+pub struct SmallConfig {
+    pub ports: usize,
+    pub slots: usize,
+    pub hidden: usize,
+    pub batch: usize,
+    pub epochs: usize,
+    pub train: usize,
+    pub eval: usize,
+    pub peer_timeout_s: f64,
+    /// When set, every role is restarted on failure (3 times) after this backoff.
+    pub restart_backoff_s: Option<f64>,
+}
+
+impl Default for SmallConfig {
+    fn default() -> Self {
+        Self {
+            ports: 4,
+            slots: 10,
+            hidden: 16,
+            batch: 4,
+            epochs: 2,
+            train: 6,
+            eval: 3,
+            peer_timeout_s: 15.0,
+            restart_backoff_s: None,
+        }
+    }
+}
+
+impl SmallConfig {
+    pub fn toml(&self) -> String {
+        let Self {
+            ports,
+            slots,
+            hidden,
+            batch,
+            epochs,
+            train,
+            eval,
+            peer_timeout_s,
+            restart_backoff_s,
+        } = self;
+        let mut t = format!(
+            r#"preset = "default"
+[motion]
+episode_slots = {slots}
+heading_changes_deg = [-30.0, 0.0, 30.0]
+climb_angles_deg = [0.0]
+[fas]
+ports = {ports}
+[learning]
+hidden = {hidden}
+coordinator_dim = 16
+mixer_embed = 8
+batch_episodes = {batch}
+[epochs]
+count = {epochs}
+train_episodes = {train}
+eval_episodes = {eval}
+[cluster]
+hello_timeout_s = 15.0
+peer_timeout_s = {peer_timeout_s:?}
+"#
+        );
+        if let Some(backoff) = restart_backoff_s {
+            for role in ["bs", "world", "agents"] {
+                t.push_str(&format!(
+                    "[cluster.restart.{role}]\npolicy = \"on-failure\"\nmax_restarts = 3\nbackoff_s = {backoff:?}\n"
+                ));
+            }
+        }
+        t
+    }
+}
