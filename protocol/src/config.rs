@@ -549,18 +549,18 @@ impl RunConfig {
         let mut merged = toml::Table::try_from(Self::preset(preset))
             .map_err(|e| ConfigLoadError::Syntax(format!("preset does not serialise: {e}")))?;
         merge_tables(&mut merged, user);
-        let config: Self =
-            serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(|e| {
-                let key = e.path().to_string();
-                ConfigLoadError::Key {
-                    key: if key == "." {
-                        "(top level)".into()
-                    } else {
-                        key
-                    },
-                    message: e.into_inner().to_string(),
-                }
-            })?;
+        let merged = toml::Value::Table(merged);
+        let config: Self = deserialize_at(merged.clone()).map_err(|(key, message)| {
+            let message = explain_enum(&merged, &key, message);
+            ConfigLoadError::Key {
+                key: if key == "." {
+                    "(top level)".into()
+                } else {
+                    key
+                },
+                message,
+            }
+        })?;
         config.validate().map_err(ConfigLoadError::Invalid)?;
         Ok(config)
     }
@@ -742,24 +742,27 @@ impl RunConfig {
                 ),
             );
         }
-        v.count(
-            "learning.history_slots",
-            l.history_slots,
-            1,
-            m.episode_slots.max(1),
-        );
+        // Limits set by another key name that key, so the message points at both.
+        if l.history_slots < 1 || l.history_slots > m.episode_slots {
+            v.push(
+                "learning.history_slots",
+                l.history_slots as f64,
+                &format!("1 to motion.episode_slots = {}", m.episode_slots),
+            );
+        }
         v.count("learning.mixer_embed", l.mixer_embed, 1, 4096);
         if !(l.delta > 0.0 && l.delta <= 1.0) {
             v.push("learning.delta", l.delta, "in (0, 1]");
         }
         v.range("learning.gamma", l.gamma, 0.0, 1.0);
         v.count("learning.batch_episodes", l.batch_episodes, 1, 4096);
-        v.count(
-            "learning.buffer_episodes",
-            l.buffer_episodes,
-            l.batch_episodes.max(1),
-            10_000_000,
-        );
+        if l.buffer_episodes < l.batch_episodes.max(1) || l.buffer_episodes > 10_000_000 {
+            v.push(
+                "learning.buffer_episodes",
+                l.buffer_episodes as f64,
+                &format!("learning.batch_episodes = {} to 10000000", l.batch_episodes),
+            );
+        }
         v.positive("learning.lr", l.lr);
         v.positive("learning.grad_clip", l.grad_clip);
         v.count(
@@ -769,12 +772,13 @@ impl RunConfig {
             usize::MAX,
         );
         v.range("learning.eps_start", l.eps_start, 0.0, 1.0);
-        v.range(
-            "learning.eps_end",
-            l.eps_end,
-            0.0,
-            l.eps_start.clamp(0.0, 1.0),
-        );
+        if !(l.eps_end >= 0.0 && l.eps_end <= l.eps_start.clamp(0.0, 1.0)) {
+            v.push(
+                "learning.eps_end",
+                l.eps_end,
+                &format!("[0, learning.eps_start = {}]", l.eps_start),
+            );
+        }
 
         let p = &self.epochs;
         v.count("epochs.count", p.count, 1, 1_000_000);
@@ -821,6 +825,90 @@ impl RunConfig {
 }
 
 /// Recursively lays `over`'s keys onto `base`: tables merge, every other value replaces.
+/// Deserialises a merged config; an error comes with the path of the key it is about.
+fn deserialize_at(v: toml::Value) -> Result<RunConfig, (String, String)> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let key = e.path().to_string();
+        // The toml reader adds "in `key`" on a line of its own; the key is named already.
+        let context = format!("in `{key}`");
+        let message = e
+            .inner()
+            .to_string()
+            .lines()
+            .filter(|l| l.trim() != context)
+            .collect::<Vec<_>>()
+            .join(" ");
+        (key, message.trim().to_string())
+    })
+}
+
+/// The toml reader reports a number or a boolean given for a name (`algo = 3`) as "invalid
+/// type: unit variant, expected string only", which names neither the value nor the names
+/// allowed. This says both: the names are those the reader lists when the key holds a
+/// string that is no name.
+fn explain_enum(merged: &toml::Value, key: &str, message: String) -> String {
+    if !message.contains("unit variant") {
+        return message;
+    }
+    let Some(found) = node(merged, key).filter(|v| !v.is_str()).cloned() else {
+        return message;
+    };
+    let mut probe = merged.clone();
+    let Some(slot) = node_mut(&mut probe, key) else {
+        return message;
+    };
+    *slot = toml::Value::String("\u{1}".into());
+    let names = match deserialize_at(probe) {
+        Err((k, m)) if k == key => m
+            .split_once("expected ")
+            .map(|(_, names)| names.to_string()),
+        _ => None,
+    };
+    match names {
+        Some(names) => format!(
+            "expected a name, {names}; found the {} {found}",
+            found.type_str()
+        ),
+        None => format!(
+            "expected a name (a string); found the {} {found}",
+            found.type_str()
+        ),
+    }
+}
+
+/// The steps of a key path as serde_path_to_error writes it: `a.b`, `a.b[2]`, `a[0].b`.
+fn steps(path: &str) -> Vec<Result<&str, usize>> {
+    let mut out = Vec::new();
+    for part in path.split('.') {
+        let (name, mut rest) = part.split_once('[').map_or((part, ""), |(n, r)| (n, r));
+        if !name.is_empty() {
+            out.push(Ok(name));
+        }
+        while let Some((index, after)) = rest.split_once(']') {
+            match index.parse() {
+                Ok(i) => out.push(Err(i)),
+                Err(_) => return Vec::new(),
+            }
+            rest = after.strip_prefix('[').unwrap_or(after);
+        }
+    }
+    out
+}
+
+fn node<'a>(v: &'a toml::Value, path: &str) -> Option<&'a toml::Value> {
+    steps(path).into_iter().try_fold(v, |v, step| match step {
+        Ok(name) => v.get(name),
+        Err(i) => v.get(i),
+    })
+}
+
+fn node_mut<'a>(v: &'a mut toml::Value, path: &str) -> Option<&'a mut toml::Value> {
+    steps(path).into_iter().try_fold(v, |v, step| match step {
+        Ok(name) => v.get_mut(name),
+        Err(i) => v.get_mut(i),
+    })
+}
+
 fn merge_tables(base: &mut toml::Table, over: toml::Table) {
     for (key, value) in over {
         match (base.get_mut(&key), value) {
@@ -902,7 +990,9 @@ impl Checker {
                 self.push(
                     &format!("{key}[{axis}]"),
                     x,
-                    &format!("inside the world box [{lo}, {hi}]"),
+                    &format!(
+                        "inside the world box, geometry.box_min[{axis}] = {lo} to geometry.box_max[{axis}] = {hi}"
+                    ),
                 );
             }
         }
@@ -1036,6 +1126,38 @@ mod tests {
         assert!(message.contains("invalid type"), "{message}");
         let (key, _) = key_error("[learning]\nalgo = \"qmix\"\n");
         assert_eq!(key, "learning.algo");
+    }
+
+    #[test]
+    fn a_number_given_for_a_name_shows_the_value_and_the_names() {
+        let (key, message) = key_error("[learning]\nalgo = 3\n");
+        assert_eq!(key, "learning.algo");
+        assert!(message.contains("found the integer 3"), "{message}");
+        assert!(
+            message.contains("`ar`") && message.contains("`heuristic`"),
+            "{message}"
+        );
+        assert!(!message.contains("unit variant"), "{message}");
+        let (key, message) = key_error("[cluster.restart.world]\npolicy = true\n");
+        assert_eq!(key, "cluster.restart.world.policy");
+        assert!(message.contains("`on-failure`"), "{message}");
+        assert!(message.contains("found the boolean true"), "{message}");
+    }
+
+    #[test]
+    fn a_limit_set_by_another_key_names_that_key() {
+        let text = "[motion]\nepisode_slots = 5\n[learning]\nhistory_slots = 8\n";
+        let Err(ConfigLoadError::Invalid(v)) = RunConfig::from_toml_str(text) else {
+            panic!("history_slots above episode_slots was accepted");
+        };
+        let shown: Vec<String> = v.iter().map(ToString::to_string).collect();
+        assert!(
+            shown
+                .iter()
+                .any(|s| s.contains("learning.history_slots = 8")
+                    && s.contains("motion.episode_slots = 5")),
+            "{shown:?}"
+        );
     }
 
     #[test]

@@ -144,31 +144,12 @@ fn same_f64(a: f64, b: f64) -> bool {
 // ---------------------------------------------------------------------------------------
 // What the validator may blame for a change.
 
-/// Range checks of one key that depend on another key, where the message names only the
-/// checked key: `(changed key, key whose check then fails)`. A change to the first may be
-/// reported under the second alone. Every other cross-key check names both keys in its
-/// "allowed" text.
-const BLAMED_ON_ANOTHER: &[(&str, &str)] = &[
-    ("motion.episode_slots", "learning.history_slots"),
-    ("learning.eps_start", "learning.eps_end"),
-    ("learning.batch_episodes", "learning.buffer_episodes"),
-    ("geometry.box_min", "geometry.active_start"),
-    ("geometry.box_min", "geometry.target_start"),
-    ("geometry.box_min", "geometry.passive_start"),
-    ("geometry.box_max", "geometry.active_start"),
-    ("geometry.box_max", "geometry.target_start"),
-    ("geometry.box_max", "geometry.passive_start"),
-];
-
-/// The violation is about the changed key: it is that key (or inside it), its "allowed"
-/// text names that key, or it is a documented dependent check.
+/// The violation is about the changed key: it is that key (or inside it), or its "allowed"
+/// text names that key (every check whose limit is another key's value names that key).
 fn explained_by(v: &Violation, changed: &str) -> bool {
     overlaps(&v.key, changed)
         || v.allowed.contains(changed)
         || v.allowed.contains(&format!("{changed}["))
-        || BLAMED_ON_ANOTHER
-            .iter()
-            .any(|(cause, effect)| overlaps(changed, cause) && overlaps(&v.key, effect))
 }
 
 /// The violation names the changed key itself, in its key or its "allowed" text.
@@ -580,12 +561,8 @@ fn check_change(base: &Value, change: &Change) -> Result<(), TestCaseError> {
                     );
                 }
             }
-            let named = vs.iter().any(|v| names(v, &changed));
-            let blamed_elsewhere = BLAMED_ON_ANOTHER
-                .iter()
-                .any(|(cause, _)| overlaps(&changed, cause));
             prop_assert!(
-                named || blamed_elsewhere,
+                vs.iter().any(|v| names(v, &changed)),
                 "no violation names `{changed}`: {shown}\n{}",
                 ctx()
             );
