@@ -12,7 +12,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::ids::{EpisodeKind, RunId};
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
-    Inbox, Outbox, Sample, Transport, TransportError, Wire, attach, wait_for,
+    Inbox, Outbox, Sample, Transport, TransportError, Watch, Wire, attach, wait_for,
 };
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
@@ -182,6 +182,8 @@ pub fn run<S: Transport>(
     if index >= count {
         return Err(AgentRoleError::Index { index, count });
     }
+    // A killed BS is noticed within a second, also without a launcher.
+    wire.watch(Watch::Named(vec![names::BS_NODE.into()]));
     let run = wire.run();
     let role = names::agent_role(index);
     let mut config = AgentConfig::from_run(c, index);
@@ -268,7 +270,7 @@ pub fn run<S: Transport>(
             ..Status::default()
         },
         &waitset,
-        wire.shutdown(),
+        wire,
         hello_timeout,
     )?;
     tracing::info!(
@@ -291,7 +293,7 @@ pub fn run<S: Transport>(
         let next = wait_for(
             &waitset,
             &listeners,
-            wire.shutdown(),
+            wire,
             timeout,
             || format!("agent {index}'s next message"),
             || poll(&ports, run, config.obs_dim, b_max, active),
@@ -377,7 +379,7 @@ pub fn run<S: Transport>(
                             estimate = wait_for(
                                 &waitset,
                                 &listeners,
-                                wire.shutdown(),
+                                wire,
                                 timeout,
                                 || format!("the BS's estimate after slot {after}"),
                                 || -> Result<_, AgentRoleError> {
@@ -450,7 +452,7 @@ pub fn run<S: Transport>(
                 let grads_sample = wait_for(
                     &waitset,
                     &listeners,
-                    wire.shutdown(),
+                    wire,
                     timeout,
                     || format!("the BS's gradients of update {}", req.update),
                     || -> Result<_, AgentRoleError> {

@@ -16,7 +16,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::{EpisodeId, RunId};
 use armarl_protocol::transport::{
-    Inbox, Outbox, Transport, TransportError, Wire, attach, wait_for,
+    Inbox, Outbox, Transport, TransportError, Watch, Wire, attach, wait_for,
 };
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
@@ -57,8 +57,6 @@ pub enum BsRoleError {
         #[source]
         source: std::io::Error,
     },
-    #[error("peers died without closing their connection: {peers}")]
-    PeerDied { peers: String },
     #[error("resuming from {path}: {why}")]
     Resume { path: String, why: String },
     #[error("{role} said status {what} where a hello was expected")]
@@ -150,8 +148,6 @@ struct Ports<S: Transport> {
     progress: Outbox<S, u8, Progress>,
 }
 
-const CENSUS_EVERY: Duration = Duration::from_secs(1);
-
 /// A process that asked to replace agent `k` (`armarl swap`) and was accepted; it takes
 /// over at the next epoch boundary.
 #[derive(Debug, Clone, Copy)]
@@ -183,8 +179,6 @@ struct Ctx<'a, S: Transport> {
     members: RefCell<Members>,
     /// Off while the first hellos are read: then the status inboxes are admission's.
     routing: Cell<bool>,
-    /// When the run's nodes were last looked at for dead ones.
-    last_census: Cell<Instant>,
 }
 
 impl<S: Transport> Ctx<'_, S> {
@@ -197,33 +191,14 @@ impl<S: Transport> Ctx<'_, S> {
         wait_for(
             self.waitset,
             self.listeners,
-            self.wire.shutdown(),
+            self.wire,
             self.timeout,
             what,
             || {
                 self.route_statuses()?;
-                self.check_peers()?;
                 poll()
             },
         )
-    }
-
-    /// Fails, naming them, if peers died without closing their node (killed, crashed):
-    /// looked at about once a second, so a dead peer is noticed within a second instead of
-    /// after the peer timeout.
-    fn check_peers(&self) -> Result<(), BsRoleError> {
-        if self.last_census.get().elapsed() < CENSUS_EVERY {
-            return Ok(());
-        }
-        self.last_census.set(Instant::now());
-        let dead = self.wire.dead_peers();
-        if dead.is_empty() {
-            Ok(())
-        } else {
-            Err(BsRoleError::PeerDied {
-                peers: dead.join(", "),
-            })
-        }
     }
 
     fn control(&self, command: u32) -> Control {
@@ -433,6 +408,11 @@ pub fn run<S: Transport>(
     wire: &Wire<S>,
     options: &BsRoleOptions,
 ) -> Result<RunSummary, BsRoleError> {
+    // A peer that dies without closing its node (SIGKILL, a crash) fails the BS within a
+    // second, naming it, and its stale resources are removed.
+    wire.watch(Watch::Everyone {
+        except: vec![names::SWAP_NODE.into()],
+    });
     let run = wire.run();
     let k = c.uav_count();
     let (b, t, h) = (
@@ -496,7 +476,6 @@ pub fn run<S: Transport>(
             stash: vec![VecDeque::new(); k],
         }),
         routing: Cell::new(false),
-        last_census: Cell::new(Instant::now()),
     };
     let result = admit(&mut ctx).and_then(|()| {
         ctx.timeout = Duration::from_secs_f64(c.cluster.peer_timeout_s);

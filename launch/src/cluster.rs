@@ -741,7 +741,7 @@ fn listen<S: Transport>(
         let got = wait_for(
             &waitset,
             &listeners,
-            shutdown,
+            &wire,
             Duration::from_secs(3600),
             || "the BS's progress".into(),
             || -> Result<Option<Event>, TransportError> {

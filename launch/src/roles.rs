@@ -59,7 +59,7 @@ impl Role {
         match self {
             Role::World => "world".into(),
             Role::Agent(a) => format!("agent-{}", a.index),
-            Role::Bs => "bs".into(),
+            Role::Bs => armarl_protocol::wire::names::BS_NODE.into(),
         }
     }
 }

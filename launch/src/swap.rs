@@ -11,7 +11,7 @@ use anyhow::{Context, bail};
 use armarl_agents::role::AgentKind;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{
-    Ipc, Shutdown, TransportError, Wire, attach, await_subscriber, wait_for,
+    Ipc, Shutdown, TransportError, Watch, Wire, attach, await_subscriber, wait_for,
 };
 use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest, outcome};
 use armarl_protocol::wire::{Sender, Stamp, names};
@@ -69,7 +69,9 @@ pub fn swap(ask: &SwapAsk) -> anyhow::Result<SwapOutcome> {
         bail!("the paths are longer than {MAX_TEXT} bytes");
     }
     let shutdown = Shutdown::new();
-    let wire = Wire::<Ipc>::open_as(run, "swap", shutdown.clone())?;
+    let wire = Wire::<Ipc>::open_as(run, names::SWAP_NODE, shutdown.clone())?;
+    // A launcher killed while the swap is in flight fails the wait at once.
+    wire.watch(Watch::Named(vec!["launcher".into()]));
     let requests =
         wire.outbox::<u8, SwapRequest>(&names::swap_request(run), MAX_TEXT, "tool", "launcher")?;
     let replies = wire.inbox::<u8, SwapReply>(&names::swap_reply(run))?;
@@ -98,7 +100,7 @@ pub fn swap(ask: &SwapAsk) -> anyhow::Result<SwapOutcome> {
     let (header, text) = wait_for(
         &waitset,
         &[replies.listener()],
-        &shutdown,
+        &wire,
         ask.timeout,
         || format!("the launcher's answer to the swap of agent {}", ask.agent),
         || -> Result<_, TransportError> {

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use crate::ids::RunId;
 use crate::transport::{
-    Inbox, Outbox, Shutdown, Transport, TransportError, await_subscriber, wait_for,
+    Inbox, Outbox, Transport, TransportError, Wire, await_subscriber, wait_for,
 };
 use crate::wire::membership::{Control, Status, command, refusal, status};
 use crate::wire::{Sender, Stamp, WireError, names};
@@ -84,11 +84,11 @@ impl<S: Transport> Membership<S> {
         run: RunId,
         hello: Status,
         waitset: &iceoryx2::prelude::WaitSet<S>,
-        shutdown: &Shutdown,
+        wire: &Wire<S>,
         timeout: Duration,
     ) -> Result<(), JoinError> {
         debug_assert!(hello.what == status::HELLO || hello.what == status::JOIN);
-        await_subscriber(&self.status, shutdown, timeout)?;
+        await_subscriber(&self.status, wire.shutdown(), timeout)?;
         // The BS creates a role's control publisher before its status subscriber: the
         // answer's publisher exists now; connecting maps it, so the answer stays readable
         // even if the BS exits right after sending it.
@@ -97,7 +97,7 @@ impl<S: Transport> Membership<S> {
         let answer = wait_for(
             waitset,
             &[self.control.listener()],
-            shutdown,
+            wire,
             timeout,
             || format!("the BS's answer to the hello of {}", self.role),
             || self.poll(run),

@@ -5,7 +5,7 @@
 //! Generic over the iceoryx2 service type: `ipc::Service` between processes,
 //! `local::Service` between the threads of one process — the roles do not know which.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
 use std::fmt::Debug;
 use std::rc::Rc;
@@ -35,6 +35,8 @@ const MAX_NOTIFIERS: usize = 8;
 const MAX_LISTENERS: usize = 8;
 /// Longest single wait inside a deadline: a stop request is noticed within this.
 const WAIT_SLICE: Duration = Duration::from_millis(200);
+/// How often a wait looks at the run's nodes for dead peers ([`Watch`]).
+const CENSUS_EVERY: Duration = Duration::from_secs(1);
 
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
@@ -46,6 +48,8 @@ pub enum TransportError {
     Timeout { what: String, waited: Duration },
     #[error("stopped by request")]
     Stopped,
+    #[error("peers died without closing their connection: {peers}")]
+    PeerDied { peers: String },
 }
 
 fn service_error(service: &str, e: impl Debug) -> TransportError {
@@ -133,6 +137,12 @@ pub struct Census {
 
 /// Lists the nodes of run `run` and cleans up the dead ones.
 pub fn census<S: Service>(run: RunId) -> Result<Census, TransportError> {
+    census_of::<S>(run, true)
+}
+
+/// Lists the nodes of run `run`; with `clean`, removes the dead ones' stale resources (then
+/// the next census no longer lists them).
+fn census_of<S: Service>(run: RunId, clean: bool) -> Result<Census, TransportError> {
     let config = run_config(run)?;
     let mut out = Census::default();
     let label = |d: &Option<iceoryx2::node::NodeDetails>| match d {
@@ -147,7 +157,9 @@ pub fn census<S: Service>(run: RunId) -> Result<Census, TransportError> {
             NodeState::Alive(v) => out.alive.push(label(v.details())),
             NodeState::Dead(v) => {
                 let name = label(v.details());
-                let _ = v.try_remove_stale_resources();
+                if clean {
+                    let _ = v.try_remove_stale_resources();
+                }
                 out.dead.push(name);
             }
             NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
@@ -161,12 +173,38 @@ pub fn census<S: Service>(run: RunId) -> Result<Census, TransportError> {
     Ok(out)
 }
 
+/// Which of the run's peers every wait of a [`Wire`] watches for death (a SIGKILL or a
+/// crash leaves its node behind, dead). A dead watched peer fails the wait with
+/// [`TransportError::PeerDied`] within about a second, instead of after the wait's timeout.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum Watch {
+    /// None (the launcher, which supervises its children itself).
+    #[default]
+    Nothing,
+    /// Every node of the run but those named in `except`; every dead one's stale resources
+    /// are removed. The role that holds the cluster together (the BS) watches this way.
+    Everyone { except: Vec<String> },
+    /// The nodes of these names, left as they are for the role that cleans up.
+    Named(Vec<String>),
+}
+
+/// The census labels (`name (pid N)`) of `labels` whose name is (`keep`) or is not one of
+/// `names`.
+fn named(labels: Vec<String>, names: &[String], keep: bool) -> Vec<String> {
+    labels
+        .into_iter()
+        .filter(|d| names.iter().any(|n| d.starts_with(&format!("{n} (pid "))) == keep)
+        .collect()
+}
+
 /// One role's connection to the run: its iceoryx2 node, the run id and its send counts.
 pub struct Wire<S: Service> {
     node: Node<S>,
     run: RunId,
     comm: CommLog,
     shutdown: Shutdown,
+    watch: RefCell<Watch>,
+    last_census: Cell<Instant>,
 }
 
 impl<S: Service> Wire<S> {
@@ -191,7 +229,41 @@ impl<S: Service> Wire<S> {
             run,
             comm: CommLog::default(),
             shutdown,
+            watch: RefCell::new(Watch::Nothing),
+            last_census: Cell::new(Instant::now()),
         })
+    }
+
+    /// Sets which peers this wire's waits watch for death.
+    pub fn watch(&self, watch: Watch) {
+        *self.watch.borrow_mut() = watch;
+    }
+
+    /// Fails, naming them, if watched peers died; looks at most once per second.
+    pub fn check_peers(&self) -> Result<(), TransportError> {
+        let watch = self.watch.borrow();
+        if *watch == Watch::Nothing || self.last_census.get().elapsed() < CENSUS_EVERY {
+            return Ok(());
+        }
+        self.last_census.set(Instant::now());
+        let dead = match &*watch {
+            Watch::Nothing => Vec::new(),
+            Watch::Everyone { except } => named(self.dead_peers(), except, false),
+            Watch::Named(names) => named(
+                census_of::<S>(self.run, false)
+                    .map(|c| c.dead)
+                    .unwrap_or_default(),
+                names,
+                true,
+            ),
+        };
+        if dead.is_empty() {
+            Ok(())
+        } else {
+            Err(TransportError::PeerDied {
+                peers: dead.join(", "),
+            })
+        }
     }
 
     pub fn run(&self) -> RunId {
@@ -434,21 +506,24 @@ where
 /// Waits in `waitset` (with `listeners` attached) until `poll` yields something, the
 /// deadline passes, or a stop is requested. `poll` runs first and after every wake-up; every
 /// listener is drained on each wake-up, so a message sent while `poll` ran wakes the next
-/// wait at once. `poll` fails with the caller's own error type; the wait's own failures
-/// (timeout, stop, the WaitSet) become that type too.
+/// wait at once. The stop request and the peers watched are `wire`'s ([`Wire::watch`]).
+/// `poll` fails with the caller's own error type; the wait's own failures (timeout, stop, a
+/// dead watched peer, the WaitSet) become that type too.
 pub fn wait_for<S: Service, T, E: From<TransportError>>(
     waitset: &WaitSet<S>,
     listeners: &[&Listener<S>],
-    shutdown: &Shutdown,
+    wire: &Wire<S>,
     timeout: Duration,
     what: impl Fn() -> String,
     mut poll: impl FnMut() -> Result<Option<T>, E>,
 ) -> Result<T, E> {
     let start = Instant::now();
+    let shutdown = wire.shutdown();
     loop {
         if let Some(v) = poll()? {
             return Ok(v);
         }
+        wire.check_peers()?;
         if shutdown.requested() {
             return Err(TransportError::Stopped.into());
         }

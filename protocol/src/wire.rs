@@ -350,6 +350,11 @@ pub mod names {
         format!("agent/{k}")
     }
     pub const WORLD_ROLE: &str = "world";
+    /// The BS's iceoryx2 node name: what the other roles watch for its death.
+    pub const BS_NODE: &str = "bs";
+    /// The node name of an `armarl swap` tool: a short-lived client, whose death (a SIGKILL
+    /// of the tool) must not fail the run.
+    pub const SWAP_NODE: &str = "swap";
 }
 
 /// Hellos and acknowledgements (world or agent → BS), and the BS's answers and commands

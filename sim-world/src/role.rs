@@ -8,7 +8,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
-    Inbox, Outbox, Transport, TransportError, Wire, attach, wait_for,
+    Inbox, Outbox, Transport, TransportError, Watch, Wire, attach, wait_for,
 };
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::membership::{Status, command, kind, status};
@@ -46,6 +46,8 @@ struct Ports<S: Transport> {
 
 /// Runs the world until the BS says stop.
 pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleError> {
+    // A killed BS is noticed within a second, also without a launcher.
+    wire.watch(Watch::Named(vec![names::BS_NODE.into()]));
     let params = WorldParams::new(c)?;
     let run = wire.run();
     let k = params.uav_count();
@@ -86,7 +88,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             ..Status::default()
         },
         &waitset,
-        wire.shutdown(),
+        wire,
         hello_timeout,
     )?;
     tracing::info!(run = %run, uavs = k, "world joined");
@@ -96,7 +98,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
         let control = wait_for(
             &waitset,
             &listeners,
-            wire.shutdown(),
+            wire,
             peer_timeout,
             || "the BS's next command to the world".into(),
             || ports.membership.poll(run).map_err(WorldRoleError::from),
@@ -174,7 +176,7 @@ fn run_episode<S: Transport>(
         wait_for(
             waitset,
             listeners,
-            wire.shutdown(),
+            wire,
             timeout,
             || format!("the agents' actions for slot {slot}"),
             || {

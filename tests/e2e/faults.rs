@@ -513,8 +513,14 @@ fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
         !shm_files(&run).is_empty(),
         "the killed run left nothing to clean"
     );
-    let out = dir.path().join("next");
-    let tiny = dir.path().join("tiny.toml");
+    sweep_with_a_short_run(dir.path());
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+/// Runs one short `armarl train`, which removes every dead run's shared memory as it starts.
+fn sweep_with_a_short_run(dir: &Path) {
+    let out = dir.join("next");
+    let tiny = dir.join("tiny.toml");
     std::fs::write(&tiny, config(4).replace("count = 40", "count = 1")).unwrap();
     let next = Command::new(armarl_bin())
         .args(["train", "--quiet", "--config"])
@@ -524,6 +530,66 @@ fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
         .output()
         .unwrap();
     ok(&next);
+}
+
+/// The roles started by hand, without a launcher: a SIGKILLed BS is noticed by the world
+/// and every agent within seconds (the node census of their waits), not after the peer
+/// timeout, and each says which peer died.
+#[test]
+fn the_world_and_the_agents_notice_a_killed_bs_within_seconds_without_a_launcher() {
+    let dir = TempDir::new("faults-bs-killed");
+    std::fs::write(dir.path().join("faults.toml"), config(4)).unwrap();
+    let run = format!(
+        "{:016x}",
+        0xB6_0000_0000_0000u64 | u64::from(std::process::id())
+    );
+    let mut bs = role(dir.path(), &run, "bs", &["bs"]);
+    let mut others = vec![(
+        "world".to_string(),
+        role(dir.path(), &run, "world", &["world"]),
+    )];
+    for k in 0..5 {
+        let name = format!("agent-{k}");
+        let k = k.to_string();
+        let child = role(
+            dir.path(),
+            &run,
+            &name,
+            &["agent", "--index", &k, "--kind", "gru"],
+        );
+        others.push((name, child));
+    }
+    wait_until("an epoch", Duration::from_secs(120), || {
+        rows(dir.path()) >= 1
+    });
+    let killed = Instant::now();
+    signal(bs.id() as i32, "-KILL");
+    let _ = bs.wait();
+    for (name, child) in &mut others {
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                killed.elapsed() < Duration::from_secs(10),
+                "{name} did not notice the dead BS"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        assert!(!status.success(), "{name} exited 0 after the BS was killed");
+        let log = read(&dir.path().join(format!("{name}.log")));
+        assert!(
+            log.contains("peers died without closing their connection: bs (pid"),
+            "{name}: {log}"
+        );
+    }
+    // Well before the 15 s peer timeout: the census runs every second.
+    let noticed = killed.elapsed();
+    assert!(
+        noticed < Duration::from_secs(5),
+        "all noticed after {noticed:?}"
+    );
+    sweep_with_a_short_run(dir.path());
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
 
