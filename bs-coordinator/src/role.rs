@@ -410,9 +410,7 @@ pub fn run<S: Transport>(
 ) -> Result<RunSummary, BsRoleError> {
     // A peer that dies without closing its node (SIGKILL, a crash) fails the BS within a
     // second, naming it, and its stale resources are removed.
-    wire.watch(Watch::Everyone {
-        except: vec![names::SWAP_NODE.into()],
-    });
+    wire.watch(Watch::Everyone);
     let run = wire.run();
     let k = c.uav_count();
     let (b, t, h) = (

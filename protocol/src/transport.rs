@@ -181,20 +181,11 @@ pub enum Watch {
     /// None (the launcher, which supervises its children itself).
     #[default]
     Nothing,
-    /// Every node of the run but those named in `except`; every dead one's stale resources
-    /// are removed. The role that holds the cluster together (the BS) watches this way.
-    Everyone { except: Vec<String> },
+    /// Every node of the run; the dead ones' stale resources are removed. The role that
+    /// holds the cluster together (the BS) watches this way.
+    Everyone,
     /// The nodes of these names, left as they are for the role that cleans up.
     Named(Vec<String>),
-}
-
-/// The census labels (`name (pid N)`) of `labels` whose name is (`keep`) or is not one of
-/// `names`.
-fn named(labels: Vec<String>, names: &[String], keep: bool) -> Vec<String> {
-    labels
-        .into_iter()
-        .filter(|d| names.iter().any(|n| d.starts_with(&format!("{n} (pid "))) == keep)
-        .collect()
 }
 
 /// One role's connection to the run: its iceoryx2 node, the run id and its send counts.
@@ -248,14 +239,13 @@ impl<S: Service> Wire<S> {
         self.last_census.set(Instant::now());
         let dead = match &*watch {
             Watch::Nothing => Vec::new(),
-            Watch::Everyone { except } => named(self.dead_peers(), except, false),
-            Watch::Named(names) => named(
-                census_of::<S>(self.run, false)
-                    .map(|c| c.dead)
-                    .unwrap_or_default(),
-                names,
-                true,
-            ),
+            Watch::Everyone => self.dead_peers(),
+            Watch::Named(names) => census_of::<S>(self.run, false)
+                .map(|c| c.dead)
+                .unwrap_or_default()
+                .into_iter()
+                .filter(|d| names.iter().any(|n| d.starts_with(&format!("{n} (pid "))))
+                .collect(),
         };
         if dead.is_empty() {
             Ok(())

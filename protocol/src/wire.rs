@@ -352,8 +352,7 @@ pub mod names {
     pub const WORLD_ROLE: &str = "world";
     /// The BS's iceoryx2 node name: what the other roles watch for its death.
     pub const BS_NODE: &str = "bs";
-    /// The node name of an `armarl swap` tool: a short-lived client, whose death (a SIGKILL
-    /// of the tool) must not fail the run.
+    /// The node name of an `armarl swap` tool.
     pub const SWAP_NODE: &str = "swap";
 }
 
