@@ -3,7 +3,7 @@
 //! with the metrics of an uninterrupted run of the same seed as the reference.
 
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -455,41 +455,61 @@ fn shm_files(run: &str) -> Vec<std::path::PathBuf> {
     found
 }
 
+/// A cluster started role by role, without a launcher, under run id `tag | pid`: the BS,
+/// the world and five GRU agents, by name.
+fn start_by_hand(dir: &Path, tag: u64) -> (String, Vec<(String, Child)>) {
+    std::fs::write(dir.join("faults.toml"), config(4)).unwrap();
+    let run = format!("{:016x}", tag | u64::from(std::process::id()));
+    let mut roles = vec![
+        ("bs".to_string(), role(dir, &run, "bs", &["bs"])),
+        ("world".to_string(), role(dir, &run, "world", &["world"])),
+    ];
+    for k in 0..5 {
+        let name = format!("agent-{k}");
+        let k = k.to_string();
+        let child = role(dir, &run, &name, &["agent", "--index", &k, "--kind", "gru"]);
+        roles.push((name, child));
+    }
+    (run, roles)
+}
+
+/// Takes the role called `name` out of `roles`.
+fn take(roles: &mut Vec<(String, Child)>, name: &str) -> Child {
+    let i = roles
+        .iter()
+        .position(|(n, _)| n == name)
+        .expect("a role of that name");
+    roles.remove(i).1
+}
+
+/// Waits for `child` to exit, failing with `what` unless it does within `limit` of `since`.
+fn exit_within(child: &mut Child, since: Instant, limit: Duration, what: &str) -> ExitStatus {
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        assert!(since.elapsed() < limit, "{what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
     let dir = TempDir::new("faults-bs-liveness");
-    std::fs::write(dir.path().join("faults.toml"), config(4)).unwrap();
-    let run = format!(
-        "{:016x}",
-        0xB5_0000_0000_0000u64 | u64::from(std::process::id())
-    );
-    let mut bs = role(dir.path(), &run, "bs", &["bs"]);
-    let mut others = vec![role(dir.path(), &run, "world", &["world"])];
-    for k in 0..5 {
-        let k = k.to_string();
-        others.push(role(
-            dir.path(),
-            &run,
-            &format!("agent-{k}"),
-            &["agent", "--index", &k, "--kind", "gru"],
-        ));
-    }
+    let (run, mut others) = start_by_hand(dir.path(), 0xB5_0000_0000_0000);
+    let mut bs = take(&mut others, "bs");
     wait_until("an epoch", Duration::from_secs(120), || {
         rows(dir.path()) >= 1
     });
-    let victim = others.remove(3);
+    let mut victim = take(&mut others, "agent-2");
     let killed = Instant::now();
     signal(victim.id() as i32, "-KILL");
-    let status = loop {
-        if let Some(s) = bs.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            killed.elapsed() < Duration::from_secs(10),
-            "the BS did not notice the dead agent"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let status = exit_within(
+        &mut bs,
+        killed,
+        Duration::from_secs(10),
+        "the BS did not notice the dead agent",
+    );
     let noticed = killed.elapsed();
     assert!(!status.success());
     let log = read(&dir.path().join("bs.log"));
@@ -502,12 +522,11 @@ fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
         noticed < Duration::from_secs(5),
         "noticed after {noticed:?}"
     );
-    for mut c in others {
+    for (_, mut c) in others {
         let _ = c.kill();
         let _ = c.wait();
     }
-    let mut v = victim;
-    let _ = v.wait();
+    let _ = victim.wait();
     // What the killed processes left is a dead run's: the next run's launcher removes it.
     assert!(
         !shm_files(&run).is_empty(),
@@ -538,27 +557,8 @@ fn sweep_with_a_short_run(dir: &Path) {
 #[test]
 fn the_world_and_the_agents_notice_a_killed_bs_within_seconds_without_a_launcher() {
     let dir = TempDir::new("faults-bs-killed");
-    std::fs::write(dir.path().join("faults.toml"), config(4)).unwrap();
-    let run = format!(
-        "{:016x}",
-        0xB6_0000_0000_0000u64 | u64::from(std::process::id())
-    );
-    let mut bs = role(dir.path(), &run, "bs", &["bs"]);
-    let mut others = vec![(
-        "world".to_string(),
-        role(dir.path(), &run, "world", &["world"]),
-    )];
-    for k in 0..5 {
-        let name = format!("agent-{k}");
-        let k = k.to_string();
-        let child = role(
-            dir.path(),
-            &run,
-            &name,
-            &["agent", "--index", &k, "--kind", "gru"],
-        );
-        others.push((name, child));
-    }
+    let (run, mut others) = start_by_hand(dir.path(), 0xB6_0000_0000_0000);
+    let mut bs = take(&mut others, "bs");
     wait_until("an epoch", Duration::from_secs(120), || {
         rows(dir.path()) >= 1
     });
@@ -566,16 +566,12 @@ fn the_world_and_the_agents_notice_a_killed_bs_within_seconds_without_a_launcher
     signal(bs.id() as i32, "-KILL");
     let _ = bs.wait();
     for (name, child) in &mut others {
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            assert!(
-                killed.elapsed() < Duration::from_secs(10),
-                "{name} did not notice the dead BS"
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        };
+        let status = exit_within(
+            child,
+            killed,
+            Duration::from_secs(10),
+            &format!("{name} did not notice the dead BS"),
+        );
         assert!(!status.success(), "{name} exited 0 after the BS was killed");
         let log = read(&dir.path().join(format!("{name}.log")));
         assert!(
