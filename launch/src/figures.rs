@@ -12,7 +12,7 @@ use armarl_bs_coordinator::positioning::floor_mse;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::plot::{Figure, save_png_and_svg};
+use crate::plot::{Figure, metrics_column, save_png_and_svg};
 
 use crate::experiment::{Kind, Point, Spec, Summary, group, show};
 
@@ -30,26 +30,6 @@ pub struct Stats {
     pub references: BTreeMap<(usize, Option<usize>), (f64, f64)>,
     /// Runs whose results are missing.
     pub missing: usize,
-}
-
-/// One column of a run's `metrics.csv`, per epoch.
-fn column(path: &Path, name: &str) -> anyhow::Result<Vec<f64>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let at = header
-        .iter()
-        .position(|h| *h == name)
-        .ok_or_else(|| anyhow!("{} has no column {name}", path.display()))?;
-    lines
-        .map(|l| {
-            l.split(',')
-                .nth(at)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| anyhow!("{}: bad row `{l}`", path.display()))
-        })
-        .collect()
 }
 
 /// The heuristic's and the floor's values in the spec's metric.
@@ -78,7 +58,7 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
             stats.missing += 1;
             continue;
         }
-        let values = column(&metrics, &spec.metric)?;
+        let values = metrics_column(&metrics, &spec.metric)?;
         if values.is_empty() {
             stats.missing += 1;
             continue;

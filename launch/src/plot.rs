@@ -6,26 +6,30 @@ use anyhow::{Context, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-/// `(epoch, mean_error_m)` of every row of `metrics.csv`.
+/// `(epoch, mean_error_m)` of every row of `metrics.csv`, epochs counted from 1.
 pub fn read_errors(dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
     let path = dir.join("metrics.csv");
+    let epochs = metrics_column(&path, "epoch")?;
+    let errors = metrics_column(&path, "mean_error_m")?;
+    Ok(epochs.into_iter().map(|e| e + 1.0).zip(errors).collect())
+}
+
+/// One column of a `metrics.csv`, by its header name, per row.
+pub fn metrics_column(path: &Path, name: &str) -> anyhow::Result<Vec<f64>> {
     let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = header
+    let at = header
         .iter()
-        .position(|h| *h == "mean_error_m")
-        .ok_or_else(|| anyhow!("{} has no mean_error_m column", path.display()))?;
+        .position(|h| *h == name)
+        .ok_or_else(|| anyhow!("{} has no {name} column", path.display()))?;
     lines
         .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let parse = |i: usize| -> anyhow::Result<f64> {
-                f.get(i)
-                    .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| anyhow!("{}: bad row `{l}`", path.display()))
-            };
-            Ok((parse(0)? + 1.0, parse(col)?))
+            l.split(',')
+                .nth(at)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| anyhow!("{}: bad row `{l}`", path.display()))
         })
         .collect()
 }
