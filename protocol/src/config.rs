@@ -824,7 +824,6 @@ impl RunConfig {
     }
 }
 
-/// Recursively lays `over`'s keys onto `base`: tables merge, every other value replaces.
 /// Deserialises a merged config; an error comes with the path of the key it is about.
 fn deserialize_at(v: toml::Value) -> Result<RunConfig, (String, String)> {
     serde_path_to_error::deserialize(v).map_err(|e| {
@@ -850,14 +849,11 @@ fn explain_enum(merged: &toml::Value, key: &str, message: String) -> String {
     if !message.contains("unit variant") {
         return message;
     }
-    let Some(found) = node(merged, key).filter(|v| !v.is_str()).cloned() else {
-        return message;
-    };
     let mut probe = merged.clone();
-    let Some(slot) = node_mut(&mut probe, key) else {
+    let Some(slot) = node_mut(&mut probe, key).filter(|v| !v.is_str()) else {
         return message;
     };
-    *slot = toml::Value::String("\u{1}".into());
+    let found = std::mem::replace(slot, toml::Value::String("\u{1}".into()));
     let names = match deserialize_at(probe) {
         Err((k, m)) if k == key => m
             .split_once("expected ")
@@ -895,13 +891,6 @@ fn steps(path: &str) -> Vec<Result<&str, usize>> {
     out
 }
 
-fn node<'a>(v: &'a toml::Value, path: &str) -> Option<&'a toml::Value> {
-    steps(path).into_iter().try_fold(v, |v, step| match step {
-        Ok(name) => v.get(name),
-        Err(i) => v.get(i),
-    })
-}
-
 fn node_mut<'a>(v: &'a mut toml::Value, path: &str) -> Option<&'a mut toml::Value> {
     steps(path).into_iter().try_fold(v, |v, step| match step {
         Ok(name) => v.get_mut(name),
@@ -909,6 +898,7 @@ fn node_mut<'a>(v: &'a mut toml::Value, path: &str) -> Option<&'a mut toml::Valu
     })
 }
 
+/// Recursively lays `over`'s keys onto `base`: tables merge, every other value replaces.
 fn merge_tables(base: &mut toml::Table, over: toml::Table) {
     for (key, value) in over {
         match (base.get_mut(&key), value) {
