@@ -386,7 +386,7 @@ mod tests {
             floor > 0.0 && floor < start,
             "floor {floor} vs start {start}"
         );
-        // Closer passive UAVs may only lower it; weaker sensing raises it.
+        // Weaker sensing raises it.
         let mut weak = c.clone();
         weak.sensing.active_power_w /= 100.0;
         assert!(floor_mse(&weak).unwrap() > floor);

@@ -96,8 +96,7 @@ pub struct Claim {
     pub paper_percent: f64,
     pub series: toml::Value,
     pub versus: toml::Value,
-    /// The series key's value of `versus` may be of another key: both default to the
-    /// series key.
+    /// For a sweep: the x value the claim is read at (one of `sweep.values`).
     #[serde(default)]
     pub at: Option<toml::Value>,
 }
