@@ -204,7 +204,7 @@ impl<S: Service> Wire<S> {
         Self::open_as(run, "", shutdown)
     }
 
-    /// Opens a node named `name` (its role: what [`Self::dead_peers`] reports).
+    /// Opens a node named `name` (its role: what a peer's [`Self::check_peers`] reports).
     pub fn open_as(run: RunId, name: &str, shutdown: Shutdown) -> Result<Self, TransportError> {
         let setup = |what: String| TransportError::Setup { run, what };
         let config = run_config(run)?;
@@ -230,23 +230,28 @@ impl<S: Service> Wire<S> {
         *self.watch.borrow_mut() = watch;
     }
 
-    /// Fails, naming them, if watched peers died; looks at most once per second.
+    /// Fails, naming them, if watched peers died; looks at most once per second. A dead node
+    /// is listed as `name (pid N)`; with [`Watch::Everyone`] its stale resources are removed,
+    /// so that each is reported once.
     pub fn check_peers(&self) -> Result<(), TransportError> {
         let watch = self.watch.borrow();
-        if *watch == Watch::Nothing || self.last_census.get().elapsed() < CENSUS_EVERY {
+        let (clean, names) = match &*watch {
+            Watch::Nothing => return Ok(()),
+            Watch::Everyone => (true, None),
+            Watch::Named(names) => (false, Some(names)),
+        };
+        if self.last_census.get().elapsed() < CENSUS_EVERY {
             return Ok(());
         }
         self.last_census.set(Instant::now());
-        let dead = match &*watch {
-            Watch::Nothing => Vec::new(),
-            Watch::Everyone => self.dead_peers(),
-            Watch::Named(names) => census_of::<S>(self.run, false)
-                .map(|c| c.dead)
-                .unwrap_or_default()
-                .into_iter()
-                .filter(|d| names.iter().any(|n| d.starts_with(&format!("{n} (pid "))))
-                .collect(),
-        };
+        let dead: Vec<String> = census_of::<S>(self.run, clean)
+            .map(|c| c.dead)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|d| {
+                names.is_none_or(|ns| ns.iter().any(|n| d.starts_with(&format!("{n} (pid "))))
+            })
+            .collect();
         if dead.is_empty() {
             Ok(())
         } else {
@@ -258,12 +263,6 @@ impl<S: Service> Wire<S> {
 
     pub fn run(&self) -> RunId {
         self.run
-    }
-
-    /// The nodes of this run whose process died without closing them (SIGKILL, a crash),
-    /// by name; their stale resources are removed, so that each is reported once.
-    pub fn dead_peers(&self) -> Vec<String> {
-        census::<S>(self.run).map(|c| c.dead).unwrap_or_default()
     }
 
     pub fn comm(&self) -> &CommLog {
