@@ -124,6 +124,13 @@ fn run_config(run: RunId) -> Result<Config, TransportError> {
             run,
             what: format!("prefix: {e:?}"),
         })?;
+    // Dead nodes are removed only by an explicit census (the BS's watch, the launcher's
+    // sweep), never as a side effect of a node being created or dropped or a service being
+    // opened. Otherwise the first peer to exit after a SIGKILL removes the dead node, and
+    // the peers still watching for it never see it die.
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
     Ok(config)
 }
 
