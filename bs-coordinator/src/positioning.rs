@@ -259,26 +259,7 @@ impl Positioner {
     }
 }
 
-/// The rows `(u−q_k)/d_k + (u−q_0)/d_0` of W (eq. W).
-fn jacobian_rows(active: Vec3, passives: &[Vec3], target: Vec3) -> impl Iterator<Item = Vec3> + '_ {
-    let to_active = target - active;
-    let g0 = to_active / to_active.norm();
-    passives.iter().map(move |q| {
-        let to_k = target - q;
-        to_k / to_k.norm() + g0
-    })
-}
-
-/// `Tr((WᵀW)^{-1})`, the GDOP of the bistatic solution; `None` for a degenerate geometry.
-pub fn gdop_trace(active: Vec3, passives: &[Vec3], target: Vec3) -> Option<f64> {
-    let mut wtw = Matrix3::zeros();
-    for row in jacobian_rows(active, passives, target) {
-        wtw += row * row.transpose();
-    }
-    let inv = wtw.try_inverse()?;
-    let t = inv.trace();
-    (t.is_finite() && t > 0.0).then_some(t)
-}
+pub use armarl_sim_world::geometry::gdop_trace;
 
 /// Theorem 1: `ξ = √(σ² Tr((WᵀW)^{-1}))` for equal ranging errors σ.
 pub fn theorem1_error(sigma: f64, gdop_trace: f64) -> f64 {

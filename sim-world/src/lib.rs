@@ -8,11 +8,13 @@
 //! - [`sensing`]: the sensing SNR and both ranging-error models.
 //! - [`link`]: the report link: path loss, shadowing, paths, fading, FAS ports, SINR, latency.
 //! - [`constraints`]: the distance, box and deadline constraints.
+//! - [`geometry`]: the bistatic Jacobian and the predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` of a slot.
 //! - [`observe`]: each agent's normalised local observation.
 //! - [`world`]: one episode, slot by slot.
 //! - [`role`]: the `world` process: episodes in lockstep with the agents and the BS.
 
 pub mod constraints;
+pub mod geometry;
 pub mod link;
 pub mod motion;
 pub mod observe;
