@@ -6,13 +6,13 @@
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::sensing::SensingModel;
-use armarl_sim_world::{Vec3, World, WorldParams};
+use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
 use armarl_agents::policy::{HeuristicPolicy, RandomPolicy};
 use armarl_sim_world::StepError;
 use armarl_sim_world::world::WorldConfigError;
 
-use crate::positioning::{Positioner, SolveOptions};
+use crate::positioning::{Positioner, RangeReport, SolveOptions};
 use crate::reward::reward;
 
 /// Tallies of one episode, or of several added together: what an epoch's metrics are
@@ -28,6 +28,54 @@ pub struct Totals {
     pub reports: u64,
     pub missed: u64,
     pub violations: u64,
+    /// Every slot's error (m), in order: the median and percentiles come from these.
+    pub errors_m: Vec<f64>,
+    /// Squared errors and slots by the reports that arrived: [`DeliveredBucket`] order.
+    pub sq_error_by_delivered: [f64; 3],
+    pub slots_by_delivered: [u64; 3],
+    /// The slots' predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` at the truth, summed over the slots whose
+    /// geometry had one.
+    pub predicted_mse_sum_m2: f64,
+    pub predicted_slots: u64,
+    /// Distances summed over slots: the active UAV to the target, the passive UAVs (their
+    /// mean) to the target and to the BS.
+    pub active_to_target_sum_m: f64,
+    pub passive_to_target_sum_m: f64,
+    pub passive_to_bs_sum_m: f64,
+}
+
+/// The slots' classes by how many reports reached the BS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeliveredBucket {
+    /// Four or more: over-determined.
+    FourOrMore = 0,
+    /// Exactly three: determined, no redundancy.
+    Three = 1,
+    /// Two or fewer: the least squares cannot position.
+    TwoOrFewer = 2,
+}
+
+impl DeliveredBucket {
+    pub fn of(delivered: usize) -> Self {
+        match delivered {
+            0..=2 => Self::TwoOrFewer,
+            3 => Self::Three,
+            _ => Self::FourOrMore,
+        }
+    }
+}
+
+/// The `q`-quantile (0 ≤ q ≤ 1) of `values` by linear interpolation between order
+/// statistics (numpy's default); NaN for no values.
+pub fn quantile(values: &[f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
 }
 
 impl Totals {
@@ -41,18 +89,32 @@ impl Totals {
         self.reports += o.reports;
         self.missed += o.missed;
         self.violations += o.violations;
+        self.errors_m.extend_from_slice(&o.errors_m);
+        for b in 0..3 {
+            self.sq_error_by_delivered[b] += o.sq_error_by_delivered[b];
+            self.slots_by_delivered[b] += o.slots_by_delivered[b];
+        }
+        self.predicted_mse_sum_m2 += o.predicted_mse_sum_m2;
+        self.predicted_slots += o.predicted_slots;
+        self.active_to_target_sum_m += o.active_to_target_sum_m;
+        self.passive_to_target_sum_m += o.passive_to_target_sum_m;
+        self.passive_to_bs_sum_m += o.passive_to_bs_sum_m;
+    }
+
+    fn per_slot(&self, sum: f64) -> f64 {
+        sum / self.slots.max(1) as f64
     }
 
     pub fn mean_error_m(&self) -> f64 {
-        self.error_sum_m / self.slots.max(1) as f64
+        self.per_slot(self.error_sum_m)
     }
 
     pub fn mse_m2(&self) -> f64 {
-        self.sq_error_sum_m2 / self.slots.max(1) as f64
+        self.per_slot(self.sq_error_sum_m2)
     }
 
     pub fn mean_reward(&self) -> f64 {
-        self.reward_sum / self.slots.max(1) as f64
+        self.per_slot(self.reward_sum)
     }
 
     /// Share of the reports that missed their deadline.
@@ -63,6 +125,127 @@ impl Totals {
     pub fn violations_per_episode(&self) -> f64 {
         self.violations as f64 / self.episodes.max(1) as f64
     }
+
+    /// The `q`-quantile of the per-slot error (m).
+    pub fn error_quantile_m(&self, q: f64) -> f64 {
+        quantile(&self.errors_m, q)
+    }
+
+    /// MSE (m²) over the slots of one class; NaN when there was none.
+    pub fn mse_by_delivered_m2(&self, b: DeliveredBucket) -> f64 {
+        let n = self.slots_by_delivered[b as usize];
+        if n == 0 {
+            f64::NAN
+        } else {
+            self.sq_error_by_delivered[b as usize] / n as f64
+        }
+    }
+
+    /// Share of the slots in one class.
+    pub fn share_by_delivered(&self, b: DeliveredBucket) -> f64 {
+        self.slots_by_delivered[b as usize] as f64 / self.slots.max(1) as f64
+    }
+
+    /// Mean predicted MSE of the slots' geometry at the truth (m²); NaN when none had one.
+    pub fn predicted_mse_m2(&self) -> f64 {
+        if self.predicted_slots == 0 {
+            f64::NAN
+        } else {
+            self.predicted_mse_sum_m2 / self.predicted_slots as f64
+        }
+    }
+
+    pub fn active_to_target_m(&self) -> f64 {
+        self.per_slot(self.active_to_target_sum_m)
+    }
+
+    pub fn passive_to_target_m(&self) -> f64 {
+        self.per_slot(self.passive_to_target_sum_m)
+    }
+
+    pub fn passive_to_bs_m(&self) -> f64 {
+        self.per_slot(self.passive_to_bs_sum_m)
+    }
+}
+
+/// Where an evaluation's error comes from: `metrics.csv`'s diagnostic columns, in
+/// [`Diagnostics::HEADER`] order. NaN where a class had no slot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    pub error_median_m: f64,
+    pub error_p95_m: f64,
+    /// MSE (m²) and share of the slots with 4 or more, exactly 3, and 2 or fewer reports.
+    pub mse_4plus_m2: f64,
+    pub mse_3_m2: f64,
+    pub mse_2minus_m2: f64,
+    pub share_4plus: f64,
+    pub share_3: f64,
+    pub share_2minus: f64,
+    /// Mean `Tr((WᵀΣ⁻¹W)⁻¹)` of all the slot's reports at the truth (m²): what the geometry
+    /// allowed, whatever the estimator did.
+    pub predicted_mse_m2: f64,
+    pub active_to_target_m: f64,
+    pub passive_to_target_m: f64,
+    pub passive_to_bs_m: f64,
+}
+
+impl Diagnostics {
+    pub const HEADER: &'static str = "error_median_m,error_p95_m,mse_4plus_m2,mse_3_m2,mse_2minus_m2,share_4plus,share_3,share_2minus,predicted_mse_m2,active_to_target_m,passive_to_target_m,passive_to_bs_m";
+
+    pub fn of(t: &Totals) -> Self {
+        use DeliveredBucket::*;
+        Self {
+            error_median_m: t.error_quantile_m(0.5),
+            error_p95_m: t.error_quantile_m(0.95),
+            mse_4plus_m2: t.mse_by_delivered_m2(FourOrMore),
+            mse_3_m2: t.mse_by_delivered_m2(Three),
+            mse_2minus_m2: t.mse_by_delivered_m2(TwoOrFewer),
+            share_4plus: t.share_by_delivered(FourOrMore),
+            share_3: t.share_by_delivered(Three),
+            share_2minus: t.share_by_delivered(TwoOrFewer),
+            predicted_mse_m2: t.predicted_mse_m2(),
+            active_to_target_m: t.active_to_target_m(),
+            passive_to_target_m: t.passive_to_target_m(),
+            passive_to_bs_m: t.passive_to_bs_m(),
+        }
+    }
+
+    /// The values in [`Self::HEADER`] order, comma-separated.
+    pub fn csv(&self) -> String {
+        [
+            self.error_median_m,
+            self.error_p95_m,
+            self.mse_4plus_m2,
+            self.mse_3_m2,
+            self.mse_2minus_m2,
+            self.share_4plus,
+            self.share_3,
+            self.share_2minus,
+            self.predicted_mse_m2,
+            self.active_to_target_m,
+            self.passive_to_target_m,
+            self.passive_to_bs_m,
+        ]
+        .map(|v| v.to_string())
+        .join(",")
+    }
+}
+
+/// What the BS learns of one slot: the world's reports and the truth it is scored on.
+#[derive(Debug, Clone, Copy)]
+pub struct SlotFacts<'a> {
+    /// The active UAV's position at slot t.
+    pub active: Vec3,
+    /// The reports that met their deadline.
+    pub delivered: &'a [RangeReport],
+    /// The target's true position (for scoring only).
+    pub truth: Vec3,
+    /// Reports sent, and those that missed their deadline.
+    pub sent: u64,
+    pub missed: u64,
+    /// Violations of the slot (deadline at t, geometry at t+1).
+    pub violations: u32,
+    pub geometry: SlotGeometry,
 }
 
 /// One episode's running score.
@@ -98,26 +281,30 @@ impl EpisodeScore {
     }
 
     /// Scores one slot; returns the new estimate.
-    pub fn slot(
-        &mut self,
-        active: Vec3,
-        delivered: impl IntoIterator<Item = (Vec3, f64)>,
-        truth: Vec3,
-        sent: u64,
-        missed: u64,
-        violations: u32,
-    ) -> Vec3 {
-        let estimate = self.positioner.estimate(active, delivered).position;
-        let xi = (estimate - truth).norm();
-        let r = reward(&self.reward_config, xi, violations) as f32;
+    pub fn slot(&mut self, f: &SlotFacts<'_>) -> Vec3 {
+        let estimate = self.positioner.estimate(f.active, f.delivered).position;
+        let xi = (estimate - f.truth).norm();
+        let r = reward(&self.reward_config, xi, f.violations) as f32;
         let t = &mut self.totals;
         t.error_sum_m += xi;
         t.sq_error_sum_m2 += xi * xi;
         t.reward_sum += f64::from(r);
         t.slots += 1;
-        t.reports += sent;
-        t.missed += missed;
-        t.violations += u64::from(violations);
+        t.reports += f.sent;
+        t.missed += f.missed;
+        t.violations += u64::from(f.violations);
+        t.errors_m.push(xi);
+        let b = DeliveredBucket::of(f.delivered.len()) as usize;
+        t.sq_error_by_delivered[b] += xi * xi;
+        t.slots_by_delivered[b] += 1;
+        let g = &f.geometry;
+        if let Some(p) = g.predicted_mse_m2 {
+            t.predicted_mse_sum_m2 += p;
+            t.predicted_slots += 1;
+        }
+        t.active_to_target_sum_m += g.active_to_target_m;
+        t.passive_to_target_sum_m += g.passive_to_target_m;
+        t.passive_to_bs_sum_m += g.passive_to_bs_m;
         self.rewards.push(r);
         estimate
     }
@@ -146,14 +333,23 @@ pub fn play(
             .map(|(k, o)| choose(k, o, estimate))
             .collect();
         let out = world.step(&actions)?;
-        score.slot(
-            out.active_position,
-            out.delivered().map(|r| (r.position, r.estimate_m)),
-            out.truth,
-            out.reports.len() as u64,
-            u64::from(out.violations.deadline),
-            out.violations.total(),
-        );
+        let delivered: Vec<RangeReport> = out
+            .delivered()
+            .map(|r| RangeReport {
+                position: r.position,
+                range_m: r.estimate_m,
+                sigma_m: r.sigma_m,
+            })
+            .collect();
+        score.slot(&SlotFacts {
+            active: out.active_position,
+            delivered: &delivered,
+            truth: out.truth,
+            sent: out.reports.len() as u64,
+            missed: u64::from(out.violations.deadline),
+            violations: out.violations.total(),
+            geometry: out.geometry,
+        });
     }
     Ok(score)
 }

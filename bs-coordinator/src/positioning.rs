@@ -15,7 +15,17 @@ use nalgebra::{Matrix3, Vector3};
 /// Reports needed to position (three unknowns).
 pub const MIN_REPORTS: usize = 3;
 
-/// One delivered report: where its UAV was, the range it measured, and its weight.
+/// One delivered report as the BS receives it: where its UAV was, the bistatic range it
+/// measured, and the ranging standard deviation the UAV derived from its own echo SNR
+/// (`σ_k` of the sensing model: a passive UAV knows the SNR of the echo it received).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeReport {
+    pub position: Vec3,
+    pub range_m: f64,
+    pub sigma_m: f64,
+}
+
+/// One report in the solver: where its UAV was, the range it measured, and its weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measurement {
     pub position: Vec3,
@@ -215,20 +225,18 @@ impl Positioner {
         self.previous
     }
 
-    /// Estimates `û_t` from the reports `(position, m̂)` that arrived this slot.
-    pub fn estimate(
-        &mut self,
-        active: Vec3,
-        reports: impl IntoIterator<Item = (Vec3, f64)>,
-    ) -> Estimate {
+    /// Estimates `û_t` from the reports that arrived this slot. The least squares weighs
+    /// each by `1/σ̂_k²` from the BS's own ranging model at the previous estimate (MODEL.md),
+    /// not by the σ the UAV reported.
+    pub fn estimate(&mut self, active: Vec3, reports: &[RangeReport]) -> Estimate {
         let prior = self.previous;
         let d0 = (active - prior).norm();
         self.scratch.clear();
-        for (position, range_m) in reports {
-            let sigma = self.sensing.sigma(d0, (prior - position).norm());
+        for r in reports {
+            let sigma = self.sensing.sigma(d0, (prior - r.position).norm());
             self.scratch.push(Measurement {
-                position,
-                range_m,
+                position: r.position,
+                range_m: r.range_m,
                 weight: 1.0 / (sigma * sigma),
             });
         }
@@ -545,22 +553,26 @@ mod tests {
         let reports = |u: Vec3| {
             passives
                 .iter()
-                .map(move |q| (*q, (active - u).norm() + (u - q).norm()))
+                .map(move |q| RangeReport {
+                    position: *q,
+                    range_m: (active - u).norm() + (u - q).norm(),
+                    sigma_m: 1.0,
+                })
                 .collect::<Vec<_>>()
         };
-        let e1 = p.estimate(active, reports(target));
+        let e1 = p.estimate(active, &reports(target));
         assert!(matches!(e1.method, Method::Solved { reports: 4, .. }));
         assert!((e1.position - target).norm() < 1e-6);
         let moved = target + Vec3::new(5.0, 0.0, 0.0);
-        let e2 = p.estimate(active, reports(moved));
+        let e2 = p.estimate(active, &reports(moved));
         assert!((e2.position - moved).norm() < 1e-6);
         // Two reports: û = û_{t−1} + (û_{t−1} − û_{t−2}) = moved + (5, 0, 0).
-        let e3 = p.estimate(active, reports(moved).into_iter().take(2));
+        let e3 = p.estimate(active, &reports(moved)[..2]);
         assert_eq!(e3.method, Method::Extrapolated { reports: 2 });
         assert!((e3.position - (moved + Vec3::new(5.0, 0.0, 0.0))).norm() < 1e-6);
         // No report at the very start: the start point stays.
         p.reset(target);
-        let e = p.estimate(active, std::iter::empty());
+        let e = p.estimate(active, &[]);
         assert_eq!(e.position, target);
     }
 }

@@ -25,14 +25,15 @@ use armarl_protocol::wire::membership::{Control, Status, command, kind, refusal,
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_code, expect_field, names};
-use armarl_sim_world::Vec3;
 use armarl_sim_world::motion::ActionSpace;
 use armarl_sim_world::observe::ObservationLayout;
+use armarl_sim_world::{SlotGeometry, Vec3};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::WaitSet;
 
-use crate::episode::{EpisodeScore, Totals};
+use crate::episode::{Diagnostics, EpisodeScore, SlotFacts, Totals};
 use crate::learner::{AgentBatch, BsConfig, BsError, BsLearner};
+use crate::positioning::RangeReport;
 
 #[derive(Debug, thiserror::Error)]
 pub enum BsRoleError {
@@ -94,14 +95,22 @@ pub struct EpochMetrics {
     pub train_mean_error_m: f64,
     /// Update rounds skipped so far because a value was not finite (nobody stepped).
     pub skipped_updates: u64,
+    /// Where the evaluation's error came from.
+    pub diagnostics: Diagnostics,
 }
 
-pub const METRICS_HEADER: &str = "epoch,train_episodes,updates,mean_error_m,mse_m2,rmse_m,mean_reward,loss,epsilon,deadline_miss_rate,violations_per_episode,train_mean_error_m,skipped_updates";
+/// `metrics.csv`'s header: the run's figures, then [`Diagnostics::HEADER`].
+pub fn metrics_header() -> String {
+    format!(
+        "epoch,train_episodes,updates,mean_error_m,mse_m2,rmse_m,mean_reward,loss,epsilon,deadline_miss_rate,violations_per_episode,train_mean_error_m,skipped_updates,{}",
+        Diagnostics::HEADER
+    )
+}
 
 impl EpochMetrics {
     pub fn csv_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.epoch,
             self.train_episodes,
             self.updates,
@@ -114,7 +123,8 @@ impl EpochMetrics {
             self.deadline_miss_rate,
             self.violations_per_episode,
             self.train_mean_error_m,
-            self.skipped_updates
+            self.skipped_updates,
+            self.diagnostics.csv()
         )
     }
 }
@@ -611,7 +621,7 @@ impl Files {
     fn open(dir: &Path, resume: Option<u64>) -> Result<Self, BsRoleError> {
         let metrics_path = dir.join("metrics.csv");
         let timing_path = dir.join("timing.csv");
-        let metrics = table(&metrics_path, METRICS_HEADER, resume)?;
+        let metrics = table(&metrics_path, &metrics_header(), resume)?;
         let timing = table(&timing_path, TIMING_HEADER, resume)?;
         Ok(Self {
             metrics,
@@ -782,6 +792,7 @@ fn schedule<S: Transport>(
             violations_per_episode: eval.violations_per_episode(),
             train_mean_error_m: train.mean_error_m(),
             skipped_updates,
+            diagnostics: Diagnostics::of(&eval),
         };
         let elapsed = started.elapsed().as_secs_f64();
         let timing = format!(
@@ -876,7 +887,11 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                 }
                 delivered.clear();
                 for v in s.payload().chunks_exact(REPORT_VALUES) {
-                    delivered.push((Vec3::new(v[2], v[3], v[4]), v[1]));
+                    delivered.push(RangeReport {
+                        position: Vec3::new(v[2], v[3], v[4]),
+                        range_m: v[1],
+                        sigma_m: v[5],
+                    });
                 }
                 Ok(Some((r, r.done == 1)))
             },
@@ -891,14 +906,21 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
             }
             Some(s) => {
                 next_slot += 1;
-                s.slot(
-                    Vec3::from(header.active),
-                    delivered.iter().copied(),
-                    Vec3::from(header.truth),
-                    passive,
-                    u64::from(header.missed),
-                    header.violations,
-                )
+                s.slot(&SlotFacts {
+                    active: Vec3::from(header.active),
+                    delivered: &delivered,
+                    truth: Vec3::from(header.truth),
+                    sent: passive,
+                    missed: u64::from(header.missed),
+                    violations: header.violations,
+                    geometry: SlotGeometry {
+                        predicted_mse_m2: (header.predicted_mse_m2 >= 0.0)
+                            .then_some(header.predicted_mse_m2),
+                        active_to_target_m: header.active_to_target_m,
+                        passive_to_target_m: header.passive_to_target_m,
+                        passive_to_bs_m: header.passive_to_bs_m,
+                    },
+                })
             }
         };
         if ctx.broadcast_estimate.get() && !done {

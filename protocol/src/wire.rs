@@ -497,7 +497,13 @@ pub mod world_to_agent {
         pub slot: u32,
         /// 1 on the episode's last slot.
         pub last: u32,
+        /// The oracle planner's action for this agent ([`NO_ADVICE`] unless the run's
+        /// `learning.algo` is an oracle: only the world knows the truth it plans from).
+        pub advice: u64,
     }
+
+    /// [`Observation::advice`] when the world does not plan.
+    pub const NO_ADVICE: u64 = u64::MAX;
 }
 
 /// Agent k → world: the action for slot `slot`; payload empty.
@@ -521,8 +527,9 @@ pub mod world_to_bs {
     use super::*;
 
     /// Values per delivered report in the payload: agent index, measured range (m), the
-    /// reporting UAV's position (x, y, z).
-    pub const REPORT_VALUES: usize = 5;
+    /// reporting UAV's position (x, y, z), and the ranging standard deviation (m) the UAV
+    /// derived from its own echo SNR.
+    pub const REPORT_VALUES: usize = 6;
 
     pub mod what {
         /// The episode begins; `active` holds the BS's starting guess of the target.
@@ -548,6 +555,14 @@ pub mod world_to_bs {
         pub active: [f64; 3],
         /// The target's true position (training and evaluation only; never to agents).
         pub truth: [f64; 3],
+        /// Diagnostics the world computes at the truth (metrics only, never to agents): the
+        /// predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` of all the slot's reports (m², −1 when the
+        /// geometry has none), and the distances active → target, passive → target and
+        /// passive → BS (m, the passive UAVs' means).
+        pub predicted_mse_m2: f64,
+        pub active_to_target_m: f64,
+        pub passive_to_target_m: f64,
+        pub passive_to_bs_m: f64,
     }
 }
 
@@ -845,6 +860,37 @@ pub mod validate {
                             expected: format!("an index below {agents}"),
                         });
                     }
+                    if !(v[5] > 0.0) {
+                        return Err(WireError::Field {
+                            service: service.into(),
+                            field: "report's sigma",
+                            got: v[5].to_string(),
+                            expected: "a positive ranging deviation (m)".into(),
+                        });
+                    }
+                }
+                let p = r.predicted_mse_m2;
+                if !(p.is_finite() && (p >= 0.0 || p == -1.0)) {
+                    return Err(WireError::Field {
+                        service: service.into(),
+                        field: "predicted_mse_m2",
+                        got: p.to_string(),
+                        expected: "a finite MSE ≥ 0, or −1 for none".into(),
+                    });
+                }
+                for (field, d) in [
+                    ("active_to_target_m", r.active_to_target_m),
+                    ("passive_to_target_m", r.passive_to_target_m),
+                    ("passive_to_bs_m", r.passive_to_bs_m),
+                ] {
+                    if !(d.is_finite() && d >= 0.0) {
+                        return Err(WireError::Field {
+                            service: service.into(),
+                            field,
+                            got: d.to_string(),
+                            expected: "a finite distance ≥ 0".into(),
+                        });
+                    }
                 }
                 Ok(())
             }
@@ -1005,7 +1051,7 @@ mod tests {
     #[test]
     fn the_protocol_version_is_pinned() {
         // Changing a header's layout or meaning means raising this, on purpose.
-        assert_eq!(PROTOCOL_VERSION, 2);
+        assert_eq!(PROTOCOL_VERSION, 3);
     }
 
     #[test]

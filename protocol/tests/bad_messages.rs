@@ -112,6 +112,7 @@ fn a_nan_in_an_observation_or_in_gradients_is_refused_naming_where() {
         episode: 3,
         slot: 0,
         last: 0,
+        advice: armarl_protocol::wire::world_to_agent::NO_ADVICE,
     };
     let mut obs = vec![0.1f32; 6];
     assert!(validate::observation("obs", &o, &obs, run, 6).is_ok());

@@ -77,10 +77,11 @@ proptest! {
         want in shape(), agents in 0usize..8, expect in (any::<u64>(), any::<u32>()),
     ) {
         let _ = validate::control("s", &Control { stamp: s, command: b, reason: c, expected: a, got: w, episode: a, epoch: w, instance: d, _pad: 0 }, RUN);
-        let _ = validate::observation("s", &Observation { stamp: s, episode: a, slot: b, last: c }, &p32, RUN, d as usize % 64);
+        let _ = validate::observation("s", &Observation { stamp: s, episode: a, slot: b, last: c, advice: w }, &p32, RUN, d as usize % 64);
         let _ = validate::action("s", &Action { stamp: s, episode: a, slot: b, _pad: 0, action: w }, RUN, agents, expect, w ^ a);
         let _ = validate::reports("s", &SlotReports {
             stamp: s, episode: a, slot: b, what: c % 4, delivered: d % 16, missed: e, violations: e, done: c % 3, active: pos, truth,
+            predicted_mse_m2: pos[0], active_to_target_m: pos[1], passive_to_target_m: pos[2], passive_to_bs_m: truth[0],
         }, &p64, RUN, expect, agents);
         let _ = validate::estimate("s", &Estimate { stamp: s, episode: a, slot: b, _pad: 0, position: pos }, RUN, expect);
         let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
@@ -164,7 +165,7 @@ proptest! {
         };
         let mut payload = Vec::new();
         for k in 0..delivered {
-            payload.extend_from_slice(&[k as f64, 10.0, 1.0, 2.0, 3.0]);
+            payload.extend_from_slice(&[k as f64, 10.0, 1.0, 2.0, 3.0, 1.5]);
         }
         prop_assert!(validate::reports("r", &r, &payload, RUN, (episode, slot), agents).is_ok());
         prop_assert!(validate::reports("r", &r, &payload, RUN, (episode, slot + off_slot), agents).is_err());
@@ -174,6 +175,13 @@ proptest! {
             bad[0] = agents as f64;
             prop_assert!(validate::reports("r", &r, &bad, RUN, (episode, slot), agents).is_err());
             prop_assert!(validate::reports("r", &r, &payload[..payload.len() - REPORT_VALUES + 1], RUN, (episode, slot), agents).is_err());
+            let mut no_sigma = payload.clone();
+            no_sigma[REPORT_VALUES - 1] = 0.0;
+            prop_assert!(validate::reports("r", &r, &no_sigma, RUN, (episode, slot), agents).is_err());
         }
+        let bad_geometry = SlotReports { predicted_mse_m2: -0.5, ..r };
+        prop_assert!(validate::reports("r", &bad_geometry, &payload, RUN, (episode, slot), agents).is_err());
+        let bad_distance = SlotReports { passive_to_bs_m: f64::INFINITY, ..r };
+        prop_assert!(validate::reports("r", &bad_distance, &payload, RUN, (episode, slot), agents).is_err());
     }
 }

@@ -38,4 +38,4 @@ pub fn argmax<T: PartialOrd>(v: &[T]) -> usize {
     }
     best
 }
-pub use world::{Report, SlotOutcome, StepError, World, WorldParams, WorldState};
+pub use world::{Report, SlotGeometry, SlotOutcome, StepError, World, WorldParams, WorldState};

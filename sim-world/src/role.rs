@@ -12,7 +12,7 @@ use armarl_protocol::transport::{
 };
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::membership::{Status, command, kind, status};
-use armarl_protocol::wire::world_to_agent::Observation;
+use armarl_protocol::wire::world_to_agent::{NO_ADVICE, Observation};
 use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, names, validate};
 
@@ -168,6 +168,7 @@ fn run_episode<S: Transport>(
                     episode,
                     slot: slot as u32,
                     last,
+                    advice: NO_ADVICE,
                 },
                 &[obs_buf],
             )?;
@@ -217,6 +218,7 @@ fn run_episode<S: Transport>(
                 r.position.x,
                 r.position.y,
                 r.position.z,
+                r.sigma_m,
             ]);
         }
         ports.reports.send(
@@ -231,6 +233,10 @@ fn run_episode<S: Transport>(
                 done: u32::from(out.done),
                 active: out.active_position.into(),
                 truth: out.truth.into(),
+                predicted_mse_m2: out.geometry.predicted_mse_m2.unwrap_or(-1.0),
+                active_to_target_m: out.geometry.active_to_target_m,
+                passive_to_target_m: out.geometry.passive_to_target_m,
+                passive_to_bs_m: out.geometry.passive_to_bs_m,
             },
             &[&payload],
         )?;

@@ -152,6 +152,23 @@ pub struct SlotOutcome {
     pub violations: Violations,
     /// Whether this was the episode's last slot.
     pub done: bool,
+    /// What the slot's geometry allowed, at the true target position.
+    pub geometry: SlotGeometry,
+}
+
+/// What one slot's geometry allowed the BS, whatever its estimator did: the diagnostics of
+/// `metrics.csv`. Computed by the world at the true target position of slot t.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SlotGeometry {
+    /// `Tr((WᵀΣ⁻¹W)⁻¹)` over every passive UAV's report with its own σ_k (m²); `None` when
+    /// the geometry is degenerate.
+    pub predicted_mse_m2: Option<f64>,
+    /// Distance of the active UAV to the target (m).
+    pub active_to_target_m: f64,
+    /// Mean distance of the passive UAVs to the target (m).
+    pub passive_to_target_m: f64,
+    /// Mean distance of the passive UAVs to the BS (m).
+    pub passive_to_bs_m: f64,
 }
 
 impl SlotOutcome {
@@ -365,6 +382,25 @@ impl World {
         violations.separation = geometry.separation;
         violations.out_of_box = geometry.out_of_box;
 
+        let n = reports.len().max(1) as f64;
+        let geometry = SlotGeometry {
+            predicted_mse_m2: crate::geometry::predicted_mse(
+                active,
+                reports.iter().map(|r| (r.position, r.sigma_m)),
+                truth,
+            ),
+            active_to_target_m: d0,
+            passive_to_target_m: reports
+                .iter()
+                .map(|r| (r.position - truth).norm())
+                .sum::<f64>()
+                / n,
+            passive_to_bs_m: reports
+                .iter()
+                .map(|r| (r.position - p.bs).norm())
+                .sum::<f64>()
+                / n,
+        };
         let slot = s.slot;
         s.slot += 1;
         draw_slot(p, s);
@@ -375,6 +411,7 @@ impl World {
             truth,
             violations,
             done: s.slot >= p.episode_slots,
+            geometry,
         })
     }
 }
