@@ -860,7 +860,7 @@ pub mod validate {
                             expected: format!("an index below {agents}"),
                         });
                     }
-                    if !(v[5] > 0.0) {
+                    if v[5].is_nan() || v[5] <= 0.0 {
                         return Err(WireError::Field {
                             service: service.into(),
                             field: "report's sigma",
