@@ -57,15 +57,19 @@ pub fn predicted_mse(
     target: Vec3,
 ) -> Option<f64> {
     let mut bad = false;
+    let mut count = 0;
     let info = information(
         active,
         reports.into_iter().map(|(q, s)| {
             bad |= !(s > 0.0 && s.is_finite());
+            count += 1;
             (q, 1.0 / (s * s))
         }),
         target,
     );
-    if bad {
+    // Two rows give a rank-2 matrix that rounding can leave invertible, with a trace of
+    // 1e16 m² or more: count them rather than trust the inverse.
+    if bad || count < 3 {
         return None;
     }
     trace_of_inverse(&info)
@@ -120,6 +124,10 @@ mod tests {
     fn too_few_or_bad_reports_have_no_prediction() {
         let (a, p, t) = symmetric();
         assert_eq!(predicted_mse(a, p[..2].iter().map(|q| (*q, 1.0)), t), None);
+        // Two rows in general position: rounding leaves WᵀW invertible, yet no prediction.
+        let (q0, q1) = (Vec3::new(301.3, 17.9, -40.2), Vec3::new(-77.7, 123.4, 55.5));
+        let u = Vec3::new(12.3, 45.6, 78.9);
+        assert_eq!(predicted_mse(a, [(q0, 2.0), (q1, 3.0)], u), None);
         assert_eq!(
             predicted_mse(
                 a,
