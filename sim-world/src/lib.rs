@@ -10,6 +10,8 @@
 //! - [`constraints`]: the distance, box and deadline constraints.
 //! - [`geometry`]: the bistatic Jacobian and the predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` of a slot.
 //! - [`observe`]: each agent's normalised local observation.
+//! - [`planner`]: the oracle planner (the reachable floor of the world) and the `straight`
+//!   reference policy.
 //! - [`world`]: one episode, slot by slot.
 //! - [`role`]: the `world` process: episodes in lockstep with the agents and the BS.
 
@@ -18,6 +20,7 @@ pub mod geometry;
 pub mod link;
 pub mod motion;
 pub mod observe;
+pub mod planner;
 pub mod role;
 pub mod sensing;
 pub mod streams;

@@ -1,0 +1,205 @@
+//! The oracle planner against the `straight` reference policy, on the world itself.
+
+use armarl_protocol::RunConfig;
+use armarl_protocol::ids::EpisodeId;
+use armarl_sim_world::planner::{
+    LOST_SLOT_MSE_M2, Planner, PlannerOptions, delivered_mse, straight_actions,
+};
+use armarl_sim_world::{SlotOutcome, World, WorldParams};
+
+fn params(c: &RunConfig) -> WorldParams {
+    WorldParams::new(c).expect("valid config")
+}
+
+/// Per-episode figures of one policy.
+#[derive(Debug, Default, Clone, Copy)]
+struct Score {
+    /// Σ over slots of the predicted MSE of the delivered set (lost-slot cost for < 3).
+    mse_sum: f64,
+    slots: usize,
+    misses: usize,
+    reports: usize,
+    lost: usize,
+    violations: u32,
+}
+
+impl Score {
+    fn add(&mut self, o: &SlotOutcome) {
+        let m = delivered_mse(o);
+        self.mse_sum += m;
+        self.slots += 1;
+        self.lost += (m == LOST_SLOT_MSE_M2) as usize;
+        self.reports += o.reports.len();
+        self.misses += o.reports.iter().filter(|r| !r.delivered).count();
+        self.violations += o.violations.total() - o.violations.deadline;
+    }
+
+    fn merge(&mut self, o: Score) {
+        self.mse_sum += o.mse_sum;
+        self.slots += o.slots;
+        self.misses += o.misses;
+        self.reports += o.reports;
+        self.lost += o.lost;
+        self.violations += o.violations;
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Policy {
+    Straight,
+    Oracle(PlannerOptions),
+}
+
+fn play(world: &mut World, policy: Policy, per_slot: &mut Vec<f64>) -> Score {
+    let mut planner = match policy {
+        Policy::Oracle(o) => Some(Planner::new(world.params(), o, 7)),
+        Policy::Straight => None,
+    };
+    let mut score = Score::default();
+    while !world.is_done() {
+        let _observations = world.observations();
+        let actions = match &mut planner {
+            Some(p) => p.plan(world),
+            None => straight_actions(world),
+        };
+        let o = world.step(&actions).expect("valid actions");
+        per_slot.push(delivered_mse(&o));
+        score.add(&o);
+    }
+    score
+}
+
+fn run(c: &RunConfig, episodes: u64, policy: Policy) -> Score {
+    let p = params(c);
+    let mut total = Score::default();
+    for e in 0..episodes {
+        let mut w = World::for_episode(p.clone(), &c.seeds, EpisodeId::eval(e));
+        total.merge(play(&mut w, policy, &mut Vec::new()));
+    }
+    total
+}
+
+fn independent() -> PlannerOptions {
+    PlannerOptions {
+        coordinated: false,
+        ..PlannerOptions::default()
+    }
+}
+
+#[test]
+fn oracle_is_never_worse_than_straight() {
+    let c = RunConfig::default_preset();
+    let straight = run(&c, 10, Policy::Straight);
+    let oracle = run(&c, 10, Policy::Oracle(PlannerOptions::default()));
+    let indep = run(&c, 10, Policy::Oracle(independent()));
+    println!(
+        "summed predicted MSE over 10 episodes: straight {:.1}, oracle_independent {:.1}, oracle {:.1} m²",
+        straight.mse_sum, indep.mse_sum, oracle.mse_sum
+    );
+    assert!(
+        oracle.mse_sum <= straight.mse_sum,
+        "{oracle:?} vs {straight:?}"
+    );
+    assert!(
+        indep.mse_sum <= straight.mse_sum,
+        "{indep:?} vs {straight:?}"
+    );
+    assert_eq!(oracle.violations, 0, "{oracle:?}");
+    assert_eq!(indep.violations, 0, "{indep:?}");
+}
+
+#[test]
+fn plans_are_deterministic_and_never_touch_the_world() {
+    let mut c = RunConfig::default_preset();
+    c.target.uncertainty = 0.3;
+    c.geometry.init_jitter_m = 20.0;
+    let p = params(&c);
+    for options in [PlannerOptions::default(), independent()] {
+        let mut world = World::for_episode(p.clone(), &c.seeds, EpisodeId::eval(3));
+        let mut a = Planner::new(&p, options, 11);
+        let mut b = Planner::new(&p, options, 11);
+        while !world.is_done() {
+            let before = world.clone();
+            let plan = a.plan(&world);
+            assert_eq!(world, before, "planning changed the world");
+            // A fresh planner of the same seed, and the same planner again, agree.
+            assert_eq!(b.plan(&before.clone()), plan);
+            assert_eq!(a.plan(&world), plan);
+            for (k, &action) in plan.iter().enumerate() {
+                p.actions.decode(k, action).expect("a valid action");
+            }
+            world.step(&plan).expect("valid actions");
+        }
+    }
+}
+
+#[test]
+fn oracle_flies_in_when_it_starts_far_away() {
+    // Passive UAVs 600 m from the target on a cone above it (pairwise ≤ 850 m), the active
+    // UAV 300 m below it.
+    let mut c = RunConfig::default_preset();
+    let t = c.geometry.target_start;
+    let alpha = 45f64.to_radians();
+    c.geometry.passive_start = (0..4)
+        .map(|i| {
+            let phi = i as f64 * std::f64::consts::FRAC_PI_2;
+            [
+                t[0] + 600.0 * alpha.sin() * phi.cos(),
+                t[1] + 600.0 * alpha.sin() * phi.sin(),
+                t[2] + 600.0 * alpha.cos(),
+            ]
+        })
+        .collect();
+    c.geometry.active_start = [t[0], t[1], t[2] - 300.0];
+    let p = params(&c);
+    let mut world = World::for_episode(p.clone(), &c.seeds, EpisodeId::eval(0));
+    let start_distance = mean_passive_distance(&world);
+    let mut per_slot = Vec::new();
+    let score = play(
+        &mut world,
+        Policy::Oracle(PlannerOptions::default()),
+        &mut per_slot,
+    );
+    let end_distance = mean_passive_distance(&world);
+    let first: f64 = per_slot[..5].iter().sum::<f64>() / 5.0;
+    let last: f64 = per_slot[per_slot.len() - 5..].iter().sum::<f64>() / 5.0;
+    println!(
+        "far start: passive distance {start_distance:.0} → {end_distance:.0} m, predicted MSE {first:.1} → {last:.1} m²"
+    );
+    assert_eq!(score.violations, 0);
+    assert!(
+        end_distance < start_distance - 40.0,
+        "{start_distance} → {end_distance}"
+    );
+    assert!(last < 0.7 * first, "{first} → {last}");
+}
+
+fn mean_passive_distance(w: &World) -> f64 {
+    let s = w.state();
+    s.uavs[1..]
+        .iter()
+        .map(|u| (u.position - s.target.position).norm())
+        .sum::<f64>()
+        / (s.uavs.len() - 1) as f64
+}
+
+/// The comparison of the report (run with `--nocapture`): 20 evaluation episodes of the
+/// default config.
+#[test]
+fn comparison_on_twenty_eval_episodes() {
+    let c = RunConfig::default_preset();
+    for (name, policy) in [
+        ("straight", Policy::Straight),
+        ("oracle_independent", Policy::Oracle(independent())),
+        ("oracle", Policy::Oracle(PlannerOptions::default())),
+    ] {
+        let s = run(&c, 20, policy);
+        println!(
+            "{name:>20}: mean per-slot predicted MSE {:.2} m², miss rate {:.2}%, lost slots {}, geometry violations {}",
+            s.mse_sum / s.slots as f64,
+            100.0 * s.misses as f64 / s.reports as f64,
+            s.lost,
+            s.violations
+        );
+    }
+}
