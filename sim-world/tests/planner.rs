@@ -2,6 +2,7 @@
 
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::EpisodeId;
+use armarl_sim_world::geometry::predicted_mse;
 use armarl_sim_world::planner::{
     LOST_SLOT_MSE_M2, Planner, PlannerOptions, delivered_mse, straight_actions,
 };
@@ -16,6 +17,8 @@ fn params(c: &RunConfig) -> WorldParams {
 struct Score {
     /// Σ over slots of the predicted MSE of the delivered set (lost-slot cost for < 3).
     mse_sum: f64,
+    /// Σ over slots of the predicted MSE had all four reports arrived: the geometry alone.
+    full_sum: f64,
     slots: usize,
     misses: usize,
     reports: usize,
@@ -27,6 +30,12 @@ impl Score {
     fn add(&mut self, o: &SlotOutcome) {
         let m = delivered_mse(o);
         self.mse_sum += m;
+        self.full_sum += predicted_mse(
+            o.active_position,
+            o.reports.iter().map(|r| (r.position, r.sigma_m)),
+            o.truth,
+        )
+        .expect("four reports in general position");
         self.slots += 1;
         self.lost += (m == LOST_SLOT_MSE_M2) as usize;
         self.reports += o.reports.len();
@@ -36,6 +45,7 @@ impl Score {
 
     fn merge(&mut self, o: Score) {
         self.mse_sum += o.mse_sum;
+        self.full_sum += o.full_sum;
         self.slots += o.slots;
         self.misses += o.misses;
         self.reports += o.reports;
@@ -184,22 +194,27 @@ fn mean_passive_distance(w: &World) -> f64 {
 }
 
 /// The comparison of the report (run with `--nocapture`): 20 evaluation episodes of the
-/// default config.
+/// default config, and of the default config with the paper's turn probability p = 0.2
+/// (which the planner does not foresee).
 #[test]
 fn comparison_on_twenty_eval_episodes() {
-    let c = RunConfig::default_preset();
-    for (name, policy) in [
-        ("straight", Policy::Straight),
-        ("oracle_independent", Policy::Oracle(independent())),
-        ("oracle", Policy::Oracle(PlannerOptions::default())),
-    ] {
-        let s = run(&c, 20, policy);
-        println!(
-            "{name:>20}: mean per-slot predicted MSE {:.2} m², miss rate {:.2}%, lost slots {}, geometry violations {}",
-            s.mse_sum / s.slots as f64,
-            100.0 * s.misses as f64 / s.reports as f64,
-            s.lost,
-            s.violations
-        );
+    for uncertainty in [0.0, 0.2] {
+        let mut c = RunConfig::default_preset();
+        c.target.uncertainty = uncertainty;
+        for (name, policy) in [
+            ("straight", Policy::Straight),
+            ("oracle_independent", Policy::Oracle(independent())),
+            ("oracle", Policy::Oracle(PlannerOptions::default())),
+        ] {
+            let s = run(&c, 20, policy);
+            println!(
+                "p = {uncertainty}: {name:>18}: mean per-slot predicted MSE {:.2} m² (all four reports: {:.2} m²), miss rate {:.2}%, lost slots {}, geometry violations {}",
+                s.mse_sum / s.slots as f64,
+                s.full_sum / s.slots as f64,
+                100.0 * s.misses as f64 / s.reports as f64,
+                s.lost,
+                s.violations
+            );
+        }
     }
 }
