@@ -68,6 +68,15 @@
 //! - [`VIOLATION_PENALTY_M2`] = 1e6 m² per violation (the paper's own penalty, here in m²):
 //!   three orders of magnitude above any lost slot, so no feasible plan is ever traded for
 //!   error, and the oracle never flies into the target or another UAV.
+//!   [`VIOLATION_DEPTH_PENALTY_M2_PER_M`] = 1e4 m² per metre of depth: when every candidate
+//!   violates (a UAV already out of range), the one that violates least wins.
+//! - Safety margin against unforeseen turns: with a turn probability `p > 0` the target
+//!   can leave its predicted path by up to `2 v_T Δt sin(turn/2)` per slot (≈ 7.1 m for 90°
+//!   at 5 m/s). The target-distance constraint at lookahead slot t+h must hold with `h`
+//!   such deviations to spare (`L_min + margin ≤ d ≤ L_max − margin`). Without it the
+//!   oracle closes in to just beyond `L_min` and a turn toward it is a violation (measured:
+//!   16 in a 200-slot episode at p = 0.2); near the target the predicted MSE is far below
+//!   1 m², so the margin costs nothing measurable. With `p = 0` the margin is 0.
 
 use crate::Vec3;
 use crate::constraints::ConstraintSet;
@@ -189,6 +198,9 @@ struct Scratch {
     gain: Vec<f64>,
     /// Predicted target position at each lookahead slot.
     targets: Vec<Vec3>,
+    /// How far unforeseen turns can have moved the target by each lookahead slot (one
+    /// turn per slot; 0 when the target never turns).
+    target_margin: Vec<f64>,
     /// LoS phasors of the ports.
     los: Vec<C64>,
     /// Per-passive information contribution and received power of one slot.
@@ -352,11 +364,22 @@ impl Planner {
         let sc = &mut self.scratch;
 
         sc.targets.clear();
+        sc.target_margin.clear();
         let mut target = state.target;
+        let mut margin = 0.0;
         for _ in 0..h_n {
             // A draw of 1.0 lies above every turn probability: the shape without turns.
-            target = p.target.step(&target, 1.0);
+            let straight = p.target.step(&target, 1.0);
+            // How far one unforeseen turn (draw 0: left; 3p/4: right) moves it off that.
+            let u = p.target.uncertainty();
+            let left = p.target.step(&target, 0.0).position;
+            let right = p.target.step(&target, 0.75 * u).position;
+            margin += (left - straight.position)
+                .norm()
+                .max((right - straight.position).norm());
+            target = straight;
             sc.targets.push(target.position);
+            sc.target_margin.push(margin);
         }
 
         sc.traj.clear();
@@ -520,7 +543,13 @@ impl Scratch {
                 expected += self.set_cost(delivered_mask(p, &self.received));
             }
             total += expected / s_n as f64;
-            total += violation_cost(&p.constraints, active, &self.positions, target);
+            total += violation_cost(
+                &p.constraints,
+                active,
+                &self.positions,
+                target,
+                self.target_margin[h],
+            );
         }
         total
     }
@@ -568,13 +597,20 @@ impl Scratch {
 }
 
 /// Penalty of the geometry at one predicted slot: per violation as
-/// [`ConstraintSet::check`] counts them, plus the depth of each.
-fn violation_cost(c: &ConstraintSet, active: Vec3, passives: &[Vec3], target: Vec3) -> f64 {
-    let range = |d: f64| -> f64 {
-        if d < c.l_min {
-            c.l_min - d
-        } else if d > c.l_max {
-            d - c.l_max
+/// [`ConstraintSet::check`] counts them, plus the depth of each. The distance to the target
+/// must keep `margin` inside `[L_min, L_max]`.
+fn violation_cost(
+    c: &ConstraintSet,
+    active: Vec3,
+    passives: &[Vec3],
+    target: Vec3,
+    margin: f64,
+) -> f64 {
+    let depth = |d: f64, lo: f64, hi: f64| -> f64 {
+        if d < lo {
+            lo - d
+        } else if d > hi {
+            d - hi
         } else {
             -1.0
         }
@@ -589,9 +625,13 @@ fn violation_cost(c: &ConstraintSet, active: Vec3, passives: &[Vec3], target: Ve
     let n = 1 + passives.len();
     for i in 0..n {
         let q = uav(i);
-        add(range((q - target).norm()));
+        add(depth(
+            (q - target).norm(),
+            c.l_min + margin,
+            c.l_max - margin,
+        ));
         for j in i + 1..n {
-            add(range((q - uav(j)).norm()));
+            add(depth((q - uav(j)).norm(), c.l_min, c.l_max));
         }
         let mut outside = -1.0f64;
         for a in 0..3 {

@@ -98,6 +98,11 @@ impl TargetMotion {
         self.speed
     }
 
+    /// The probability `p` of a random turn per slot.
+    pub fn uncertainty(&self) -> f64 {
+        self.uncertainty
+    }
+
     /// The turn taken for a uniform draw `u ∈ [0, 1)`.
     pub fn turn_for(&self, u: f64) -> Turn {
         if u < self.uncertainty / 2.0 {

@@ -218,3 +218,34 @@ fn comparison_on_twenty_eval_episodes() {
         }
     }
 }
+
+/// Over 200 slots the oracle closes in on the target (at p = 0 the target flies as fast as
+/// the UAVs, so it closes in less); with random turns it keeps clear of them.
+#[test]
+fn long_episodes_close_in_without_a_violation() {
+    for uncertainty in [0.0, 0.2, 0.5] {
+        let mut c = RunConfig::default_preset();
+        c.motion.episode_slots = 200;
+        c.target.uncertainty = uncertainty;
+        let p = params(&c);
+        for e in 0..3 {
+            let mut world = World::for_episode(p.clone(), &c.seeds, EpisodeId::eval(e));
+            let start = mean_passive_distance(&world);
+            let mut per_slot = Vec::new();
+            let score = play(
+                &mut world,
+                Policy::Oracle(PlannerOptions::default()),
+                &mut per_slot,
+            );
+            let first: f64 = per_slot[..20].iter().sum::<f64>() / 20.0;
+            let last: f64 = per_slot[per_slot.len() - 20..].iter().sum::<f64>() / 20.0;
+            let end = mean_passive_distance(&world);
+            println!(
+                "p = {uncertainty}, episode {e}, 200 slots: passive distance {start:.0} → {end:.1} m, MSE of the first / last 20 slots {first:.3} / {last:.3} m², misses {}, violations {}",
+                score.misses, score.violations
+            );
+            assert_eq!(score.violations, 0, "p = {uncertainty}, episode {e}");
+            assert!(end < start && last < first);
+        }
+    }
+}
