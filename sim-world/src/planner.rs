@@ -77,6 +77,19 @@
 //!   oracle closes in to just beyond `L_min` and a turn toward it is a violation (measured:
 //!   16 in a 200-slot episode at p = 0.2); near the target the predicted MSE is far below
 //!   1 m², so the margin costs nothing measurable. With `p = 0` the margin is 0.
+//!
+//! # Defaults, measured
+//! Horizon 5, 3 sweeps, 32 samples: 2.8 ms per plan (median, release, default config;
+//! `benches/planner.rs`). Over the 20 evaluation episodes of the default config (mean
+//! per-slot predicted MSE of the delivered sets, [`delivered_mse`]): horizon 1 / 3 / 5 / 8 /
+//! 12 gave 17.5 / 16.6 / 17.0 / 16.2 / 16.5 m²; 1 sweep 18.1 m², 3 and 5 sweeps the same
+//! plans (the descent converges within 3); 8 / 16 / 32 / 64 samples 16.1 / 16.1 / 17.0 /
+//! 18.0 m². These differences sit within the noise of the rare lost slots and bad triples,
+//! so the defaults stay as first set; the cost grows linearly in horizon and samples.
+//!
+//! A known mismatch: the lookahead models every future slot with each UAV on its own
+//! strongest port (≈ 4 % misses per report), while the coordinated oracle then chooses its
+//! ports jointly (≈ 0.35 %), so it overweights future misses somewhat.
 
 use crate::Vec3;
 use crate::constraints::ConstraintSet;
