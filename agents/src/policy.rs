@@ -136,6 +136,67 @@ impl HeuristicPolicy {
     }
 }
 
+/// The `straight` reference: every UAV keeps its heading, flies level and (a passive UAV)
+/// takes its own strongest port of the slot — what a scheme gets without learning to move.
+/// The same choice as `armarl_sim_world::planner::straight_actions`, made from the agent's
+/// own observation.
+#[derive(Debug, Clone)]
+pub struct StraightPolicy {
+    index: usize,
+    actions: ActionSpace,
+    layout: ObservationLayout,
+    link: LinkModel,
+    movement: (usize, usize),
+    rng: ChaCha8Rng,
+}
+
+impl StraightPolicy {
+    pub fn new(c: &RunConfig, index: usize) -> Self {
+        let actions = ActionSpace::new(&c.motion, c.fas.ports);
+        Self {
+            index,
+            // A movement set without "keep heading, fly level" has no straight flight: take
+            // the smallest turn and climb the sets hold.
+            movement: actions.straight_level().unwrap_or_else(|| {
+                let closest = |v: &[f64]| {
+                    let mut best = 0;
+                    for (i, x) in v.iter().enumerate() {
+                        if x.abs() < v[best].abs() {
+                            best = i;
+                        }
+                    }
+                    best
+                };
+                (
+                    closest(actions.heading_changes()),
+                    closest(actions.climbs()),
+                )
+            }),
+            actions,
+            layout: ObservationLayout {
+                csi: c.fas.csi,
+                paths: c.report.paths,
+                ports: c.fas.ports,
+            },
+            link: LinkModel::new(&c.report, &c.fas),
+            rng: stream(c.seeds.seed, HEURISTIC_DOMAIN, index as u64, 1),
+        }
+    }
+
+    pub fn act(&mut self, obs: &[f32]) -> u64 {
+        let port = (self.index > 0).then(|| {
+            self.layout
+                .best_port(obs, &self.link)
+                .unwrap_or_else(|| self.rng.random_range(0..self.actions.ports()))
+        });
+        self.actions.encode(Action {
+            heading_change: self.movement.0,
+            climb: self.movement.1,
+            port,
+        })
+    }
+}
+
 /// Unit direction of passive UAV `i` of `n` in the formation.
 fn formation_direction(i: usize, n: usize) -> Vec3 {
     if n == 4 {

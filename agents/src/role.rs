@@ -26,7 +26,7 @@ use armarl_sim_world::motion::ActionSpace;
 
 use crate::agent::{Agent, AgentConfig, AgentError};
 use crate::network::NetKind;
-use crate::policy::HeuristicPolicy;
+use crate::policy::{HeuristicPolicy, StraightPolicy};
 
 /// What an agent process is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,6 +34,8 @@ pub enum AgentKind {
     Gru,
     Mlp,
     Heuristic,
+    Straight,
+    Oracle,
 }
 
 impl AgentKind {
@@ -42,6 +44,8 @@ impl AgentKind {
             "gru" => Some(Self::Gru),
             "mlp" => Some(Self::Mlp),
             "heuristic" => Some(Self::Heuristic),
+            "straight" => Some(Self::Straight),
+            "oracle" => Some(Self::Oracle),
             _ => None,
         }
     }
@@ -55,15 +59,37 @@ impl AgentKind {
             Self::Gru => kind::GRU,
             Self::Mlp => kind::MLP,
             Self::Heuristic => kind::HEURISTIC,
+            Self::Straight => kind::STRAIGHT,
+            Self::Oracle => kind::ORACLE,
         }
     }
 
-    /// The kind a scheme's agents are: `heuristic` flies the formation, `no_rnn` is an MLP,
-    /// every other scheme a GRU.
+    /// The kind of the code said in a hello, if it is an agent's.
+    pub fn from_code(code: u32) -> Option<Self> {
+        [
+            Self::Gru,
+            Self::Mlp,
+            Self::Heuristic,
+            Self::Straight,
+            Self::Oracle,
+        ]
+        .into_iter()
+        .find(|k| k.code() == code)
+    }
+
+    /// Whether this kind has networks that learn.
+    pub fn learns(self) -> bool {
+        matches!(self, Self::Gru | Self::Mlp)
+    }
+
+    /// The kind a scheme's agents are: a reference policy's own kind (both oracles play
+    /// the world's advice), `no_rnn` an MLP, every other scheme a GRU.
     pub fn for_algo(algo: armarl_protocol::config::Algo) -> Self {
         use armarl_protocol::config::Algo;
         match algo {
             Algo::Heuristic => Self::Heuristic,
+            Algo::Straight => Self::Straight,
+            Algo::Oracle | Algo::OracleIndependent => Self::Oracle,
             Algo::NoRnn => Self::Mlp,
             _ => Self::Gru,
         }
@@ -112,6 +138,14 @@ impl AgentRoleOptions {
 
 #[derive(Debug, thiserror::Error)]
 pub enum AgentRoleError {
+    #[error(
+        "agent {index} is an oracle, but the world sent advice {advice} (its action set is 0..{actions}): only a world whose learning.algo is oracle or oracle_independent plans from the truth"
+    )]
+    NoAdvice {
+        index: usize,
+        advice: u64,
+        actions: u64,
+    },
     #[error("agent index {index} is not a controlled UAV of this config (0..{count})")]
     Index { index: usize, count: usize },
     #[error(transparent)]
@@ -144,6 +178,9 @@ pub fn checkpoint_path(dir: &Path, epoch: u64, k: usize) -> PathBuf {
 enum Brain {
     Learner(Box<Agent<f32>>),
     Heuristic(Box<HeuristicPolicy>),
+    Straight(Box<StraightPolicy>),
+    /// Plays the oracle advice the world sends with each observation.
+    Oracle,
 }
 
 struct Ports<S: Transport> {
@@ -189,6 +226,8 @@ pub fn run<S: Transport>(
     let mut config = AgentConfig::from_run(c, index);
     let mut brain = match options.kind {
         AgentKind::Heuristic => Brain::Heuristic(Box::new(HeuristicPolicy::new(c, index))),
+        AgentKind::Straight => Brain::Straight(Box::new(StraightPolicy::new(c, index))),
+        AgentKind::Oracle => Brain::Oracle,
         AgentKind::Gru | AgentKind::Mlp => {
             config.kind = if options.kind == AgentKind::Gru {
                 NetKind::Gru
@@ -250,10 +289,7 @@ pub fn run<S: Transport>(
     let hello_timeout = Duration::from_secs_f64(c.cluster.hello_timeout_s);
     let timeout = Duration::from_secs_f64(c.cluster.peer_timeout_s);
     let actions = ActionSpace::new(&c.motion, c.fas.ports).count(index) as u64;
-    let chi = match options.kind {
-        AgentKind::Heuristic => 0,
-        _ => h as u32,
-    };
+    let chi = if options.kind.learns() { h as u32 } else { 0 };
     ports.membership.hello(
         run,
         Status {
@@ -393,6 +429,17 @@ pub fn run<S: Transport>(
                             )?;
                         }
                         p.act(values, estimate)
+                    }
+                    Brain::Straight(p) => p.act(values),
+                    Brain::Oracle => {
+                        if o.advice >= actions {
+                            return Err(AgentRoleError::NoAdvice {
+                                index,
+                                advice: o.advice,
+                                actions,
+                            });
+                        }
+                        o.advice
                     }
                 };
                 ports.action.send(
@@ -544,18 +591,19 @@ fn drain<S: Transport>(ports: &Ports<S>) -> Result<bool, TransportError> {
     Ok(any)
 }
 
-/// Saves what the agent carries over an epoch boundary; a heuristic has no networks and
-/// writes its kind only (so that a resumed run restarts the same kind).
+/// Saves what the agent carries over an epoch boundary; a reference policy has no networks
+/// and writes its kind only (so that a resumed run restarts the same kind).
 fn save(brain: &Brain, path: &Path, index: usize) -> Result<(), CheckpointError> {
-    match brain {
-        Brain::Learner(a) => a.save(path),
-        Brain::Heuristic(_) => {
-            let mut set = TensorSet::new();
-            set.add_metadata("kind", AgentKind::Heuristic.name());
-            set.add_metadata("agent_index", &index.to_string());
-            set.save(path)
-        }
-    }
+    let reference = match brain {
+        Brain::Learner(a) => return a.save(path),
+        Brain::Heuristic(_) => AgentKind::Heuristic,
+        Brain::Straight(_) => AgentKind::Straight,
+        Brain::Oracle => AgentKind::Oracle,
+    };
+    let mut set = TensorSet::new();
+    set.add_metadata("kind", reference.name());
+    set.add_metadata("agent_index", &index.to_string());
+    set.save(path)
 }
 
 impl Brain {
@@ -563,7 +611,7 @@ impl Brain {
     fn progress(&self) -> (u64, f64) {
         match self {
             Brain::Learner(a) => (a.steps, a.epsilon()),
-            Brain::Heuristic(_) => (0, 0.0),
+            Brain::Heuristic(_) | Brain::Straight(_) | Brain::Oracle => (0, 0.0),
         }
     }
 }

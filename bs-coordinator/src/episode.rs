@@ -8,8 +8,10 @@ use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::sensing::SensingModel;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
-use armarl_agents::policy::{HeuristicPolicy, RandomPolicy};
+use armarl_agents::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
+use armarl_protocol::config::Algo;
 use armarl_sim_world::StepError;
+use armarl_sim_world::planner::{self, Planner};
 use armarl_sim_world::world::WorldConfigError;
 
 use crate::positioning::{Positioner, RangeReport, SolveOptions};
@@ -231,6 +233,70 @@ impl Diagnostics {
     }
 }
 
+/// The final evaluation's figures: `final_eval.csv`'s one row (and a reference policy's,
+/// on the same episodes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FinalEvaluation {
+    pub episodes: u64,
+    pub slots: u64,
+    pub mean_error_m: f64,
+    pub mse_m2: f64,
+    pub error_p99_m: f64,
+    pub deadline_miss_rate: f64,
+    pub violations_per_episode: f64,
+    pub diagnostics: Diagnostics,
+}
+
+impl FinalEvaluation {
+    pub fn of(t: &Totals) -> Self {
+        Self {
+            episodes: t.episodes,
+            slots: t.slots,
+            mean_error_m: t.mean_error_m(),
+            mse_m2: t.mse_m2(),
+            error_p99_m: t.error_quantile_m(0.99),
+            deadline_miss_rate: t.miss_rate(),
+            violations_per_episode: t.violations_per_episode(),
+            diagnostics: Diagnostics::of(t),
+        }
+    }
+
+    pub fn header() -> String {
+        format!(
+            "episodes,slots,mean_error_m,mse_m2,error_p99_m,deadline_miss_rate,violations_per_episode,{}",
+            Diagnostics::HEADER
+        )
+    }
+
+    /// The header and the row, each ending in a newline.
+    pub fn csv(&self) -> String {
+        format!(
+            "{}\n{},{},{},{},{},{},{},{}\n",
+            Self::header(),
+            self.episodes,
+            self.slots,
+            self.mean_error_m,
+            self.mse_m2,
+            self.error_p99_m,
+            self.deadline_miss_rate,
+            self.violations_per_episode,
+            self.diagnostics.csv()
+        )
+    }
+}
+
+/// The score of a scheme's MSE on the scale from flying straight on (0) to the oracle (1):
+/// `(MSE_straight − MSE) / (MSE_straight − MSE_oracle)`. Below 0 is worse than straight
+/// flight. NaN when the oracle is not better than straight flight (the scale has no length).
+pub fn score(mse: f64, straight_mse: f64, oracle_mse: f64) -> f64 {
+    let span = straight_mse - oracle_mse;
+    if span > 0.0 {
+        (straight_mse - mse) / span
+    } else {
+        f64::NAN
+    }
+}
+
 /// What the BS learns of one slot: the world's reports and the truth it is scored on.
 #[derive(Debug, Clone, Copy)]
 pub struct SlotFacts<'a> {
@@ -322,15 +388,28 @@ pub fn play(
     id: EpisodeId,
     mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
 ) -> Result<EpisodeScore, StepError> {
+    play_advised(c, params, id, None, |k, o, u, _| choose(k, o, u))
+}
+
+/// [`play`] with the world's oracle `planner`, if any: `choose(k, obs, û, advice)` gets
+/// agent k's part of the plan of the slot, as the world role sends it.
+pub fn play_advised(
+    c: &RunConfig,
+    params: &WorldParams,
+    id: EpisodeId,
+    mut planner: Option<&mut Planner>,
+    mut choose: impl FnMut(usize, &[f32], Vec3, Option<u64>) -> u64,
+) -> Result<EpisodeScore, StepError> {
     let mut world = World::for_episode(params.clone(), &c.seeds, id);
     let mut score = EpisodeScore::new(c, world.passive_centroid());
     while !world.is_done() {
         let obs = world.observations();
         let estimate = score.estimate();
+        let plan = planner.as_mut().map(|p| p.plan(&world));
         let actions: Vec<u64> = obs
             .iter()
             .enumerate()
-            .map(|(k, o)| choose(k, o, estimate))
+            .map(|(k, o)| choose(k, o, estimate, plan.as_ref().map(|p| p[k])))
             .collect();
         let out = world.step(&actions)?;
         let delivered: Vec<RangeReport> = out
@@ -354,39 +433,140 @@ pub fn play(
     Ok(score)
 }
 
+/// The policies that learn nothing, against which a scheme is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reference {
+    /// Uniformly random actions: not the score's zero (its MSE is heavy-tailed).
+    Random,
+    /// Straight on, level, each UAV its own best port: the score's zero.
+    Straight,
+    /// MODEL.md's formation around the BS's estimate.
+    Heuristic,
+    /// The oracle planner, each UAV for itself.
+    OracleIndependent,
+    /// The oracle planner, all UAVs and ports jointly: the score's one.
+    Oracle,
+}
+
+impl Reference {
+    pub const ALL: [Reference; 5] = [
+        Self::Random,
+        Self::Straight,
+        Self::Heuristic,
+        Self::OracleIndependent,
+        Self::Oracle,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Random => "random",
+            Self::Straight => "straight",
+            Self::Heuristic => "heuristic",
+            Self::OracleIndependent => "oracle_independent",
+            Self::Oracle => "oracle",
+        }
+    }
+}
+
+/// The tallies of a reference policy over the episodes `ids` of the run `c`, played and
+/// scored as the cluster plays and scores them (the same policy code as the agents', the
+/// same planner as the world's).
+pub fn reference_totals(
+    c: &RunConfig,
+    reference: Reference,
+    ids: impl IntoIterator<Item = EpisodeId>,
+) -> Result<Totals, WorldConfigError> {
+    reference_each(c, reference, ids, |_| {})
+}
+
+/// [`reference_totals`], calling `each` with every episode's own tallies in order.
+fn reference_each(
+    c: &RunConfig,
+    reference: Reference,
+    ids: impl IntoIterator<Item = EpisodeId>,
+    mut each: impl FnMut(&Totals),
+) -> Result<Totals, WorldConfigError> {
+    let params = WorldParams::new(c)?;
+    let k = c.uav_count();
+    let mut planned = c.clone();
+    planned.learning.algo = match reference {
+        Reference::Oracle => Algo::Oracle,
+        Reference::OracleIndependent => Algo::OracleIndependent,
+        _ => c.learning.algo,
+    };
+    let mut planner = match reference {
+        Reference::Oracle | Reference::OracleIndependent => planner::for_run(&planned, &params),
+        _ => None,
+    };
+    let mut random: Vec<RandomPolicy> = (0..k)
+        .map(|i| RandomPolicy::new(c.seeds.seed, i, params.actions.count(i)))
+        .collect();
+    let mut straight: Vec<StraightPolicy> = (0..k).map(|i| StraightPolicy::new(c, i)).collect();
+    let mut heuristic: Vec<HeuristicPolicy> = (0..k).map(|i| HeuristicPolicy::new(c, i)).collect();
+    let mut totals = Totals::default();
+    for id in ids {
+        let score = play_advised(c, &params, id, planner.as_mut(), |i, o, u, advice| {
+            match (reference, advice) {
+                (Reference::Random, _) => random[i].act(),
+                (Reference::Straight, _) => straight[i].act(o),
+                (Reference::Heuristic, _) => heuristic[i].act(o, u),
+                (_, Some(a)) => a,
+                (_, None) => unreachable!("an oracle reference has a planner"),
+            }
+        })
+        .expect("the policies choose from each agent's own action set");
+        each(&score.totals);
+        totals.add(&score.totals);
+    }
+    Ok(totals)
+}
+
+/// The run's per-epoch evaluation episodes.
+pub fn eval_ids(c: &RunConfig) -> impl Iterator<Item = EpisodeId> + use<> {
+    (0..c.epochs.eval_episodes as u64).map(EpisodeId::eval)
+}
+
+/// The run's final evaluation episodes (their own stream, see [`EpisodeId::final_eval`]).
+pub fn final_ids(c: &RunConfig) -> impl Iterator<Item = EpisodeId> + use<> {
+    (0..c.epochs.final_episodes as u64).map(EpisodeId::final_eval)
+}
+
 /// Mean positioning error (m) of the uniformly random policy over the run's evaluation
 /// episodes: the reference a learned scheme is measured against.
 pub fn random_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
-    let params = WorldParams::new(c)?;
-    let mut policies: Vec<RandomPolicy> = (0..c.uav_count())
-        .map(|k| RandomPolicy::new(c.seeds.seed, k, params.actions.count(k)))
-        .collect();
-    Ok(evaluate(c, &params, |_| {}, |k, _, _| policies[k].act()))
+    Ok(mean_of_episodes(&reference_per_episode(
+        c,
+        Reference::Random,
+    )?))
 }
 
 /// Mean positioning error (m) of MODEL.md's formation heuristic over the run's evaluation
 /// episodes: the classical baseline.
 pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
-    Ok(heuristic_evaluation(c)?.mean_error_m)
+    Ok(mean_of_episodes(&reference_per_episode(
+        c,
+        Reference::Heuristic,
+    )?))
 }
 
 /// The formation heuristic's tallies over the run's evaluation episodes, added up the way
 /// the BS adds an epoch's (`mse_m2()` is `metrics.csv`'s MSE).
 pub fn heuristic_policy_totals(c: &RunConfig) -> Result<Totals, WorldConfigError> {
-    Ok(heuristic_evaluation(c)?.totals)
+    reference_totals(c, Reference::Heuristic, eval_ids(c))
 }
 
-fn heuristic_evaluation(c: &RunConfig) -> Result<Evaluation, WorldConfigError> {
-    let params = WorldParams::new(c)?;
-    let mut policies: Vec<HeuristicPolicy> = (0..c.uav_count())
-        .map(|k| HeuristicPolicy::new(c, k))
-        .collect();
-    Ok(evaluation(
-        c,
-        &params,
-        |_| {},
-        |k, o, u| policies[k].act(o, u),
-    ))
+/// Each evaluation episode's tallies of a reference policy, in order.
+fn reference_per_episode(
+    c: &RunConfig,
+    reference: Reference,
+) -> Result<Vec<Totals>, WorldConfigError> {
+    let mut out = Vec::new();
+    reference_each(c, reference, eval_ids(c), |t| out.push(t.clone()))?;
+    Ok(out)
+}
+
+fn mean_of_episodes(episodes: &[Totals]) -> f64 {
+    episodes.iter().map(Totals::mean_error_m).sum::<f64>() / episodes.len().max(1) as f64
 }
 
 /// A policy's score over the run's evaluation episodes.

@@ -31,7 +31,7 @@ use armarl_sim_world::{SlotGeometry, Vec3};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::WaitSet;
 
-use crate::episode::{Diagnostics, EpisodeScore, SlotFacts, Totals};
+use crate::episode::{Diagnostics, EpisodeScore, FinalEvaluation, SlotFacts, Totals};
 use crate::learner::{AgentBatch, BsConfig, BsError, BsLearner};
 use crate::positioning::RangeReport;
 
@@ -139,7 +139,12 @@ pub const TIMING_HEADER: &str = "epoch,elapsed_s,acting_s,update_s,bs_compute_s,
 #[derive(Debug, Clone)]
 pub struct RunSummary {
     pub epochs: Vec<EpochMetrics>,
+    /// The final evaluation's tallies.
+    pub final_eval: Totals,
 }
+
+/// The final evaluation's one row, in the run folder.
+pub const FINAL_EVAL_FILE: &str = "final_eval.csv";
 
 struct AgentPorts<S: Transport> {
     status: Inbox<S, u8, Status>,
@@ -279,6 +284,9 @@ impl<S: Transport> Ctx<'_, S> {
             };
             let expect_kind = match c.learning.algo {
                 Algo::Heuristic => Some(kind::HEURISTIC),
+                Algo::Straight => Some(kind::STRAIGHT),
+                // Only a world that plans sends advice: an oracle agent elsewhere is refused.
+                Algo::Oracle | Algo::OracleIndependent => Some(kind::ORACLE),
                 _ => None,
             };
             let kind_ok = match expect_kind {
@@ -293,7 +301,7 @@ impl<S: Transport> Ctx<'_, S> {
                 ));
             }
             checks.push((refusal::ACTIONS, space.count(k) as u64, hello.actions));
-            if hello.kind != kind::HEURISTIC {
+            if expect_kind.is_none() {
                 checks.push((refusal::CHI, c.learning.hidden as u64, u64::from(hello.chi)));
             }
             checks.push((
@@ -606,6 +614,7 @@ struct Files {
     metrics_path: PathBuf,
     timing_path: PathBuf,
     checkpoints: PathBuf,
+    dir: PathBuf,
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> BsRoleError + '_ {
@@ -629,6 +638,7 @@ impl Files {
             metrics_path,
             timing_path,
             checkpoints: dir.join("checkpoints"),
+            dir: dir.to_path_buf(),
         })
     }
 
@@ -700,13 +710,16 @@ fn schedule<S: Transport>(
     options: &BsRoleOptions,
 ) -> Result<RunSummary, BsRoleError> {
     let c = ctx.c;
-    let learning = c.learning.algo != Algo::Heuristic;
+    let learning = c.learning.algo.learns();
     let mut learner = learning.then(|| BsLearner::<f32>::new(BsConfig::from_run(c)));
     let mut files = match &options.run_dir {
         Some(dir) => Some(Files::open(dir, options.resume_epoch)?),
         None => None,
     };
-    let mut summary = RunSummary { epochs: Vec::new() };
+    let mut summary = RunSummary {
+        epochs: Vec::new(),
+        final_eval: Totals::default(),
+    };
     let first = match options.resume_epoch {
         None => 0,
         Some(done) => {
@@ -831,6 +844,23 @@ fn schedule<S: Transport>(
         })?;
         summary.epochs.push(metrics);
     }
+    // The final evaluation: the greedy policy on the run's own fixed stream of episodes.
+    // A cluster restarted during it starts again after the last epoch and plays it anew.
+    let mut final_eval = Totals::default();
+    for id in crate::episode::final_ids(c) {
+        final_eval.add(&run_episode(ctx, id)?.totals);
+    }
+    if let Some(f) = files.as_ref() {
+        let path = f.dir.join(FINAL_EVAL_FILE);
+        write_atomic(&path, FinalEvaluation::of(&final_eval).csv().as_bytes())
+            .map_err(io_err(&path))?;
+    }
+    tracing::info!(
+        episodes = final_eval.episodes,
+        mse_m2 = final_eval.mse_m2(),
+        "final evaluation done"
+    );
+    summary.final_eval = final_eval;
     ctx.progress(Progress {
         what: bs_to_launcher::what::DONE,
         epoch: c.epochs.count as u64,

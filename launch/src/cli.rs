@@ -51,7 +51,7 @@ pub enum Command {
         /// Run config (TOML); without it, the default preset.
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
-        /// The scheme: ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic.
+        /// The scheme: ar | vd | iql | no_transformer | no_rnn | no_fas, or a reference policy: heuristic | straight | oracle | oracle_independent.
         #[arg(long, value_name = "A")]
         algo: Option<String>,
         /// Number of epochs (overrides `epochs.count`).
@@ -107,7 +107,7 @@ pub enum Command {
         /// Which agent (0 is the active radar UAV).
         #[arg(long, value_name = "K")]
         agent: usize,
-        /// The new agent's kind: gru | mlp | heuristic.
+        /// The new agent's kind: gru | mlp | heuristic | straight | oracle.
         #[arg(long, value_name = "KIND")]
         kind: Option<String>,
         /// Start the new agent from this checkpoint's networks (its kind, unless --kind).
@@ -128,7 +128,7 @@ pub enum Command {
     Agent {
         #[arg(long)]
         index: usize,
-        /// gru | mlp | heuristic
+        /// gru | mlp | heuristic | straight | oracle
         #[arg(long)]
         kind: String,
         /// The protocol version said in the hello (tests of the BS's refusal only).
@@ -247,6 +247,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
             }
             let poison = poison.as_deref().map(parse_poison).transpose()?;
+            let outcome_episodes = c.epochs.final_episodes;
             let outcome = crate::train::train(crate::train::TrainOptions {
                 in_process,
                 quiet,
@@ -255,10 +256,17 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 ..crate::train::TrainOptions::new(c, out)
             })?;
             println!(
-                "final evaluation: mean error {:.3} m; the random policy on the same episodes: {:.3} m ({:.3}×)",
+                "final evaluation ({} episodes): mean error {:.3} m, MSE {:.2} m², score {:.3}; the random policy on the same episodes: {:.3} m ({:.3}×)",
+                outcome_episodes,
                 outcome.final_error_m,
+                outcome.final_mse_m2,
+                outcome.score,
                 outcome.random_error_m,
                 outcome.final_error_m / outcome.random_error_m
+            );
+            println!(
+                "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score\n{}",
+                outcome.table.trim_end()
             );
             if outcome.restarts > 0 {
                 let times = if outcome.restarts == 1 {
@@ -327,7 +335,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let kind = kind
                 .map(|k| {
                     AgentKind::parse(&k).with_context(|| {
-                        format!("--kind {k}: not an agent kind (gru | mlp | heuristic)")
+                        format!("--kind {k}: not an agent kind (gru | mlp | heuristic | straight | oracle)")
                     })
                 })
                 .transpose()?;
@@ -360,7 +368,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             role,
         } => {
             let kind = AgentKind::parse(&kind).with_context(|| {
-                format!("--kind {kind}: not an agent kind (gru | mlp | heuristic)")
+                format!(
+                    "--kind {kind}: not an agent kind (gru | mlp | heuristic | straight | oracle)"
+                )
             })?;
             return run_role_process(
                 Role::Agent(AgentSpec {

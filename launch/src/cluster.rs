@@ -593,12 +593,10 @@ impl Cluster {
             return Err(format!("a replacement of agent {index} is already waiting"));
         }
         let kind = match (ask.kind, &ask.checkpoint) {
-            (kind::GRU, _) => AgentKind::Gru,
-            (kind::MLP, _) => AgentKind::Mlp,
-            (kind::HEURISTIC, _) => AgentKind::Heuristic,
             (0, Some(file)) => checkpoint_kind(file).map_err(|e| e.to_string())?,
             (0, None) => return Err("neither a kind nor a checkpoint was given".into()),
-            (other, _) => return Err(format!("agent kind code {other} is not known")),
+            (code, _) => AgentKind::from_code(code)
+                .ok_or_else(|| format!("agent kind code {code} is not known"))?,
         };
         let instance = self.next_instance[index];
         self.next_instance[index] += 1;

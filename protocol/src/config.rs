@@ -55,6 +55,7 @@ pub struct RunConfig {
     pub constraints: Constraints,
     pub reward: Reward,
     pub estimator: Estimator,
+    pub planner: Planner,
     pub learning: Learning,
     pub epochs: Epochs,
     pub seeds: Seeds,
@@ -223,7 +224,18 @@ pub struct Estimator {
     pub tolerance_m: f64,
 }
 
-/// The training scheme.
+/// The oracle planner of the `oracle` and `oracle_independent` reference policies: each
+/// slot it scores every UAV's movements held over `horizon_slots` slots by the expected
+/// predicted MSE over `samples` channel draws, in `sweeps` sweeps of coordinate descent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Planner {
+    pub horizon_slots: usize,
+    pub sweeps: usize,
+    pub samples: usize,
+}
+
+/// The training scheme, or a reference policy that learns nothing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Algo {
@@ -233,11 +245,47 @@ pub enum Algo {
     NoTransformer,
     NoRnn,
     NoFas,
+    /// Formation around the BS's estimate, each UAV its own best port (MODEL.md).
     Heuristic,
+    /// Every UAV holds its initial heading, flies level and takes its own best port.
+    Straight,
+    /// The planner of [`Planner`] given the truth, all UAVs and ports jointly.
+    Oracle,
+    /// The same planner, each UAV for itself with the others holding their course.
+    OracleIndependent,
 }
 
 impl Algo {
-    pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic";
+    pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic | straight | oracle | oracle_independent";
+
+    /// Whether the scheme trains networks (the reference policies do not).
+    pub fn learns(self) -> bool {
+        !matches!(
+            self,
+            Self::Heuristic | Self::Straight | Self::Oracle | Self::OracleIndependent
+        )
+    }
+
+    /// Whether the world plans every UAV's action from the truth (the oracles).
+    pub fn is_oracle(self) -> bool {
+        matches!(self, Self::Oracle | Self::OracleIndependent)
+    }
+
+    /// The name in the config and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ar => "ar",
+            Self::Vd => "vd",
+            Self::Iql => "iql",
+            Self::NoTransformer => "no_transformer",
+            Self::NoRnn => "no_rnn",
+            Self::NoFas => "no_fas",
+            Self::Heuristic => "heuristic",
+            Self::Straight => "straight",
+            Self::Oracle => "oracle",
+            Self::OracleIndependent => "oracle_independent",
+        }
+    }
 }
 
 /// How a passive agent's Q network scores its joint (movement, port) actions.
@@ -344,6 +392,9 @@ pub struct Epochs {
     pub count: usize,
     pub train_episodes: usize,
     pub eval_episodes: usize,
+    /// Greedy evaluation episodes after the last epoch, on a stream of their own: the
+    /// run's final figures (`final_eval.csv`, `summary.txt`, experiments' final values).
+    pub final_episodes: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -436,6 +487,11 @@ impl RunConfig {
                 max_iterations: 20,
                 tolerance_m: 1e-6,
             },
+            planner: Planner {
+                horizon_slots: 5,
+                sweeps: 3,
+                samples: 32,
+            },
             learning: Learning {
                 algo: Algo::Ar,
                 q_head: QHead::Factorised,
@@ -460,6 +516,7 @@ impl RunConfig {
                 count: 60,
                 train_episodes: 20,
                 eval_episodes: 10,
+                final_episodes: 100,
             },
             cluster: Cluster {
                 hello_timeout_s: 60.0,
@@ -728,6 +785,11 @@ impl RunConfig {
         v.count("estimator.max_iterations", e.max_iterations, 1, 1000);
         v.positive("estimator.tolerance_m", e.tolerance_m);
 
+        let n = &self.planner;
+        v.count("planner.horizon_slots", n.horizon_slots, 1, 100);
+        v.count("planner.sweeps", n.sweeps, 1, 20);
+        v.count("planner.samples", n.samples, 1, 4096);
+
         let l = &self.learning;
         v.count("learning.hidden", l.hidden, 1, 4096);
         v.count("learning.coordinator_dim", l.coordinator_dim, 1, 4096);
@@ -784,6 +846,7 @@ impl RunConfig {
         v.count("epochs.count", p.count, 1, 1_000_000);
         v.count("epochs.train_episodes", p.train_episodes, 1, 1_000_000);
         v.count("epochs.eval_episodes", p.eval_episodes, 1, 1_000_000);
+        v.count("epochs.final_episodes", p.final_episodes, 1, 1_000_000);
 
         let k = &self.cluster;
         v.range("cluster.hello_timeout_s", k.hello_timeout_s, 0.1, 86_400.0);

@@ -49,7 +49,17 @@ impl EpisodeId {
             index,
         }
     }
+
+    /// Episode `index` of the final evaluation: evaluation episodes from
+    /// [`FINAL_EVAL_FIRST`] on, a stream of their own, disjoint from the per-epoch ones
+    /// (`epochs.eval_episodes` is at most 10⁶).
+    pub fn final_eval(index: u64) -> Self {
+        Self::eval(FINAL_EVAL_FIRST + index)
+    }
 }
+
+/// The first evaluation episode index of the final evaluation.
+pub const FINAL_EVAL_FIRST: u64 = 1 << 32;
 
 /// Number of a learning update, counted from 0 over the whole run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

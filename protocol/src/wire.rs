@@ -380,6 +380,10 @@ pub mod membership {
         pub const GRU: u32 = 1;
         pub const MLP: u32 = 2;
         pub const HEURISTIC: u32 = 3;
+        /// Holds its heading, flies level, takes its own best port.
+        pub const STRAIGHT: u32 = 4;
+        /// Plays the world's oracle advice (only in a run whose world plans).
+        pub const ORACLE: u32 = 5;
 
         pub fn name(k: u32) -> &'static str {
             match k {
@@ -387,6 +391,8 @@ pub mod membership {
                 GRU => "gru",
                 MLP => "mlp",
                 HEURISTIC => "heuristic",
+                STRAIGHT => "straight",
+                ORACLE => "oracle",
                 _ => "unknown",
             }
         }

@@ -142,6 +142,31 @@ impl Default for PlannerOptions {
     }
 }
 
+impl PlannerOptions {
+    /// The planner of a run whose `learning.algo` is an oracle (`None` for any other): the
+    /// config's `[planner]` keys, coordinated for `oracle`, independent for
+    /// `oracle_independent`.
+    pub fn for_run(c: &armarl_protocol::RunConfig) -> Option<Self> {
+        use armarl_protocol::config::Algo;
+        let coordinated = match c.learning.algo {
+            Algo::Oracle => true,
+            Algo::OracleIndependent => false,
+            _ => return None,
+        };
+        Some(Self {
+            horizon_slots: c.planner.horizon_slots,
+            sweeps: c.planner.sweeps,
+            samples: c.planner.samples,
+            coordinated,
+        })
+    }
+}
+
+/// A run's oracle planner, seeded by the run seed; `None` unless its algo is an oracle.
+pub fn for_run(c: &armarl_protocol::RunConfig, params: &WorldParams) -> Option<Planner> {
+    PlannerOptions::for_run(c).map(|o| Planner::new(params, o, c.seeds.seed))
+}
+
 /// The `straight` reference policy: every UAV keeps its heading and flies level, each
 /// passive UAV takes its own strongest port of the current slot.
 pub fn straight_actions(world: &World) -> Vec<u64> {

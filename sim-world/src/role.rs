@@ -94,6 +94,9 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
     tracing::info!(run = %run, uavs = k, "world joined");
 
     let mut obs_buf = Vec::new();
+    // Only the world knows the truth the oracles plan from: it sends each agent its part of
+    // the plan with the observation.
+    let mut planner = crate::planner::for_run(c, &params);
     loop {
         let control = wait_for(
             &waitset,
@@ -115,6 +118,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
                 run_episode(
                     &ports,
                     &mut world,
+                    planner.as_mut(),
                     run,
                     control.episode,
                     &waitset,
@@ -133,6 +137,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
 fn run_episode<S: Transport>(
     ports: &Ports<S>,
     world: &mut World,
+    mut planner: Option<&mut crate::planner::Planner>,
     run: RunId,
     episode: u64,
     waitset: &iceoryx2::prelude::WaitSet<S>,
@@ -159,6 +164,7 @@ fn run_episode<S: Transport>(
     while !world.is_done() {
         let slot = world.slot();
         let last = u32::from(slot + 1 == world.params().episode_slots);
+        let plan = planner.as_mut().map(|p| p.plan(world));
         for (i, out) in ports.obs.iter().enumerate() {
             obs_buf.resize(world.observation_len(i), 0.0);
             world.observe(i, obs_buf);
@@ -168,7 +174,7 @@ fn run_episode<S: Transport>(
                     episode,
                     slot: slot as u32,
                     last,
-                    advice: NO_ADVICE,
+                    advice: plan.as_ref().map_or(NO_ADVICE, |p| p[i]),
                 },
                 &[obs_buf],
             )?;

@@ -93,7 +93,13 @@ pub enum Mixing<T> {
 impl<T: Real> Mixing<T> {
     pub fn new(c: &BsConfig, rng: &mut ChaCha8Rng) -> Self {
         match c.algo {
-            Algo::Ar | Algo::NoRnn | Algo::NoFas | Algo::Heuristic => Self::Attention {
+            Algo::Ar
+            | Algo::NoRnn
+            | Algo::NoFas
+            | Algo::Heuristic
+            | Algo::Straight
+            | Algo::Oracle
+            | Algo::OracleIndependent => Self::Attention {
                 coordinator: Box::new(Coordinator::new(
                     "coordinator",
                     c.agents,
