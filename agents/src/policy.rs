@@ -44,14 +44,15 @@ const HEURISTIC_DOMAIN: u64 = 0x4845_5552_4953_5443;
 pub const FORMATION_MARGIN: f64 = 3.0;
 
 /// MODEL.md's `heuristic`: every UAV flies toward its place in a formation around the BS's
-/// latest estimate of the target — the passive UAVs on the vertices of a regular
-/// tetrahedron (or spread evenly on a sphere when there are not four), the active UAV on
-/// its own bearing — at `FORMATION_MARGIN · L_min`, choosing each slot the movement that
-/// brings it closest; a passive UAV takes its own strongest port.
+/// latest estimate of the target, at `FORMATION_MARGIN · L_min` from it on its own bearing
+/// — each UAV closes in on its own side, so the formation keeps the angular spread the UAVs
+/// start with — choosing each slot the movement that brings it closest; a passive UAV takes
+/// its own strongest port. (Places on a tetrahedron's vertices assigned by index sent UAVs
+/// across the target's neighbourhood to the far side: 77.6 m² against 49.2 m² on the
+/// default config's 100 final evaluation episodes, `armarl train --algo heuristic`.)
 #[derive(Debug, Clone)]
 pub struct HeuristicPolicy {
     index: usize,
-    passive: usize,
     actions: ActionSpace,
     layout: ObservationLayout,
     link: LinkModel,
@@ -67,7 +68,6 @@ impl HeuristicPolicy {
     pub fn new(c: &RunConfig, index: usize) -> Self {
         Self {
             index,
-            passive: c.geometry.passive_start.len(),
             actions: ActionSpace::new(&c.motion, c.fas.ports),
             layout: ObservationLayout {
                 csi: c.fas.csi,
@@ -84,17 +84,16 @@ impl HeuristicPolicy {
         }
     }
 
-    /// Where this UAV's place in the formation around `estimate` is, seen from `own`.
+    /// Where this UAV's place in the formation around `estimate` is: on its own bearing from
+    /// the estimate, seen from `own`.
     pub fn formation_point(&self, estimate: Vec3, own: Vec3) -> Vec3 {
-        let dir = if self.index == 0 {
+        let dir = {
             let d = own - estimate;
             if d.norm() > 0.0 {
                 d.normalize()
             } else {
                 Vec3::new(1.0, 0.0, 0.0)
             }
-        } else {
-            formation_direction(self.index - 1, self.passive)
         };
         let margin = Vec3::repeat(1.0);
         (estimate + self.radius * dir)
@@ -197,25 +196,6 @@ impl StraightPolicy {
     }
 }
 
-/// Unit direction of passive UAV `i` of `n` in the formation.
-fn formation_direction(i: usize, n: usize) -> Vec3 {
-    if n == 4 {
-        let s = 1.0 / 3f64.sqrt();
-        let v = [
-            [1.0, 1.0, 1.0],
-            [1.0, -1.0, -1.0],
-            [-1.0, 1.0, -1.0],
-            [-1.0, -1.0, 1.0],
-        ][i];
-        return Vec3::new(v[0] * s, v[1] * s, v[2] * s);
-    }
-    // A Fibonacci sphere: n nearly even points.
-    let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-    let r = (1.0 - z * z).sqrt();
-    let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -268,19 +248,9 @@ mod tests {
                     Some(world.state().channels[k - 1].best_port())
                 );
                 assert!(((goal - estimate).norm() - 60.0).abs() < 1e-9);
-            }
-        }
-    }
-
-    #[test]
-    fn formation_places_are_apart() {
-        for n in [3usize, 4, 6] {
-            for i in 0..n {
-                for j in i + 1..n {
-                    let d = (formation_direction(i, n) - formation_direction(j, n)).norm();
-                    assert!(d > 1.0, "n={n}: {i} and {j} are {d} apart");
-                }
-                assert!((formation_direction(i, n).norm() - 1.0).abs() < 1e-12);
+                // On its own side: the place lies on the UAV's bearing from the estimate.
+                let own = (me.position - estimate).normalize();
+                assert!((goal - estimate).normalize().dot(&own) > 1.0 - 1e-9);
             }
         }
     }
