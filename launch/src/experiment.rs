@@ -33,10 +33,8 @@ pub struct Spec {
     pub kind: Kind,
     /// Seeds `1..=seeds`.
     pub seeds: u64,
-    /// A run's final error: the mean of its last `final_epochs` evaluations.
-    #[serde(default = "default_final_epochs")]
-    pub final_epochs: usize,
-    /// The `metrics.csv` column plotted and compared: `mse_m2` (the paper's "MSE of
+    /// The column plotted and compared (a run's final value is its final evaluation's, in
+    /// `final_eval.csv`; a curve's points are `metrics.csv`'s): `mse_m2` (the paper's "MSE of
     /// positioning"), `mean_error_m` or `rmse_m`.
     #[serde(default = "default_metric")]
     pub metric: String,
@@ -51,10 +49,6 @@ pub struct Spec {
     /// The paper's claims this experiment measures.
     #[serde(default)]
     pub claims: Vec<Claim>,
-}
-
-fn default_final_epochs() -> usize {
-    5
 }
 
 fn default_metric() -> String {
@@ -115,9 +109,6 @@ impl Spec {
     fn check(&self) -> anyhow::Result<()> {
         if self.seeds == 0 {
             bail!("seeds = 0: at least one seed");
-        }
-        if self.final_epochs == 0 {
-            bail!("final_epochs = 0: at least one epoch");
         }
         if !["mse_m2", "mean_error_m", "rmse_m"].contains(&self.metric.as_str()) {
             bail!(
@@ -269,7 +260,13 @@ pub fn points(spec: &Spec, epochs: Option<usize>) -> anyhow::Result<Vec<Point>> 
 }
 
 /// The files a finished run keeps.
-const KEPT: [&str; 4] = ["config.toml", "metrics.csv", "comm.csv", "summary.txt"];
+const KEPT: [&str; 5] = [
+    "config.toml",
+    "metrics.csv",
+    "comm.csv",
+    "summary.txt",
+    armarl_bs_coordinator::role::FINAL_EVAL_FILE,
+];
 
 fn complete(dir: &Path) -> bool {
     KEPT.iter().all(|f| dir.join(f).exists())

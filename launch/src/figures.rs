@@ -1,13 +1,15 @@
 //! An experiment's results: the seeds aggregated per point (`aggregate.csv` per epoch for
-//! a curve, `final.csv` per series and x), the figure as PNG and SVG with 95% intervals,
-//! the formation heuristic and the floor line, and the paper's claims measured
-//! (`claims.csv`, `claims.md`).
+//! a curve, `final.csv` per series and x, from each run's final evaluation), the figure as
+//! PNG and SVG with 95% intervals and the reference policies (random, straight, heuristic,
+//! oracle) as lines, the score, and the paper's claims measured (`claims.csv`, `claims.md`).
+//! The Theorem-1 floor stays in `final.csv`, off the plot: no policy of this world can
+//! reach it within an episode.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, anyhow};
-use armarl_bs_coordinator::episode::heuristic_policy_totals;
+use armarl_bs_coordinator::episode::{Reference, final_ids, reference_totals, score};
 use armarl_bs_coordinator::positioning::floor_mse;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -26,22 +28,86 @@ pub struct Stats {
     pub per_epoch: BTreeMap<(usize, usize), Summary>,
     /// `(series, x)` → the seeds' final values.
     pub finals: Finals,
-    /// `(series, x)` → the heuristic's value and the floor.
-    pub references: BTreeMap<(usize, Option<usize>), (f64, f64)>,
+    /// `(series, x)` → the reference policies' values and the floor.
+    pub references: BTreeMap<(usize, Option<usize>), References>,
+    /// `(series, x)` → the seeds' scores (0 = straight, 1 = oracle).
+    pub scores: Finals,
     /// Runs whose results are missing.
     pub missing: usize,
 }
 
-/// The heuristic's and the floor's values in the spec's metric.
-fn references(spec: &Spec, p: &Point) -> anyhow::Result<(f64, f64)> {
-    let totals = heuristic_policy_totals(&p.config).context("evaluating the heuristic")?;
+/// The policies drawn as lines, in [`References::values`] order.
+pub const LINES: [Reference; 4] = [
+    Reference::Random,
+    Reference::Straight,
+    Reference::Heuristic,
+    Reference::Oracle,
+];
+
+/// The reference policies of one point on its final evaluation episodes, in the spec's
+/// metric, and the MSEs the score is measured between.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct References {
+    /// Random, straight, heuristic, oracle ([`LINES`]).
+    pub values: [f64; 4],
+    pub straight_mse: f64,
+    pub oracle_mse: f64,
+    /// Theorem 1 at Prop. 1's geometry (tables only).
+    pub floor: f64,
+}
+
+fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
+    let in_metric = |mse: f64, mean: f64| match spec.metric.as_str() {
+        "mse_m2" => mse,
+        "rmse_m" => mse.sqrt(),
+        _ => mean,
+    };
+    let mut values = [f64::NAN; 4];
+    let (mut straight_mse, mut oracle_mse) = (f64::NAN, f64::NAN);
+    for (v, r) in values.iter_mut().zip(LINES) {
+        let t = reference_totals(&p.config, r, final_ids(&p.config))
+            .with_context(|| format!("evaluating the {} policy", r.name()))?;
+        *v = in_metric(t.mse_m2(), t.mean_error_m());
+        match r {
+            Reference::Straight => straight_mse = t.mse_m2(),
+            Reference::Oracle => oracle_mse = t.mse_m2(),
+            _ => {}
+        }
+    }
     let floor = floor_mse(&p.config).unwrap_or(f64::NAN);
-    Ok(match spec.metric.as_str() {
-        "mse_m2" => (totals.mse_m2(), floor),
-        "rmse_m" => (totals.mse_m2().sqrt(), floor.sqrt()),
+    Ok(References {
+        values,
+        straight_mse,
+        oracle_mse,
         // An error in metres: Theorem 1's error, the root of its MSE.
-        _ => (totals.mean_error_m(), floor.sqrt()),
+        floor: if spec.metric == "mse_m2" {
+            floor
+        } else {
+            floor.sqrt()
+        },
     })
+}
+
+/// A run's final value in the spec's metric and its MSE, from its final evaluation
+/// (`final_eval.csv`); `None` for a run that has none.
+fn final_value(spec: &Spec, run: &Path) -> anyhow::Result<Option<(f64, f64)>> {
+    let fin = run.join(armarl_bs_coordinator::role::FINAL_EVAL_FILE);
+    if !fin.exists() {
+        return Ok(None);
+    }
+    let first = |name: &str| -> anyhow::Result<f64> {
+        metrics_column(&fin, name)?
+            .first()
+            .copied()
+            .with_context(|| format!("{} has no row", fin.display()))
+    };
+    let mse = first("mse_m2")?;
+    let v = match spec.metric.as_str() {
+        "mse_m2" => mse,
+        "rmse_m" => mse.sqrt(),
+        other => first(other)?,
+    };
+    Ok(Some((v, mse)))
 }
 
 /// Reads every finished run of the spec.
@@ -53,19 +119,24 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
         if let std::collections::btree_map::Entry::Vacant(e) = stats.references.entry(key) {
             e.insert(references(spec, p)?);
         }
-        let metrics = dir.join(&p.hash).join("metrics.csv");
+        let run = dir.join(&p.hash);
+        let metrics = run.join("metrics.csv");
         if !metrics.exists() {
             stats.missing += 1;
             continue;
         }
-        let values = metrics_column(&metrics, &spec.metric)?;
-        if values.is_empty() {
+        let Some((fin, mse)) = final_value(spec, &run)? else {
             stats.missing += 1;
             continue;
-        }
-        let tail = &values[values.len().saturating_sub(spec.final_epochs)..];
-        let fin = tail.iter().sum::<f64>() / tail.len() as f64;
+        };
+        let values = metrics_column(&metrics, &spec.metric)?;
         stats.finals.entry(key).or_default().push((p.seed, fin));
+        let r = &stats.references[&key];
+        stats
+            .scores
+            .entry(key)
+            .or_default()
+            .push((p.seed, score(mse, r.straight_mse, r.oracle_mse)));
         if spec.kind == Kind::Curve {
             curves.extend(
                 values
@@ -183,26 +254,40 @@ pub fn write_all(spec: &Spec, name: &str, dir: &Path, stats: &Stats) -> anyhow::
         write("aggregate.csv", t)?;
     }
     let x_key = spec.sweep.as_ref().map(|s| s.key.as_str()).unwrap_or("x");
-    let mut t = format!("series,label,{x_key},n,mean,std,ci95_low,ci95_high,heuristic,floor\n");
-    for (&(s, x), (heuristic, floor)) in &stats.references {
-        let values: Vec<f64> = stats
-            .finals
-            .get(&(s, x))
-            .map(|v| v.iter().map(|p| p.1).collect())
+    let mut t = format!(
+        "series,label,{x_key},n,mean,std,ci95_low,ci95_high,score,score_ci95_low,score_ci95_high,random,straight,heuristic,oracle,floor\n"
+    );
+    let summary = |m: &Finals, key| {
+        let values: Vec<f64> = m
+            .get(&key)
+            .map(|v: &Vec<(u64, f64)>| v.iter().map(|p| p.1).collect())
             .unwrap_or_default();
-        let v = (!values.is_empty()).then(|| Summary::of(&values));
+        (!values.is_empty()).then(|| Summary::of(&values))
+    };
+    for (&(s, x), r) in &stats.references {
+        let v = summary(&stats.finals, (s, x));
+        let sc = summary(&stats.scores, (s, x));
+        let opt = |v: Option<Summary>, pick: fn(&Summary) -> f64| {
+            v.map_or(String::new(), |v| f(pick(&v)))
+        };
         t.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             show(&spec.series.values[s]),
             spec.series_label(s),
             x_value(spec, x),
             v.map_or(0, |v| v.n),
-            v.map_or(String::new(), |v| f(v.mean)),
-            v.map_or(String::new(), |v| f(v.std)),
-            v.map_or(String::new(), |v| f(v.ci_low)),
-            v.map_or(String::new(), |v| f(v.ci_high)),
-            f(*heuristic),
-            f(*floor)
+            opt(v, |v| v.mean),
+            opt(v, |v| v.std),
+            opt(v, |v| v.ci_low),
+            opt(v, |v| v.ci_high),
+            opt(sc, |v| v.mean),
+            opt(sc, |v| v.ci_low),
+            opt(sc, |v| v.ci_high),
+            f(r.values[0]),
+            f(r.values[1]),
+            f(r.values[2]),
+            f(r.values[3]),
+            f(r.floor)
         ));
     }
     write("final.csv", t)?;
@@ -292,20 +377,20 @@ impl Figure for ExperimentFigure<'_> {
                     .collect(),
             })
             .collect();
-        let refs: Vec<(usize, f64, f64, f64)> = stats
+        let refs: Vec<(usize, f64, [f64; 4])> = stats
             .references
             .iter()
-            .map(|(&(s, x), &(h, fl))| (s, x_number(spec, x), h, fl))
+            .map(|(&(s, x), r)| (s, x_number(spec, x), r.values))
             .collect();
         // A log axis: MSE spans orders of magnitude between a diverged episode, the schemes
-        // and the floor. Every value drawn is clamped into the range.
+        // and the oracle. Every value drawn is clamped into the range.
         let positive = |v: &f64| v.is_finite() && *v > 0.0;
         let all = || {
             lines
                 .iter()
                 .flatten()
                 .flat_map(|p| [p.1, p.2, p.3])
-                .chain(refs.iter().flat_map(|r| [r.2, r.3]))
+                .chain(refs.iter().flat_map(|r| r.2))
                 .filter(positive)
         };
         let y_max = all().fold(1e-9, f64::max) * 1.5;
@@ -423,12 +508,17 @@ impl Figure for ExperimentFigure<'_> {
                     .map_err(err)?;
             }
         }
-        // The heuristic and the floor: one line each where every series shares them.
-        for (what, pick, dash) in [
-            ("heuristic", 2usize, 10u32),
-            ("floor (Theorem 1 at Prop. 1's geometry)", 3, 4),
-        ] {
-            let value = |r: &(usize, f64, f64, f64)| if pick == 2 { r.2 } else { r.3 };
+        // The reference policies: one line each where every series shares them.
+        for (pick, (what, dash)) in [
+            ("random policy", 3u32),
+            ("straight", 6),
+            ("heuristic", 10),
+            ("oracle", 16),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let value = |r: &(usize, f64, [f64; 4])| r.2[pick];
             let mut by_x: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
             for r in &refs {
                 by_x.entry((r.1 * 1e6) as i64).or_default().push(value(r));
@@ -465,10 +555,9 @@ impl Figure for ExperimentFigure<'_> {
                     let y = pts[0].1;
                     pts = vec![(x_min, y), (x_max, y)];
                 }
-                let base = if pick == 2 {
-                    BLACK
-                } else {
-                    RGBColor(130, 130, 130)
+                let base = match pick {
+                    1 | 3 => BLACK,
+                    _ => RGBColor(130, 130, 130),
                 };
                 let color = if shared {
                     base.to_rgba()

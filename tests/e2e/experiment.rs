@@ -27,6 +27,7 @@ batch_episodes = 2
 count = 1
 train_episodes = 4
 eval_episodes = 2
+final_episodes = 3
 
 [series]
 key = "learning.algo"
@@ -72,14 +73,18 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("series,label,fas.ports,n,mean,std,ci95_low,ci95_high,heuristic,floor")
+        Some(
+            "series,label,fas.ports,n,mean,std,ci95_low,ci95_high,score,score_ci95_low,score_ci95_high,random,straight,heuristic,oracle,floor"
+        )
     );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 4, "2 series × 2 values:\n{csv}");
     for r in &rows {
         assert_eq!(r[3], "2", "two seeds per point: {r:?}");
         let v: Vec<f64> = r[4..].iter().map(|x| x.parse().unwrap()).collect();
-        let (mean, std, lo, hi, heuristic, floor) = (v[0], v[1], v[2], v[3], v[4], v[5]);
+        let (mean, std, lo, hi) = (v[0], v[1], v[2], v[3]);
+        let (score, random, straight, heuristic, oracle, floor) =
+            (v[4], v[7], v[8], v[9], v[10], v[11]);
         assert!(mean > 0.0 && std >= 0.0, "{r:?}");
         // t(1) = 12.706: the interval is mean ± 12.706 · std / √2.
         let half = 12.706 * std / 2f64.sqrt();
@@ -87,7 +92,21 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
             (hi - mean - half).abs() < 1e-3 && (mean - lo - half).abs() < 1e-3,
             "{r:?}"
         );
-        assert!(heuristic > 0.0 && floor > 0.0 && floor < heuristic, "{r:?}");
+        assert!(
+            [random, straight, heuristic, oracle, floor]
+                .iter()
+                .all(|x| *x > 0.0),
+            "{r:?}"
+        );
+        // The oracle plans from the truth: no reference beats it, and the floor is below all.
+        assert!(
+            oracle <= straight && oracle <= heuristic && floor < oracle,
+            "{r:?}"
+        );
+        // The score puts the mean MSE on the straight (0) to oracle (1) scale.
+        let own = (straight - mean) / (straight - oracle);
+        // (Both from values printed to 4 decimals.)
+        assert!((score - own).abs() < 1e-3, "{r:?} vs {own}");
     }
     assert_eq!(
         rows.iter().map(|r| (r[0], r[2])).collect::<Vec<_>>(),
@@ -118,7 +137,13 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
         .collect();
     assert_eq!(runs.len(), 8);
     for r in &runs {
-        for f in ["config.toml", "metrics.csv", "comm.csv", "summary.txt"] {
+        for f in [
+            "config.toml",
+            "metrics.csv",
+            "comm.csv",
+            "summary.txt",
+            "final_eval.csv",
+        ] {
             assert!(
                 r.path().join(f).exists(),
                 "{} lacks {f}",

@@ -152,6 +152,7 @@ batch_episodes = {batch}
 count = {epochs}
 train_episodes = {train}
 eval_episodes = {eval}
+final_episodes = {eval}
 [cluster]
 hello_timeout_s = 15.0
 peer_timeout_s = {peer_timeout_s:?}
