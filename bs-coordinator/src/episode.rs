@@ -609,3 +609,105 @@ pub fn evaluation(
     out.mean_error_m /= n as f64;
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_score_is_0_at_straight_1_at_the_oracle_and_falls_as_the_mse_rises() {
+        let (straight, oracle) = (120.0, 20.0);
+        assert_eq!(score(straight, straight, oracle), 0.0);
+        assert_eq!(score(oracle, straight, oracle), 1.0);
+        let mut last = f64::INFINITY;
+        for mse in [5.0, 20.0, 60.0, 120.0, 500.0] {
+            let s = score(mse, straight, oracle);
+            assert!(s < last, "{mse}: {s} after {last}");
+            last = s;
+        }
+        assert!(score(500.0, straight, oracle) < 0.0, "worse than straight is below 0");
+        assert!(score(50.0, 20.0, 20.0).is_nan(), "no scale without a gap");
+    }
+
+    #[test]
+    fn the_oracle_is_never_worse_than_straight_on_the_same_episodes() {
+        // Scored by the BS's own estimator, as the cluster scores them.
+        let mut c = RunConfig::default_preset();
+        c.epochs.eval_episodes = 12;
+        let ids = || eval_ids(&c);
+        let straight = reference_totals(&c, Reference::Straight, ids()).unwrap();
+        let independent = reference_totals(&c, Reference::OracleIndependent, ids()).unwrap();
+        let oracle = reference_totals(&c, Reference::Oracle, ids()).unwrap();
+        assert_eq!(straight.slots, oracle.slots);
+        assert!(
+            oracle.sq_error_sum_m2 <= straight.sq_error_sum_m2
+                && independent.sq_error_sum_m2 <= straight.sq_error_sum_m2,
+            "oracle {} independent {} straight {}",
+            oracle.mse_m2(),
+            independent.mse_m2(),
+            straight.mse_m2()
+        );
+        // Its geometry, too, whatever the estimator made of it.
+        assert!(oracle.predicted_mse_m2() < straight.predicted_mse_m2());
+    }
+
+    #[test]
+    fn the_quantiles_interpolate_between_order_statistics() {
+        let v = [4.0, 1.0, 3.0, 2.0, 5.0];
+        assert_eq!(quantile(&v, 0.5), 3.0);
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        assert_eq!(quantile(&v, 1.0), 5.0);
+        assert!((quantile(&v, 0.95) - 4.8).abs() < 1e-12);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+
+    #[test]
+    fn diagnostics_split_the_mse_by_the_reports_that_arrived() {
+        let c = RunConfig::default_preset();
+        let mut s = EpisodeScore::new(&c, Vec3::new(500.0, 600.0, 500.0));
+        let truth = Vec3::new(500.0, 600.0, 500.0);
+        let active = Vec3::from(c.geometry.active_start);
+        let reports: Vec<RangeReport> = c
+            .geometry
+            .passive_start
+            .iter()
+            .map(|p| {
+                let q = Vec3::from(*p);
+                RangeReport {
+                    position: q,
+                    range_m: (truth - active).norm() + (truth - q).norm(),
+                    sigma_m: 2.0,
+                }
+            })
+            .collect();
+        let geometry = SlotGeometry {
+            predicted_mse_m2: Some(10.0),
+            active_to_target_m: 300.0,
+            passive_to_target_m: 200.0,
+            passive_to_bs_m: 900.0,
+        };
+        for n in [4usize, 3, 1] {
+            s.slot(&SlotFacts {
+                active,
+                delivered: &reports[..n],
+                truth,
+                sent: 4,
+                missed: 4 - n as u64,
+                violations: 0,
+                geometry,
+            });
+        }
+        let t = &s.totals;
+        assert_eq!(t.slots_by_delivered, [1, 1, 1]);
+        let d = Diagnostics::of(t);
+        assert!(d.mse_4plus_m2 < 1e-6 && d.mse_3_m2 < 1e-6, "exact ranges: {d:?}");
+        assert_eq!(d.share_2minus, 1.0 / 3.0);
+        assert_eq!(d.predicted_mse_m2, 10.0);
+        assert_eq!(d.passive_to_bs_m, 900.0);
+        // The bucket MSEs, weighted by their shares, add up to the MSE.
+        let parts = d.mse_4plus_m2 * d.share_4plus
+            + d.mse_3_m2 * d.share_3
+            + d.mse_2minus_m2 * d.share_2minus;
+        assert!((parts - t.mse_m2()).abs() < 1e-9 * t.mse_m2().max(1.0));
+    }
+}

@@ -1265,4 +1265,30 @@ mod tests {
         let v = violations("[target]\ntrajectory = \"uniform_circle\"\nspeed_mps = 0.4\n");
         assert_eq!(v[0].key, "target.speed_mps");
     }
+
+    #[test]
+    fn a_planner_without_a_horizon_or_samples_and_no_final_evaluation_are_refused() {
+        let v = violations("[planner]\nhorizon_slots = 0\nsamples = 0\n[epochs]\nfinal_episodes = 0\n");
+        let keys: Vec<_> = v.iter().map(|v| v.key.as_str()).collect();
+        assert_eq!(keys, ["planner.horizon_slots", "planner.samples", "epochs.final_episodes"]);
+        let text = ConfigLoadError::Invalid(v).to_string();
+        assert!(text.contains("planner.horizon_slots = 0 is out of range (allowed: 1 to 100)"), "{text}");
+    }
+
+    #[test]
+    fn the_reference_policies_are_schemes_that_do_not_learn() {
+        let c = RunConfig::from_toml_str("[learning]\nalgo = \"oracle_independent\"\n").unwrap();
+        assert_eq!(c.learning.algo, Algo::OracleIndependent);
+        assert!(c.learning.algo.is_oracle() && !c.learning.algo.learns());
+        for a in [Algo::Ar, Algo::Vd, Algo::Iql, Algo::NoTransformer, Algo::NoRnn, Algo::NoFas] {
+            assert!(a.learns() && !a.is_oracle(), "{a:?}");
+            let named: Algo = toml::Value::String(a.name().into()).try_into().unwrap();
+            assert_eq!(named, a);
+        }
+        for a in [Algo::Heuristic, Algo::Straight] {
+            assert!(!a.learns() && !a.is_oracle(), "{a:?}");
+            let named: Algo = toml::Value::String(a.name().into()).try_into().unwrap();
+            assert_eq!(named, a);
+        }
+    }
 }

@@ -277,6 +277,16 @@ fn swapping_agent_2_to_mlp_continues_the_run_and_a_misfit_changes_nothing() {
         "{text}\n{}",
         stderr(&refused)
     );
+    // An oracle plays the world's plan, and only a world whose algo is an oracle plans:
+    // refused by kind, and agent 2 goes on.
+    let oracle = swap(&["--kind", "oracle"]);
+    assert!(!oracle.status.success());
+    let text = stdout(&oracle);
+    assert!(
+        text.contains("agent kind oracle where gru is expected") && text.contains("goes on"),
+        "{text}\n{}",
+        stderr(&oracle)
+    );
     // Agent 0's checkpoint does not fit agent 2 (another observation): the new process
     // fails on it, naming the file, and agent 2 goes on.
     let ck0 = std::fs::read_dir(out.join("checkpoints"))
