@@ -214,13 +214,43 @@ pub struct Reward {
     pub xi_clip_m: f64,
 }
 
-/// The BS's positioning solver.
+/// How the BS positions the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorMethod {
+    /// Per-slot weighted least squares from ≥ 3 reports, constant-velocity extrapolation
+    /// below (the paper's).
+    Ls,
+    /// An extended Kalman filter over position and velocity that fuses however many
+    /// reports arrived, each weighted by the σ its UAV reported, with gating and resets.
+    Tracker,
+}
+
+impl EstimatorMethod {
+    pub const NAMES: &'static str = "ls | tracker";
+}
+
+/// The BS's positioning: the least-squares solver (used by both methods: the tracker
+/// initialises and resets from it) and the tracker's parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Estimator {
+    pub method: EstimatorMethod,
     pub max_iterations: usize,
     /// Stop when a step moves the estimate less than this (m).
     pub tolerance_m: f64,
+    /// Tracker: standard deviation of the target's acceleration per axis, the white-noise
+    /// acceleration of its constant-velocity motion model (m/s²).
+    pub process_noise_mps2: f64,
+    /// Tracker: a report whose innovation exceeds this many of its standard deviations
+    /// (χ² with 1 degree of freedom above `gate_sigma²`) is dropped as an outlier.
+    pub gate_sigma: f64,
+    /// Tracker: the target is lost when the trace of the position covariance exceeds this
+    /// (m²); it is re-initialised from the least squares at the next slot with ≥ 3 reports.
+    pub reset_trace_m2: f64,
+    /// Tracker: the target is also lost after this many consecutive slots in which every
+    /// report that arrived was gated.
+    pub reset_gated_slots: usize,
 }
 
 /// The training scheme.
@@ -433,8 +463,13 @@ impl RunConfig {
                 xi_clip_m: 30.0,
             },
             estimator: Estimator {
+                method: EstimatorMethod::Ls,
                 max_iterations: 20,
                 tolerance_m: 1e-6,
+                process_noise_mps2: 1.0,
+                gate_sigma: 4.0,
+                reset_trace_m2: 1e4,
+                reset_gated_slots: 2,
             },
             learning: Learning {
                 algo: Algo::Ar,
@@ -504,6 +539,7 @@ impl RunConfig {
         c.reward.penalty_mode = PenaltyMode::Replace;
         c.reward.penalty = 1e6;
         c.reward.xi_scale_m = 1.0;
+        c.estimator.method = EstimatorMethod::Ls;
         c
     }
 
@@ -727,6 +763,10 @@ impl RunConfig {
         let e = &self.estimator;
         v.count("estimator.max_iterations", e.max_iterations, 1, 1000);
         v.positive("estimator.tolerance_m", e.tolerance_m);
+        v.positive("estimator.process_noise_mps2", e.process_noise_mps2);
+        v.range("estimator.gate_sigma", e.gate_sigma, 1.0, 1000.0);
+        v.positive("estimator.reset_trace_m2", e.reset_trace_m2);
+        v.count("estimator.reset_gated_slots", e.reset_gated_slots, 1, 1000);
 
         let l = &self.learning;
         v.count("learning.hidden", l.hidden, 1, 4096);

@@ -8,7 +8,7 @@
 use std::fmt::Write as _;
 
 use armarl_protocol::config::{
-    Algo, Csi, PenaltyMode, Preset, QHead, Ranging, Trajectory, Violation,
+    Algo, Csi, EstimatorMethod, PenaltyMode, Preset, QHead, Ranging, Trajectory, Violation,
 };
 use armarl_protocol::{ConfigLoadError, RunConfig};
 use proptest::prelude::*;
@@ -214,6 +214,8 @@ fn word() -> impl Strategy<Value = String> {
             "c_line",
             "uniform_circle",
             "s_line",
+            "ls",
+            "tracker",
             "",
         ])
         .prop_map(String::from),
@@ -772,7 +774,15 @@ fn valid_config() -> impl Strategy<Value = RunConfig> {
             non_negative(),
             non_negative(),
         ),
-        (1usize..=1000, positive()),
+        (
+            1usize..=1000,
+            positive(),
+            prop::sample::select(vec![EstimatorMethod::Ls, EstimatorMethod::Tracker]),
+            positive(),
+            1.0..=1000.0f64,
+            positive(),
+            1usize..=1000,
+        ),
         (0u64..=i64::MAX as u64, 0u64..=i64::MAX as u64),
         prop::array::uniform3(1usize..=1_000_000),
         prop::array::uniform2(0.1..=86_400.0f64),
@@ -857,7 +867,15 @@ fn valid_config() -> impl Strategy<Value = RunConfig> {
                 c.reward.penalty,
                 c.reward.xi_clip_m,
             ) = reward;
-            (c.estimator.max_iterations, c.estimator.tolerance_m) = estimator;
+            (
+                c.estimator.max_iterations,
+                c.estimator.tolerance_m,
+                c.estimator.method,
+                c.estimator.process_noise_mps2,
+                c.estimator.gate_sigma,
+                c.estimator.reset_trace_m2,
+                c.estimator.reset_gated_slots,
+            ) = estimator;
             (c.seeds.seed, c.seeds.eval_seed) = seeds;
             [
                 c.epochs.count,
