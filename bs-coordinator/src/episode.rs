@@ -5,14 +5,13 @@
 
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::EpisodeId;
-use armarl_sim_world::sensing::SensingModel;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
 use armarl_agents::policy::{HeuristicPolicy, RandomPolicy};
 use armarl_sim_world::StepError;
 use armarl_sim_world::world::WorldConfigError;
 
-use crate::positioning::{Positioner, RangeReport, SolveOptions};
+use crate::positioning::{PositionEstimator, RangeReport};
 use crate::reward::reward;
 
 /// Tallies of one episode, or of several added together: what an epoch's metrics are
@@ -251,7 +250,7 @@ pub struct SlotFacts<'a> {
 /// One episode's running score.
 #[derive(Debug, Clone)]
 pub struct EpisodeScore {
-    positioner: Positioner,
+    positioner: PositionEstimator,
     reward_config: armarl_protocol::config::Reward,
     pub rewards: Vec<f32>,
     pub totals: Totals,
@@ -261,11 +260,7 @@ impl EpisodeScore {
     /// An episode whose first estimate starts from `initial`.
     pub fn new(c: &RunConfig, initial: Vec3) -> Self {
         Self {
-            positioner: Positioner::new(
-                SensingModel::new(&c.sensing),
-                SolveOptions::from(&c.estimator),
-                initial,
-            ),
+            positioner: PositionEstimator::new(c, initial),
             reward_config: c.reward.clone(),
             rewards: Vec::with_capacity(c.motion.episode_slots),
             totals: Totals {

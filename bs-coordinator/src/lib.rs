@@ -8,6 +8,7 @@
 //! - [`positioning`]: the weighted Gauss–Newton/LM solver, the per-slot estimator with its
 //!   constant-velocity fallback, and Theorem 1 / Proposition 1.
 //! - [`reward`]: the shared reward of a slot.
+//! - [`tracker`]: the tracking BS, an EKF over the target's position and velocity.
 //! - [`role`]: the `bs` process: admission, the schedule, updates, metrics and checkpoints.
 
 // Numeric kernels index several parallel arrays with one counter; iterator chains would hide
@@ -19,3 +20,4 @@ pub mod learner;
 pub mod positioning;
 pub mod reward;
 pub mod role;
+pub mod tracker;

@@ -5,12 +5,16 @@
 //! - [`Positioner`]: the BS's per-slot estimator: solves from the previous estimate with
 //!   weights `1/σ̂_k²` from its own ranging model, and predicts at constant velocity when
 //!   fewer than 3 reports arrived.
+//! - [`PositionEstimator`]: the run's estimator, that least squares or the tracking filter of
+//!   [`crate::tracker`], chosen by `estimator.method`.
 //! - [`gdop_trace`], [`theorem1_error`], [`prop1_min_error`]: Theorem 1 and Proposition 1.
 
-use armarl_protocol::config::Estimator;
+use armarl_protocol::config::{Estimator, EstimatorMethod};
 use armarl_sim_world::Vec3;
 use armarl_sim_world::sensing::SensingModel;
 use nalgebra::{Matrix3, Vector3};
+
+use crate::tracker::{TrackStep, Tracker, TrackerParams};
 
 /// Reports needed to position (three unknowns).
 pub const MIN_REPORTS: usize = 3;
@@ -184,6 +188,10 @@ pub enum Method {
     Solved { reports: usize, iterations: usize },
     /// Predicted at constant velocity: too few reports arrived (or they could not be used).
     Extrapolated { reports: usize },
+    /// The tracker (re-)initialised from the least squares of this slot's reports.
+    Initialised { reports: usize },
+    /// The tracker predicted and fused `fused` reports; its gate dropped `gated`.
+    Tracked { fused: usize, gated: usize },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -264,6 +272,67 @@ impl Positioner {
         self.before_previous = prior;
         self.previous = estimate.position;
         estimate
+    }
+}
+
+/// The BS's estimator of the run's `estimator.method`: the per-slot least squares with its
+/// constant-velocity fallback, or the tracking filter.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PositionEstimator {
+    Ls(Positioner),
+    Tracker(Box<Tracker>),
+}
+
+impl PositionEstimator {
+    /// The run's estimator, its first estimate starting at `initial`.
+    pub fn new(c: &armarl_protocol::RunConfig, initial: Vec3) -> Self {
+        match c.estimator.method {
+            EstimatorMethod::Ls => Self::Ls(Positioner::new(
+                SensingModel::new(&c.sensing),
+                SolveOptions::from(&c.estimator),
+                initial,
+            )),
+            EstimatorMethod::Tracker => Self::Tracker(Box::new(Tracker::new(
+                TrackerParams::from_config(c),
+                initial,
+            ))),
+        }
+    }
+
+    /// Starts a new episode from `initial`.
+    pub fn reset(&mut self, initial: Vec3) {
+        match self {
+            Self::Ls(p) => p.reset(initial),
+            Self::Tracker(t) => t.reset(initial),
+        }
+    }
+
+    /// The last estimate (the start point before the first one).
+    pub fn previous(&self) -> Vec3 {
+        match self {
+            Self::Ls(p) => p.previous(),
+            Self::Tracker(t) => t.position(),
+        }
+    }
+
+    /// Estimates `û_t` from the reports that arrived this slot.
+    pub fn estimate(&mut self, active: Vec3, reports: &[RangeReport]) -> Estimate {
+        match self {
+            Self::Ls(p) => p.estimate(active, reports),
+            Self::Tracker(t) => {
+                let step = t.step(active, reports);
+                let reports = reports.len();
+                let method = match step {
+                    TrackStep::Predicted => Method::Extrapolated { reports },
+                    TrackStep::Initialised => Method::Initialised { reports },
+                    TrackStep::Updated { fused, gated } => Method::Tracked { fused, gated },
+                };
+                Estimate {
+                    position: t.position(),
+                    method,
+                }
+            }
+        }
     }
 }
 
