@@ -437,6 +437,10 @@ fn the_estimator_keys_are_read_and_bad_values_refused_naming_the_key() {
     assert_eq!(c.estimator.method, EstimatorMethod::Ls);
     assert_eq!(c.estimator.gate_sigma, 5.0);
     assert_eq!(
+        RunConfig::default_preset().estimator.method,
+        EstimatorMethod::Tracker
+    );
+    assert_eq!(
         RunConfig::paper_preset().estimator.method,
         EstimatorMethod::Ls
     );

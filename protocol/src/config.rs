@@ -463,7 +463,9 @@ impl RunConfig {
                 xi_clip_m: 30.0,
             },
             estimator: Estimator {
-                method: EstimatorMethod::Ls,
+                // On the same recorded report streams the tracker has 1/4 of the least
+                // squares' MSE (bs-coordinator/tests/tracker.rs); the paper preset keeps ls.
+                method: EstimatorMethod::Tracker,
                 max_iterations: 20,
                 tolerance_m: 1e-6,
                 process_noise_mps2: 1.0,
