@@ -620,7 +620,10 @@ mod tests {
             assert!(s < last, "{mse}: {s} after {last}");
             last = s;
         }
-        assert!(score(500.0, straight, oracle) < 0.0, "worse than straight is below 0");
+        assert!(
+            score(500.0, straight, oracle) < 0.0,
+            "worse than straight is below 0"
+        );
         assert!(score(50.0, 20.0, 20.0).is_nan(), "no scale without a gap");
     }
 
@@ -695,7 +698,10 @@ mod tests {
         let t = &s.totals;
         assert_eq!(t.slots_by_delivered, [1, 1, 1]);
         let d = Diagnostics::of(t);
-        assert!(d.mse_4plus_m2 < 1e-6 && d.mse_3_m2 < 1e-6, "exact ranges: {d:?}");
+        assert!(
+            d.mse_4plus_m2 < 1e-6 && d.mse_3_m2 < 1e-6,
+            "exact ranges: {d:?}"
+        );
         assert_eq!(d.share_2minus, 1.0 / 3.0);
         assert_eq!(d.predicted_mse_m2, 10.0);
         assert_eq!(d.passive_to_bs_m, 900.0);

@@ -133,3 +133,167 @@ impl Figure for ErrorPlot<'_> {
         Ok(())
     }
 }
+
+/// An epoch axis's tick label: whole epochs only.
+fn epoch_label(x: &f64) -> String {
+    if (x - x.round()).abs() < 1e-9 {
+        format!("{x:.0}")
+    } else {
+        String::new()
+    }
+}
+
+/// The columns of `metrics.csv` the error decomposition draws, with their legend.
+const DECOMPOSITION: [(&str, &str); 5] = [
+    ("mse_m2", "MSE, all slots"),
+    ("mse_4plus_m2", "MSE of slots with ≥ 4 reports"),
+    ("mse_3_m2", "MSE of slots with 3 reports"),
+    ("mse_2minus_m2", "MSE of slots with ≤ 2 reports"),
+    (
+        "predicted_mse_m2",
+        "predicted MSE of the geometry, Tr((WᵀΣ⁻¹W)⁻¹)",
+    ),
+];
+
+/// Writes `error_decomposition.png` and `.svg` into the run folder: per epoch, the
+/// evaluation's MSE beside the MSE of the slots by how many reports arrived and the
+/// geometry's predicted MSE (above, log axis), and each class's share of the MSE
+/// (below): whether the error comes from the geometry, from the estimator, or from the
+/// few slots in which too few reports arrived.
+pub fn plot_decomposition(dir: &Path) -> anyhow::Result<()> {
+    let metrics = dir.join("metrics.csv");
+    let epochs: Vec<f64> = metrics_column(&metrics, "epoch")?
+        .into_iter()
+        .map(|e| e + 1.0)
+        .collect();
+    let mut curves = Vec::new();
+    for (column, label) in DECOMPOSITION {
+        curves.push((label, metrics_column(&metrics, column)?));
+    }
+    let mut shares = Vec::new();
+    for (mse, share, label) in [
+        ("mse_4plus_m2", "share_4plus", "≥ 4 reports"),
+        ("mse_3_m2", "share_3", "3 reports"),
+        ("mse_2minus_m2", "share_2minus", "≤ 2 reports"),
+    ] {
+        let part: Vec<f64> = metrics_column(&metrics, mse)?
+            .iter()
+            .zip(metrics_column(&metrics, share)?)
+            .zip(&curves[0].1)
+            .map(|((m, s), total)| {
+                let p = if s > 0.0 { m * s } else { 0.0 };
+                if *total > 0.0 { p / total } else { f64::NAN }
+            })
+            .collect();
+        shares.push((label, part));
+    }
+    let figure = Decomposition {
+        epochs,
+        curves,
+        shares,
+    };
+    save_png_and_svg(&figure, &dir.join("error_decomposition"), (900, 800))
+}
+
+struct Decomposition<'a> {
+    epochs: Vec<f64>,
+    curves: Vec<(&'a str, Vec<f64>)>,
+    shares: Vec<(&'a str, Vec<f64>)>,
+}
+
+impl Figure for Decomposition<'_> {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e:?}");
+        area.fill(&WHITE).map_err(err)?;
+        let (top, bottom) = area.split_vertically(480);
+        let x_end = self.epochs.iter().copied().fold(1.0, f64::max) + 0.5;
+        let positive = || {
+            self.curves
+                .iter()
+                .flat_map(|c| c.1.iter().copied())
+                .filter(|v| v.is_finite() && *v > 0.0)
+        };
+        let y_max = positive().fold(1.0, f64::max) * 1.5;
+        let y_min = positive().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
+        let mut chart = ChartBuilder::on(&top)
+            .caption("Where the error comes from", ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(35)
+            .y_label_area_size(65)
+            .build_cartesian_2d(0.0..x_end, (y_min..y_max).log_scale())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("Epoch")
+            .y_desc("MSE (m², log)")
+            .x_label_formatter(&epoch_label)
+            .draw()
+            .map_err(err)?;
+        for (i, (label, values)) in self.curves.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            let pts: Vec<(f64, f64)> = self
+                .epochs
+                .iter()
+                .zip(values)
+                .filter(|(_, v)| v.is_finite() && **v > 0.0)
+                .map(|(e, v)| (*e, v.clamp(y_min, y_max)))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                .map_err(err)?
+                .label(*label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        let mut chart = ChartBuilder::on(&bottom)
+            .margin(15)
+            .x_label_area_size(35)
+            .y_label_area_size(65)
+            .build_cartesian_2d(0.0..x_end, 0.0..1.05)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("Epoch")
+            .y_desc("Share of the MSE")
+            .x_label_formatter(&epoch_label)
+            .draw()
+            .map_err(err)?;
+        for (i, (label, values)) in self.shares.iter().enumerate() {
+            let color = Palette99::pick(i + 1).to_rgba();
+            let pts: Vec<(f64, f64)> = self
+                .epochs
+                .iter()
+                .zip(values)
+                .filter(|(_, v)| v.is_finite())
+                .map(|(e, v)| (*e, *v))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                .map_err(err)?
+                .label(format!("slots with {label}"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        area.present().map_err(err)?;
+        Ok(())
+    }
+}

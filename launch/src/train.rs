@@ -308,6 +308,7 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         })
         .collect();
     crate::plot::plot_errors(dir, &errors, &labelled).context("plotting the error per epoch")?;
+    crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
     let mut csv = String::from(
         "policy,mean_error_m,mse_m2,error_median_m,error_p95_m,error_p99_m,deadline_miss_rate,score\n",
     );

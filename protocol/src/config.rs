@@ -1310,11 +1310,22 @@ mod tests {
 
     #[test]
     fn a_planner_without_a_horizon_or_samples_and_no_final_evaluation_are_refused() {
-        let v = violations("[planner]\nhorizon_slots = 0\nsamples = 0\n[epochs]\nfinal_episodes = 0\n");
+        let v =
+            violations("[planner]\nhorizon_slots = 0\nsamples = 0\n[epochs]\nfinal_episodes = 0\n");
         let keys: Vec<_> = v.iter().map(|v| v.key.as_str()).collect();
-        assert_eq!(keys, ["planner.horizon_slots", "planner.samples", "epochs.final_episodes"]);
+        assert_eq!(
+            keys,
+            [
+                "planner.horizon_slots",
+                "planner.samples",
+                "epochs.final_episodes"
+            ]
+        );
         let text = ConfigLoadError::Invalid(v).to_string();
-        assert!(text.contains("planner.horizon_slots = 0 is out of range (allowed: 1 to 100)"), "{text}");
+        assert!(
+            text.contains("planner.horizon_slots = 0 is out of range (allowed: 1 to 100)"),
+            "{text}"
+        );
     }
 
     #[test]
@@ -1322,7 +1333,14 @@ mod tests {
         let c = RunConfig::from_toml_str("[learning]\nalgo = \"oracle_independent\"\n").unwrap();
         assert_eq!(c.learning.algo, Algo::OracleIndependent);
         assert!(c.learning.algo.is_oracle() && !c.learning.algo.learns());
-        for a in [Algo::Ar, Algo::Vd, Algo::Iql, Algo::NoTransformer, Algo::NoRnn, Algo::NoFas] {
+        for a in [
+            Algo::Ar,
+            Algo::Vd,
+            Algo::Iql,
+            Algo::NoTransformer,
+            Algo::NoRnn,
+            Algo::NoFas,
+        ] {
             assert!(a.learns() && !a.is_oracle(), "{a:?}");
             let named: Algo = toml::Value::String(a.name().into()).try_into().unwrap();
             assert_eq!(named, a);
