@@ -1,6 +1,12 @@
 //! Checkpoints as safetensors files: every parameter under its layer path, the optimizer's
 //! moments under `adam.m.<path>` and `adam.v.<path>`, and plain metadata (the Adam step,
 //! what the file holds). numpy and PyTorch users read them with the `safetensors` package.
+//!
+//! Every file carries a CRC-32 (the `crc32fast` crate) of its contents in its metadata,
+//! under [`CHECKSUM_KEY`]: of each tensor's name, dtype, shape and offsets, of every other
+//! metadata entry, and of the whole data section. [`Checkpoint::open`] recomputes it and
+//! refuses a file whose checksum differs or is missing, so a flipped bit anywhere in a
+//! tensor is an error naming the file and both checksums, not a silently different run.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -29,6 +35,18 @@ pub enum CheckpointError {
         found: String,
         expected: String,
     },
+    #[error(
+        "checkpoint {path} is damaged: its contents have CRC-32 {computed}, but the file says {stored}"
+    )]
+    Checksum {
+        path: String,
+        stored: String,
+        computed: String,
+    },
+    #[error(
+        "checkpoint {path} carries no checksum (metadata `{CHECKSUM_KEY}`): it was not written by this armarl and cannot be checked"
+    )]
+    Unchecked { path: String },
     #[error("checkpoint {path}: metadata {key} is missing or not valid ({found:?})")]
     Metadata {
         path: String,
@@ -71,6 +89,77 @@ fn from_bytes<T: Real>(b: &[u8]) -> Vec<T> {
             })
             .collect()
     }
+}
+
+/// The metadata key of a file's checksum: the CRC-32 of its contents as 8 hex digits.
+pub const CHECKSUM_KEY: &str = "checksum_crc32";
+
+/// The CRC-32 of a parsed file's contents: each tensor's name, dtype, shape and offsets
+/// and every metadata entry but the checksum itself, both in name order, then the data
+/// section. The header's layout (key order, spaces, padding) does not count; what it says
+/// does.
+fn contents_checksum(meta: &safetensors::tensor::Metadata, data: &[u8]) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    let mut tensors: Vec<_> = meta.tensors().into_iter().collect();
+    tensors.sort_by(|a, b| a.0.cmp(&b.0));
+    for (name, info) in tensors {
+        h.update(
+            format!(
+                "tensor {name} {:?} {:?} {:?}\n",
+                info.dtype, info.shape, info.data_offsets
+            )
+            .as_bytes(),
+        );
+    }
+    if let Some(m) = meta.metadata() {
+        let mut entries: Vec<_> = m.iter().filter(|(k, _)| *k != CHECKSUM_KEY).collect();
+        entries.sort();
+        for (k, v) in entries {
+            // Lengths first: no two different entry lists hash the same text.
+            h.update(format!("meta {} {} {k}={v}\n", k.len(), v.len()).as_bytes());
+        }
+    }
+    h.update(data);
+    h.finalize()
+}
+
+fn hex(crc: u32) -> String {
+    format!("{crc:08x}")
+}
+
+/// Parses `bytes` as safetensors: the header's length and what it says.
+fn parse(
+    path: &str,
+    bytes: &[u8],
+) -> Result<(usize, safetensors::tensor::Metadata), CheckpointError> {
+    safetensors::SafeTensors::read_metadata(bytes).map_err(|e| CheckpointError::Format {
+        path: path.to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Checks the checksum of a whole file's `bytes`.
+fn verify(path: &str, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let (n, meta) = parse(path, bytes)?;
+    let stored = meta
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(CHECKSUM_KEY))
+        .cloned()
+        .ok_or_else(|| CheckpointError::Unchecked {
+            path: path.to_string(),
+        })?;
+    // `read_metadata` checked that the header and the data fill the buffer exactly.
+    let data = bytes.get(8 + n..).unwrap_or(&[]);
+    let computed = hex(contents_checksum(&meta, data));
+    if stored != computed {
+        return Err(CheckpointError::Checksum {
+            path: path.to_string(),
+            stored,
+            computed,
+        });
+    }
+    Ok(())
 }
 
 /// Tensors to write: (name, shape, data).
@@ -140,7 +229,8 @@ impl TensorSet {
         self.metadata.insert(key.to_string(), value.to_string());
     }
 
-    /// Writes the file atomically: to a temporary beside it, fsync, rename.
+    /// Writes the file, with its checksum, atomically: to a temporary beside it, fsync,
+    /// rename.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let views: Vec<(String, TensorView<'_>)> = self
             .tensors
@@ -154,12 +244,24 @@ impl TensorSet {
                     })
             })
             .collect::<Result<_, _>>()?;
-        let bytes = safetensors::serialize(views, Some(self.metadata.clone())).map_err(|e| {
-            CheckpointError::Format {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            }
-        })?;
+        let shown = path.display().to_string();
+        let serialize = |metadata: HashMap<String, String>| {
+            safetensors::serialize(views.iter().map(|(n, v)| (n, v)), Some(metadata)).map_err(|e| {
+                CheckpointError::Format {
+                    path: shown.clone(),
+                    message: e.to_string(),
+                }
+            })
+        };
+        // Serialized once to learn the layout the checksum covers (the metadata does not
+        // move the data), then again with the checksum in the metadata.
+        let mut metadata = self.metadata.clone();
+        metadata.remove(CHECKSUM_KEY);
+        let plain = serialize(metadata.clone())?;
+        let (n, meta) = parse(&shown, &plain)?;
+        let crc = contents_checksum(&meta, plain.get(8 + n..).unwrap_or(&[]));
+        metadata.insert(CHECKSUM_KEY.to_string(), hex(crc));
+        let bytes = serialize(metadata)?;
         let io = |source| CheckpointError::Io {
             path: path.display().to_string(),
             source,
@@ -233,6 +335,8 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
+    /// Reads a checkpoint file and checks it: a file that is not safetensors, or whose
+    /// checksum is missing or differs from its contents', is refused naming the file.
     pub fn open(path: &Path) -> Result<Self, CheckpointError> {
         let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
             path: path.display().to_string(),
@@ -243,6 +347,7 @@ impl Checkpoint {
             bytes,
         };
         c.tensors()?;
+        verify(&c.path, &c.bytes)?;
         Ok(c)
     }
 

@@ -1,6 +1,6 @@
 //! Checkpoints round-trip networks and optimizer states, and refuse what does not fit.
 
-use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
+use armarl_nn::checkpoint::{CHECKSUM_KEY, Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::linear::Linear;
 use armarl_nn::{Adam, Module};
 use rand::SeedableRng;
@@ -115,4 +115,103 @@ fn a_save_replaces_the_file_whole_and_leaves_no_temporary() {
     assert_eq!(names, vec!["ck.safetensors".to_string()]);
     armarl_nn::checkpoint::write_atomic(&dir.join("latest"), b"7\n").unwrap();
     assert_eq!(std::fs::read(dir.join("latest")).unwrap(), b"7\n");
+}
+
+/// The byte offset of tensor `name`'s data in a safetensors file.
+fn data_offset(bytes: &[u8], name: &str) -> usize {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let start = header[name]["data_offsets"][0].as_u64().unwrap() as usize;
+    8 + n + start
+}
+
+#[test]
+fn a_checkpoint_with_one_flipped_bit_in_a_tensor_is_refused_naming_both_checksums() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let net = Linear::<f32>::new("agent.fc1", 3, 2, &mut rng);
+    let path = temp("flipped");
+    let mut set = TensorSet::new();
+    set.add_module(&net);
+    set.add_plain("memory.actions", &[4], &[1u32, 2, 3, 4]);
+    set.add_metadata("kind", "gru");
+    set.save(&path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let ck = Checkpoint::open(&path).unwrap();
+    let stored = ck
+        .metadata(CHECKSUM_KEY)
+        .expect("the file carries its checksum");
+    assert_eq!(stored.len(), 8, "{stored}");
+
+    for (tensor, byte, bit) in [("agent.fc1.weight", 5, 0), ("memory.actions", 12, 7)] {
+        let mut bytes = good.clone();
+        let at = data_offset(&bytes, tensor) + byte;
+        bytes[at] ^= 1 << bit;
+        std::fs::write(&path, &bytes).unwrap();
+        // Still a well-formed safetensors file: only the checksum can tell.
+        assert!(safetensors::SafeTensors::deserialize(&bytes).is_ok());
+        let err = Checkpoint::open(&path)
+            .err()
+            .expect("a flipped bit is refused");
+        let CheckpointError::Checksum {
+            stored: said,
+            computed,
+            ..
+        } = &err
+        else {
+            panic!("not a checksum error: {err}");
+        };
+        assert_eq!(said, &stored);
+        assert_ne!(computed, &stored);
+        let text = err.to_string();
+        assert!(
+            text.contains(path.to_str().unwrap())
+                && text.contains(&stored)
+                && text.contains(computed.as_str()),
+            "{text}"
+        );
+    }
+
+    // A changed metadata value (here the kind, in the header) is refused the same way.
+    std::fs::write(&path, &good).unwrap();
+    assert!(Checkpoint::open(&path).is_ok(), "the intact file loads");
+    let needle = br#""kind":"gru""#;
+    let at = good
+        .windows(needle.len())
+        .position(|w| w == needle)
+        .expect("the header holds the kind")
+        + needle.len()
+        - 4;
+    let mut bytes = good.clone();
+    bytes[at..at + 3].copy_from_slice(b"mlp");
+    std::fs::write(&path, &bytes).unwrap();
+    let err = Checkpoint::open(&path)
+        .err()
+        .expect("a changed kind is refused");
+    assert!(matches!(err, CheckpointError::Checksum { .. }), "{err}");
+
+    // A save computes its own checksum, whatever the set was given under that key.
+    let mut set = TensorSet::new();
+    set.add_module(&net);
+    set.add_metadata(CHECKSUM_KEY, "00000000");
+    set.save(&path).unwrap();
+    assert!(Checkpoint::open(&path).is_ok());
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn a_checkpoint_without_a_checksum_is_refused() {
+    let path = temp("unchecked");
+    let data = [1.0f32, 2.0];
+    let bytes: Vec<u8> = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let view =
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &bytes).unwrap();
+    let file = safetensors::serialize([("x", view)], None).unwrap();
+    std::fs::write(&path, file).unwrap();
+    let err = Checkpoint::open(&path).err().expect("refused");
+    assert!(matches!(err, CheckpointError::Unchecked { .. }), "{err}");
+    assert!(
+        err.to_string().contains(path.to_str().unwrap()) && err.to_string().contains(CHECKSUM_KEY),
+        "{err}"
+    );
+    std::fs::remove_file(&path).unwrap();
 }
