@@ -92,6 +92,9 @@ pub struct AgentRoleOptions {
     pub networks: Option<PathBuf>,
     /// Fault injection for tests: the forward tensors of this update carry a NaN.
     pub poison_update: Option<u64>,
+    /// Fault injection for tests: the role panics when asked for this update (a bug in a
+    /// role, as the launcher of an in-process run sees one).
+    pub panic_update: Option<u64>,
 }
 
 impl AgentRoleOptions {
@@ -106,6 +109,7 @@ impl AgentRoleOptions {
             replace: false,
             networks: None,
             poison_update: None,
+            panic_update: None,
         }
     }
 }
@@ -423,6 +427,13 @@ pub fn run<S: Transport>(
                         what: "take part in an update",
                     });
                 };
+                if options.panic_update == Some(req.update) {
+                    // Deliberate, behind a hidden test flag: what a bug would do here.
+                    panic!(
+                        "fault injection: agent {index} panics at update {}",
+                        req.update
+                    );
+                }
                 let ids: Vec<_> = codes.iter().map(|&c| episode_from_code(c)).collect();
                 let b = ids.len();
                 let t0 = std::time::Instant::now();

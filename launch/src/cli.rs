@@ -60,9 +60,13 @@ pub enum Command {
         /// Training seed (overrides `seeds.seed`).
         #[arg(long, value_name = "S")]
         seed: Option<u64>,
-        /// Run folder; default `runs/<algo>-seed<S>-<time>`.
+        /// Run folder; default `runs/<algo>-seed<S>-<time>`. A folder that already holds a
+        /// run is refused (see --resume) unless --force is given.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Start a new run in an --out folder that already holds one, replacing its results.
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
         /// Run every role as a thread of this process (iceoryx2's local services).
         #[arg(long)]
         in_process: bool,
@@ -76,6 +80,9 @@ pub enum Command {
         /// Fault injection for tests: `K:U` puts a NaN in agent K's tensors of update U.
         #[arg(long, value_name = "K:U", hide = true)]
         poison: Option<String>,
+        /// Fault injection for tests: `K:U` makes agent K panic when asked for update U.
+        #[arg(long, value_name = "K:U", hide = true)]
+        panic: Option<String>,
     },
     /// Regenerate one of the paper's figures: every run of `experiments/NAME.toml` as a
     /// training cluster (skipping runs whose results are already in `results/`), then the
@@ -146,6 +153,9 @@ pub enum Command {
         /// Fault injection: a NaN in the tensors of this update.
         #[arg(long, value_name = "U")]
         poison_update: Option<u64>,
+        /// Fault injection: panic when asked for this update.
+        #[arg(long, value_name = "U")]
+        panic_update: Option<u64>,
         #[command(flatten)]
         role: RoleArgs,
     },
@@ -213,7 +223,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             in_process,
             quiet,
             resume,
+            force,
             poison,
+            panic,
         } => {
             let (c, out) = match &resume {
                 Some(dir) => {
@@ -246,12 +258,21 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
                 anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
             }
-            let poison = poison.as_deref().map(parse_poison).transpose()?;
+            let poison = poison
+                .as_deref()
+                .map(|s| parse_fault("--poison", s))
+                .transpose()?;
+            let panic = panic
+                .as_deref()
+                .map(|s| parse_fault("--panic", s))
+                .transpose()?;
             let outcome = crate::train::train(crate::train::TrainOptions {
                 in_process,
                 quiet,
                 resume: resume.is_some(),
+                force,
                 poison,
+                panic,
                 ..crate::train::TrainOptions::new(c, out)
             })?;
             println!(
@@ -357,6 +378,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             replace,
             networks,
             poison_update,
+            panic_update,
             role,
         } => {
             let kind = AgentKind::parse(&kind).with_context(|| {
@@ -369,6 +391,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                     replace,
                     networks,
                     poison_update,
+                    panic_update,
                     ..AgentSpec::new(index, kind)
                 }),
                 &role,
@@ -378,15 +401,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn parse_poison(s: &str) -> anyhow::Result<(usize, u64)> {
+/// A fault-injection flag's `AGENT:UPDATE`.
+fn parse_fault(flag: &str, s: &str) -> anyhow::Result<(usize, u64)> {
     let (k, u) = s
         .split_once(':')
-        .with_context(|| format!("--poison {s}: not AGENT:UPDATE"))?;
+        .with_context(|| format!("{flag} {s}: not AGENT:UPDATE"))?;
     Ok((
         k.parse()
-            .with_context(|| format!("--poison {s}: agent {k}"))?,
+            .with_context(|| format!("{flag} {s}: agent {k}"))?,
         u.parse()
-            .with_context(|| format!("--poison {s}: update {u}"))?,
+            .with_context(|| format!("{flag} {s}: update {u}"))?,
     ))
 }
 

@@ -141,6 +141,9 @@ pub fn role_args(
             if let Some(u) = a.poison_update {
                 v.extend(["--poison-update".into(), u.to_string()]);
             }
+            if let Some(u) = a.panic_update {
+                v.extend(["--panic-update".into(), u.to_string()]);
+            }
             if let Some(c) = &a.config {
                 config = c.display().to_string();
             }
@@ -440,11 +443,23 @@ impl Cluster {
             let t = std::thread::Builder::new()
                 .name(role.name())
                 .spawn(move || {
-                    let result = run_role::<Local>(&role, &c, run, Some(&out), resume, shutdown)
-                        .map_err(|e| {
+                    // A panicking role ends like a crashed process: its end is reported
+                    // (with the panic's message) so that the cluster stops at once
+                    // instead of its peers waiting for it.
+                    let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        run_role::<Local>(&role, &c, run, Some(&out), resume, shutdown)
+                    }));
+                    let result = match ran {
+                        Ok(r) => r.map_err(|e| {
                             tracing::error!("{e:#}");
                             (format!("{e:#}"), is_fatal(&e))
-                        });
+                        }),
+                        Err(payload) => {
+                            let why = format!("panicked: {}", panic_message(payload.as_ref()));
+                            tracing::error!("{} {why}", role.name());
+                            Err((why, false))
+                        }
+                    };
                     let _ = tx.send(Event::Ended { member, result });
                 })
                 .context("starting a role thread")?;
@@ -805,6 +820,15 @@ fn read_swap(
         checkpoint: checkpoint.map(PathBuf::from),
         config: config.map(PathBuf::from),
     })
+}
+
+/// The message a panic was raised with (`panic!`'s text), if it is text.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(a panic without a message)".into())
 }
 
 /// The last `n` lines of a log file.

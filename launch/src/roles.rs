@@ -36,6 +36,8 @@ pub struct AgentSpec {
     pub config: Option<PathBuf>,
     /// Fault injection (tests): a NaN in the forward tensors of this update.
     pub poison_update: Option<u64>,
+    /// Fault injection (tests): the role panics when asked for this update.
+    pub panic_update: Option<u64>,
 }
 
 impl AgentSpec {
@@ -49,6 +51,7 @@ impl AgentSpec {
             networks: None,
             config: None,
             poison_update: None,
+            panic_update: None,
         }
     }
 }
@@ -92,6 +95,7 @@ pub fn run_role<S: Transport>(
             options.replace = a.replace;
             options.networks = a.networks.clone();
             options.poison_update = a.poison_update;
+            options.panic_update = a.panic_update;
             options.resume_epoch = resume_epoch.filter(|_| !a.replace);
             options.checkpoint_dir = out.map(|o| o.join("checkpoints"));
             armarl_agents::role::run(c, &wire, &options).map_err(anyhow::Error::from)

@@ -10,9 +10,10 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use armarl_agents::role::{AgentKind, checkpoint_kind, checkpoint_path};
-use armarl_bs_coordinator::role::latest_epoch;
+use armarl_bs_coordinator::role::{checkpoint_path as bs_checkpoint_path, latest_epoch};
+use armarl_nn::checkpoint::{Checkpoint, epoch_dir};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::RestartPolicy;
+use armarl_protocol::config::{Algo, RestartPolicy};
 use armarl_protocol::ids::RunId;
 
 use crate::cluster::{ClusterEnd, ClusterPlan, run_cluster};
@@ -30,8 +31,12 @@ pub struct TrainOptions {
     pub quiet: bool,
     /// Continue the run in `out` (its config, its checkpoints) instead of starting one.
     pub resume: bool,
+    /// Start a fresh run even in a folder that holds one (its results are replaced).
+    pub force: bool,
     /// Fault injection (tests): agent `.0`'s forward tensors of update `.1` carry a NaN.
     pub poison: Option<(usize, u64)>,
+    /// Fault injection (tests): agent `.0` panics when asked for update `.1`.
+    pub panic: Option<(usize, u64)>,
 }
 
 impl TrainOptions {
@@ -42,7 +47,9 @@ impl TrainOptions {
             in_process: false,
             quiet: false,
             resume: false,
+            force: false,
             poison: None,
+            panic: None,
         }
     }
 }
@@ -57,6 +64,13 @@ pub struct TrainOutcome {
     pub restarts: u32,
 }
 
+/// The faults a test injects into agents: (agent, update) each.
+#[derive(Debug, Clone, Copy)]
+struct Faults {
+    poison: Option<(usize, u64)>,
+    panic: Option<(usize, u64)>,
+}
+
 /// The agents a cluster starts with: each index's kind as its checkpoint of `epoch` says
 /// (a swap may have changed it), or the scheme's kind for a fresh start.
 fn agent_specs(
@@ -64,7 +78,7 @@ fn agent_specs(
     dir: &Path,
     epoch: Option<u64>,
     known: &[AgentSpec],
-    poison: Option<(usize, u64)>,
+    faults: Faults,
 ) -> anyhow::Result<Vec<AgentSpec>> {
     let default = AgentKind::for_algo(c.learning.algo);
     (0..c.uav_count())
@@ -83,7 +97,8 @@ fn agent_specs(
                 .filter(|k| k.kind == kind)
                 .cloned()
                 .unwrap_or_else(|| AgentSpec::new(index, kind));
-            spec.poison_update = poison.filter(|p| p.0 == index).map(|p| p.1);
+            spec.poison_update = faults.poison.filter(|p| p.0 == index).map(|p| p.1);
+            spec.panic_update = faults.panic.filter(|p| p.0 == index).map(|p| p.1);
             Ok(spec)
         })
         .collect()
@@ -103,6 +118,17 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
             );
         }
     } else {
+        let found = run_files(dir);
+        if !found.is_empty() && !options.force {
+            bail!(
+                "{} already holds a run ({}): `armarl train --resume {}` continues it; \
+                 pass --force to start a new run there, replacing its results, or choose \
+                 another --out",
+                dir.display(),
+                found.join(", "),
+                dir.display()
+            );
+        }
         std::fs::create_dir_all(dir.join("logs"))
             .with_context(|| format!("creating the run folder {}", dir.display()))?;
     }
@@ -122,7 +148,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
             wait_until_gone(old, Duration::from_secs(20))?;
             remove_shared_memory(old);
         }
-        resume_epoch = latest_epoch(dir)?;
+        resume_epoch = usable_epoch(c, dir)?;
         append_event(
             dir,
             &format!(
@@ -142,7 +168,11 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         .enable_all()
         .build()
         .context("starting the tokio runtime")?;
-    let mut agents = agent_specs(c, dir, resume_epoch, &[], options.poison)?;
+    let faults = Faults {
+        poison: options.poison,
+        panic: options.panic,
+    };
+    let mut agents = agent_specs(c, dir, resume_epoch, &[], faults)?;
     let mut restarts_of: std::collections::BTreeMap<String, u32> = Default::default();
     let mut restarts = 0u32;
     loop {
@@ -191,7 +221,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
                 };
                 restarts_of.insert(role.clone(), n + 1);
                 restarts += 1;
-                resume_epoch = latest_epoch(dir)?;
+                resume_epoch = usable_epoch(c, dir)?;
                 let from = resume_epoch.map_or("from the start".into(), |e| {
                     format!("after epoch {e}'s checkpoints")
                 });
@@ -203,11 +233,105 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
                 eprintln!("{line}");
                 append_event(dir, &line);
                 std::thread::sleep(wait);
-                agents = agent_specs(c, dir, resume_epoch, &agents, options.poison)?;
+                agents = agent_specs(c, dir, resume_epoch, &agents, faults)?;
             }
         }
     }
     finish(&options, restarts)
+}
+
+/// What in `dir` says it holds a run: its config, metrics or checkpoints.
+fn run_files(dir: &Path) -> Vec<String> {
+    ["config.toml", "metrics.csv", "checkpoints"]
+        .into_iter()
+        .filter(|f| dir.join(f).exists())
+        .map(str::to_string)
+        .collect()
+}
+
+/// The files a cluster loads to continue after `epoch`: every agent's and, when it
+/// learns, the BS's.
+fn epoch_files(c: &RunConfig, dir: &Path, epoch: u64) -> Vec<PathBuf> {
+    let checkpoints = dir.join("checkpoints");
+    let mut files: Vec<PathBuf> = (0..c.uav_count())
+        .map(|k| checkpoint_path(&checkpoints, epoch, k))
+        .collect();
+    if c.learning.algo != Algo::Heuristic {
+        files.push(bs_checkpoint_path(&checkpoints, epoch));
+    }
+    files
+}
+
+/// Checks every checkpoint of `epoch` (present, and its checksum right); the first
+/// problem found, naming the file.
+fn check_epoch(c: &RunConfig, dir: &Path, epoch: u64) -> Result<(), String> {
+    for path in epoch_files(c, dir, epoch) {
+        if !path.exists() {
+            return Err(format!("{} is missing", path.display()));
+        }
+        Checkpoint::open(&path).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The epoch a cluster continues after: the newest kept epoch (`checkpoints/latest`, then
+/// the one before it) whose checkpoints are all intact, saying in `events.log` why a newer
+/// one was passed over. None for a run without a finished epoch. When every kept epoch is
+/// damaged the run cannot continue: an error that says what to do, and nothing deleted.
+fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
+    let Some(latest) = latest_epoch(dir)? else {
+        return Ok(None);
+    };
+    let checkpoints = dir.join("checkpoints");
+    // The BS keeps the last two epochs (`latest` and the one before).
+    let kept: Vec<u64> = [Some(latest), latest.checked_sub(1)]
+        .into_iter()
+        .flatten()
+        .filter(|&e| epoch_dir(&checkpoints, e).is_dir())
+        .collect();
+    let mut damaged = Vec::new();
+    for epoch in kept {
+        match check_epoch(c, dir, epoch) {
+            Ok(()) => {
+                if !damaged.is_empty() {
+                    let line = format!(
+                        "the checkpoints of epoch {latest} are damaged ({}); continuing after epoch {epoch} instead",
+                        damaged.join("; ")
+                    );
+                    tracing::warn!("{line}");
+                    eprintln!("{line}");
+                    append_event(dir, &line);
+                }
+                return Ok(Some(epoch));
+            }
+            Err(why) => damaged.push(why),
+        }
+    }
+    let what = if damaged.is_empty() {
+        format!(
+            "checkpoints/latest names epoch {latest}, but {} does not exist",
+            epoch_dir(&checkpoints, latest).display()
+        )
+    } else {
+        damaged.join("\n  ")
+    };
+    append_event(
+        dir,
+        &format!(
+            "no kept epoch's checkpoints are intact; the run cannot continue: {}",
+            what.replace("\n  ", "; ")
+        ),
+    );
+    bail!(
+        "no kept epoch of {} has intact checkpoints, so the run cannot continue:\n  {what}\n\
+         Nothing was deleted. Restore the checkpoints folder from a copy and run \
+         `armarl train --resume {}` again, or start the run afresh: \
+         `armarl train --config {} --out NEW_DIR` (or `--out {} --force` to replace it)",
+        dir.display(),
+        dir.display(),
+        dir.join("config.toml").display(),
+        dir.display()
+    )
 }
 
 /// The restart policy of a role by its name.

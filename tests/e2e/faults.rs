@@ -360,7 +360,9 @@ fn a_nan_in_an_agents_tensors_skips_that_update_everywhere_and_is_counted() {
     // Before update 30 the run is the reference.
     assert_eq!(metrics.lines().nth(1), reference.lines().nth(1));
 
-    // A corrupt checkpoint is refused naming the file and why, and not restarted.
+    // A corrupt latest checkpoint is refused naming the file and why; the run goes on
+    // from the epoch before, and its last epoch run again gives the same row.
+    let finished = metrics.clone();
     let bs_ck = out
         .join("checkpoints")
         .join(format!("epoch-{:04}", EPOCHS - 1))
@@ -371,14 +373,17 @@ fn a_nan_in_an_agents_tensors_skips_that_update_everywhere_and_is_counted() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(!resumed.status.success());
-    let err = stderr(&resumed);
+    ok(&resumed);
+    let events = read(&out.join("events.log"));
     assert!(
-        err.contains(&bs_ck.display().to_string())
-            && err.contains("not a safetensors file")
-            && err.contains("not restarted"),
-        "{err}"
+        events.contains(&format!(
+            "the checkpoints of epoch {} are damaged (checkpoint {}: not a safetensors file",
+            EPOCHS - 1,
+            bs_ck.display()
+        )) && events.contains(&format!("resumed after epoch {}", EPOCHS - 2)),
+        "{events}"
     );
+    assert_eq!(read(&out.join("metrics.csv")), finished);
 }
 
 fn signal(pid: i32, sig: &str) {

@@ -1,6 +1,7 @@
 //! End-to-end tests: the real `armarl` binary, started as a user would.
 
 mod config_errors;
+mod damage;
 mod experiment;
 mod faults;
 mod model_report;

@@ -22,7 +22,7 @@ const SLOTS: usize = 10;
 const HIDDEN: usize = 16;
 const PORTS: usize = 4;
 
-fn tiny(ports: usize) -> String {
+pub(crate) fn tiny(ports: usize) -> String {
     SmallConfig {
         ports,
         slots: SLOTS,
@@ -37,7 +37,7 @@ fn tiny(ports: usize) -> String {
 }
 
 /// Runs `armarl train` to its end, with a hard deadline.
-fn train(dir: &TempDir, name: &str, extra: &[&str]) -> (Output, PathBuf) {
+pub(crate) fn train(dir: &TempDir, name: &str, extra: &[&str]) -> (Output, PathBuf) {
     let config = dir.write("tiny.toml", &tiny(PORTS));
     let out = dir.path().join(name);
     let mut args = vec![
@@ -429,4 +429,57 @@ fn unsafe_sigint(pid: u32) {
         .status()
         .expect("kill runs");
     assert!(status.success());
+}
+
+/// A bug in an in-process role (a hidden flag makes agent 2's thread panic at update 5)
+/// ends that cluster at once, as a crashed process does: the launcher names the panic,
+/// restarts the cluster within the restart policy, and at the end fails with a non-zero
+/// exit. No peer waits out its timeout for the dead thread, and the launcher does not hang.
+#[test]
+fn an_in_process_role_that_panics_ends_the_run_with_its_message_and_a_failure() {
+    let dir = TempDir::new("train-panic");
+    let config = dir.write("tiny.toml", &tiny(PORTS));
+    let out = dir.path().join("run");
+    let child = Command::new(armarl_bin())
+        .args([
+            "train",
+            "--quiet",
+            "--in-process",
+            "--panic",
+            "2:5",
+            "--config",
+        ])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("armarl starts");
+    let output = wait_with_deadline(child, Duration::from_secs(180));
+    assert!(
+        !output.status.success(),
+        "a run with a panicking role succeeded"
+    );
+    let err = String::from_utf8_lossy(&output.stderr);
+    let message = "agent-2 panicked: fault injection: agent 2 panics at update 5";
+    assert!(
+        err.contains(&format!("the run failed: {message}"))
+            && err.contains("restarted 3 times already (max_restarts)"),
+        "{err}"
+    );
+    // Each cluster ended on the panic itself (not on a peer's timeout), and was restarted
+    // from the last finished epoch, as after a crashed process.
+    let events = read(&out.join("events.log"));
+    let restarts: Vec<&str> = events.lines().filter(|l| l.contains(" restart ")).collect();
+    assert_eq!(restarts.len(), 3, "{events}");
+    for line in &restarts {
+        assert!(line.contains(message), "{line}");
+    }
+    let log = read(&out.join("logs").join("cluster.log"));
+    assert!(
+        !log.contains("and nothing came"),
+        "a peer timed out waiting for the panicked thread:\n{log}"
+    );
+    assert!(leftovers(&out).is_empty());
 }
