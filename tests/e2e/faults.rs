@@ -163,9 +163,11 @@ fn an_agent_the_world_and_the_bs_killed_at_random_moments_leave_identical_metric
     let agent = format!("agent-{}", moments.below(5));
     let child = start(dir.path(), &out, &[]);
     let victims = [agent.as_str(), "world", "bs"];
+    let mut kill_after = Vec::new();
     for (i, victim) in victims.iter().enumerate() {
         // Somewhere in the next few epochs, at a random point within one.
         let after = 3 + 10 * i + moments.below(5) as usize;
+        kill_after.push(after);
         wait_until(
             &format!("{after} epochs before killing {victim}"),
             Duration::from_secs(120),
@@ -183,8 +185,15 @@ fn an_agent_the_world_and_the_bs_killed_at_random_moments_leave_identical_metric
     ok(&output);
     let events = restarts(&out);
     assert_eq!(events.len(), 3, "kill seed {seed:#x}: {events:?}");
-    for (e, victim) in events.iter().zip(victims) {
+    // The launcher noticed each exit (the signal it died of) and restarted after an epoch
+    // finished before the kill.
+    for ((e, victim), after) in events.iter().zip(victims).zip(&kill_after) {
         assert!(e.contains(victim) && e.contains("SIGKILL"), "{e}");
+        let epoch = restarted_after(e).unwrap_or_else(|| panic!("no epoch in `{e}`"));
+        assert!(
+            epoch + 1 >= *after as u64,
+            "{e}: killed after {after} epochs"
+        );
     }
     let metrics = read(&out.join("metrics.csv"));
     assert_eq!(
@@ -394,8 +403,19 @@ fn signal(pid: i32, sig: &str) {
     assert!(status.success(), "kill {sig} {pid}");
 }
 
+/// The epoch named by a restart line of `events.log` ("after epoch N's checkpoints"),
+/// None for a restart from the start.
+fn restarted_after(line: &str) -> Option<u64> {
+    line.split("after epoch ")
+        .nth(1)?
+        .split('\'')
+        .next()?
+        .parse()
+        .ok()
+}
+
 #[test]
-fn a_hung_agent_is_noticed_within_the_peer_timeout_and_the_run_still_ends_identically() {
+fn a_hung_agent_is_noticed_by_a_peers_timeout_and_the_run_still_ends_identically() {
     let reference = reference();
     let dir = TempDir::new("faults-hung");
     let out = dir.path().join("run");
@@ -404,28 +424,42 @@ fn a_hung_agent_is_noticed_within_the_peer_timeout_and_the_run_still_ends_identi
     let child = start(dir.path(), &out, &[]);
     wait_until("five epochs", Duration::from_secs(120), || rows(&out) >= 5);
     let pid = running_pid(&out, "agent-1");
-    let stopped = Instant::now();
     signal(pid, "-STOP");
+    // A stopped agent acknowledges no checkpoint: at most the epoch being saved finishes.
+    let finished = rows(&out) as u64;
     wait_until("the restart", Duration::from_secs(60), || {
         !restarts(&out).is_empty()
     });
     let output = wait_with_deadline(child, Duration::from_secs(300));
     ok(&output);
-    let noticed = stopped.elapsed();
-    let logs: String = ["bs", "world"]
-        .iter()
-        .map(|r| read_or_empty(&out.join("logs").join(format!("{r}.log"))))
-        .collect();
-    assert!(
-        logs.contains("and nothing came"),
-        "a peer timed out waiting for the stopped agent:\n{logs}"
+    let events = restarts(&out);
+    assert_eq!(events.len(), 1, "{events:?}");
+    // Noticed by a peer that waited its 2 s peer timeout for the stopped agent (not by the
+    // launcher: the process did not exit), and the cluster restarted after the last
+    // finished epoch.
+    let line = &events[0];
+    // Any peer may be the first to give up (the BS, the world, or an agent waiting on them).
+    let noticer = line
+        .split("restart 1: ")
+        .nth(1)
+        .and_then(|t| t.split(" exited with").next())
+        .unwrap_or_else(|| panic!("no exited role in `{line}`"));
+    assert_ne!(
+        noticer, "agent-1",
+        "the stopped agent itself did not exit: {line}"
     );
+    let log = read(&out.join("logs").join(format!("{noticer}.log")));
     assert!(
-        noticed < Duration::from_secs(120),
-        "the whole run, hang included, took {noticed:?}"
+        log.lines()
+            .any(|l| l.contains("waited 2.") && l.contains("and nothing came")),
+        "{noticer} did not time out waiting:\n{log}"
+    );
+    let after = restarted_after(line).unwrap_or_else(|| panic!("no epoch in `{line}`"));
+    assert!(
+        after + 1 == finished || after == finished,
+        "restarted after epoch {after}, with {finished} epochs finished when agent 1 stopped: {line}"
     );
     assert_eq!(read(&out.join("metrics.csv")), reference);
-    assert_eq!(restarts(&out).len(), 1, "{:?}", restarts(&out));
 }
 
 /// Starts one role process by hand (no launcher), its output into `<dir>/<name>.log`.
@@ -487,19 +521,22 @@ fn take(roles: &mut Vec<(String, Child)>, name: &str) -> Child {
     roles.remove(i).1
 }
 
-/// Waits for `child` to exit, failing with `what` unless it does within `limit` of `since`.
-fn exit_within(child: &mut Child, since: Instant, limit: Duration, what: &str) -> ExitStatus {
+/// Waits for `child` to exit; a hang guard (failing with `what`), not a measure of speed.
+fn exit_of(child: &mut Child, what: &str) -> ExitStatus {
+    let since = Instant::now();
     loop {
         if let Some(s) = child.try_wait().unwrap() {
             return s;
         }
-        assert!(since.elapsed() < limit, "{what}");
+        assert!(since.elapsed() < Duration::from_secs(120), "{what}");
         std::thread::sleep(Duration::from_millis(10));
     }
 }
 
+/// The roles started by hand, without a launcher: the BS notices a SIGKILLed agent by the
+/// node census of its waits (it names the dead peer), not by waiting out its peer timeout.
 #[test]
-fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
+fn the_bs_notices_a_killed_peer_by_the_node_census_without_a_launcher() {
     let dir = TempDir::new("faults-bs-liveness");
     let (run, mut others) = start_by_hand(dir.path(), 0xB5_0000_0000_0000);
     let mut bs = take(&mut others, "bs");
@@ -507,25 +544,17 @@ fn the_bs_notices_a_killed_peer_within_seconds_without_a_launcher() {
         rows(dir.path()) >= 1
     });
     let mut victim = take(&mut others, "agent-2");
-    let killed = Instant::now();
     signal(victim.id() as i32, "-KILL");
-    let status = exit_within(
-        &mut bs,
-        killed,
-        Duration::from_secs(10),
-        "the BS did not notice the dead agent",
-    );
-    let noticed = killed.elapsed();
+    let status = exit_of(&mut bs, "the BS did not notice the dead agent");
     assert!(!status.success());
     let log = read(&dir.path().join("bs.log"));
     assert!(
         log.contains("peers died without closing their connection: agent-2"),
         "{log}"
     );
-    // Well before the 15 s peer timeout: the node census runs every second.
     assert!(
-        noticed < Duration::from_secs(5),
-        "noticed after {noticed:?}"
+        !log.contains("and nothing came"),
+        "the BS waited out its peer timeout instead:\n{log}"
     );
     for (_, mut c) in others {
         let _ = c.kill();
@@ -557,39 +586,28 @@ fn sweep_with_a_short_run(dir: &Path) {
 }
 
 /// The roles started by hand, without a launcher: a SIGKILLed BS is noticed by the world
-/// and every agent within seconds (the node census of their waits), not after the peer
-/// timeout, and each says which peer died.
+/// and every agent by the node census of their waits, not by their peer timeout, and each
+/// says which peer died.
 #[test]
-fn the_world_and_the_agents_notice_a_killed_bs_within_seconds_without_a_launcher() {
+fn the_world_and_the_agents_notice_a_killed_bs_by_the_node_census_without_a_launcher() {
     let dir = TempDir::new("faults-bs-killed");
     let (run, mut others) = start_by_hand(dir.path(), 0xB6_0000_0000_0000);
     let mut bs = take(&mut others, "bs");
     wait_until("an epoch", Duration::from_secs(120), || {
         rows(dir.path()) >= 1
     });
-    let killed = Instant::now();
     signal(bs.id() as i32, "-KILL");
     let _ = bs.wait();
     for (name, child) in &mut others {
-        let status = exit_within(
-            child,
-            killed,
-            Duration::from_secs(10),
-            &format!("{name} did not notice the dead BS"),
-        );
+        let status = exit_of(child, &format!("{name} did not notice the dead BS"));
         assert!(!status.success(), "{name} exited 0 after the BS was killed");
         let log = read(&dir.path().join(format!("{name}.log")));
         assert!(
-            log.contains("peers died without closing their connection: bs (pid"),
+            log.contains("peers died without closing their connection: bs (pid")
+                && !log.contains("and nothing came"),
             "{name}: {log}"
         );
     }
-    // Well before the 15 s peer timeout: the census runs every second.
-    let noticed = killed.elapsed();
-    assert!(
-        noticed < Duration::from_secs(5),
-        "all noticed after {noticed:?}"
-    );
     sweep_with_a_short_run(dir.path());
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
