@@ -212,7 +212,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 Some(PresetArg::Paper) => RunConfig::preset(Preset::Paper),
                 None => load_config(config.as_ref())?,
             };
-            print!("{}", config.to_toml_string());
+            print!("{}", config.to_toml_display());
         }
         Command::Train {
             config,

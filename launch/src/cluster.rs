@@ -611,7 +611,9 @@ impl Cluster {
             (kind::GRU, _) => AgentKind::Gru,
             (kind::MLP, _) => AgentKind::Mlp,
             (kind::HEURISTIC, _) => AgentKind::Heuristic,
-            (0, Some(file)) => checkpoint_kind(file).map_err(|e| e.to_string())?,
+            (0, Some(file)) => {
+                checkpoint_kind(file).map_err(|e| format!("{:#}", anyhow::Error::new(e)))?
+            }
             (0, None) => return Err("neither a kind nor a checkpoint was given".into()),
             (other, _) => return Err(format!("agent kind code {other} is not known")),
         };

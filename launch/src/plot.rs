@@ -100,6 +100,7 @@ impl Figure for ErrorPlot<'_> {
         chart
             .configure_mesh()
             .x_desc("Epoch")
+            .x_label_formatter(&epoch_label)
             .y_desc("Mean positioning error (m)")
             .draw()
             .map_err(err)?;
@@ -131,5 +132,44 @@ impl Figure for ErrorPlot<'_> {
             .map_err(err)?;
         area.present().map_err(err)?;
         Ok(())
+    }
+}
+
+/// An epoch tick's label: the whole number, and nothing at a tick between two epochs.
+fn epoch_label(x: &f64) -> String {
+    if (x - x.round()).abs() < 1e-9 {
+        format!("{}", x.round() as i64)
+    } else {
+        String::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epochs_are_labelled_as_whole_numbers() {
+        assert_eq!(epoch_label(&10.0), "10");
+        assert_eq!(epoch_label(&0.0), "0");
+        assert_eq!(epoch_label(&0.5), "");
+        let dir = std::env::temp_dir().join(format!("armarl-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let points: Vec<(f64, f64)> = (0..60)
+            .map(|e| (e as f64, 10.0 - e as f64 / 10.0))
+            .collect();
+        plot_errors(&dir, &points, &[("random policy", 10.7)]).unwrap();
+        let svg = std::fs::read_to_string(dir.join("error_per_epoch.svg")).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        // A label is the text between `<text ...>` and `</text>`, on its own line.
+        let label = |t: &str| format!("\n{t}\n</text>");
+        assert!(
+            svg.contains(&label("20")) && svg.contains(&label("40")),
+            "{svg}"
+        );
+        assert!(
+            !svg.contains(&label("20.0")) && !svg.contains(&label("40.0")),
+            "{svg}"
+        );
     }
 }

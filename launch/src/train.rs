@@ -269,7 +269,7 @@ fn check_epoch(c: &RunConfig, dir: &Path, epoch: u64) -> Result<(), String> {
         if !path.exists() {
             return Err(format!("{} is missing", path.display()));
         }
-        Checkpoint::open(&path).map_err(|e| e.to_string())?;
+        Checkpoint::open(&path).map_err(|e| format!("{:#}", anyhow::Error::new(e)))?;
     }
     Ok(())
 }

@@ -18,7 +18,7 @@ use crate::real::Real;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("checkpoint {path}: {source}")]
+    #[error("checkpoint {path} cannot be read or written")]
     Io {
         path: String,
         #[source]

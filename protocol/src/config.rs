@@ -571,6 +571,14 @@ impl RunConfig {
         toml::to_string_pretty(self).unwrap_or_default()
     }
 
+    /// The config as a person reads it (`armarl config`): every array on its key's line,
+    /// `passive_start = [[237.0, 890.0, 744.0], ...]`. The same keys and values as
+    /// [`Self::to_toml_string`], which stays the canonical text (run folders'
+    /// `config.toml`; its hash names an experiment's kept results).
+    pub fn to_toml_display(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
     /// Number of controlled UAVs (one active plus the passive ones).
     pub fn uav_count(&self) -> usize {
         1 + self.geometry.passive_start.len()
@@ -1000,7 +1008,7 @@ impl Checker {
 /// Why a config could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigLoadError {
-    #[error("cannot read config file {path}: {source}")]
+    #[error("cannot read config file {path}")]
     Io {
         path: String,
         #[source]

@@ -28,7 +28,7 @@ pub enum WorldRoleError {
     Wire(#[from] WireError),
     #[error(transparent)]
     Transport(#[from] TransportError),
-    #[error("the actions for slot {slot}: {source}")]
+    #[error("the actions for slot {slot}")]
     Step {
         slot: usize,
         source: crate::StepError,

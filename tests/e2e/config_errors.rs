@@ -57,7 +57,10 @@ fn not_toml() {
 fn missing_file_is_named() {
     let out = armarl(&["model-report", "--config", "/nonexistent/run.toml"]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/run.toml"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/run.toml"), "{err}");
+    // The OS's reason, once.
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
 }
 
 #[test]
@@ -74,4 +77,18 @@ fn resolved_config_round_trips() {
     );
     assert_eq!(out.stdout, again.stdout);
     assert!(String::from_utf8_lossy(&out.stdout).contains("ranging = \"paper\""));
+    // Arrays print on their key's line, not one number per line.
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lone: Vec<&str> = text
+        .lines()
+        .filter(|l| l.trim().trim_end_matches(',').parse::<f64>().is_ok())
+        .collect();
+    assert!(lone.is_empty(), "lines holding a lone number: {lone:?}");
+    let default = armarl(&["config", "--preset", "default"]);
+    assert!(
+        String::from_utf8_lossy(&default.stdout)
+            .contains("passive_start = [[237.0, 890.0, 744.0], [310.0, 743.0, 891.0], "),
+        "{}",
+        String::from_utf8_lossy(&default.stdout)
+    );
 }
