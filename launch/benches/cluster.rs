@@ -1,6 +1,8 @@
-//! The same short training run as a multi-process cluster and as threads of one process:
-//! updates/s and slots/s of each (medians over repetitions, the two modes alternating),
-//! their ratio, and where an update's time goes. Run with `cargo bench -p armarl-launch`.
+//! The same short training run as a multi-process cluster and as threads of one process,
+//! at the default and at the paper preset's model: updates/s and slots/s of each (medians
+//! over repetitions, the two modes alternating), their ratio, and where an update's time
+//! goes. Run with `cargo bench -p armarl-launch`. In test mode (`cargo test --benches`, or
+//! `cargo bench -- --test`) it runs each case once on a tiny run, to show that it works.
 //!
 //! The figures come from each run's `timing.csv` (the BS's clocks and the agents'
 //! forward/backward clocks), so process start-up is not counted.
@@ -8,6 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// Repetitions of each mode in a measurement.
 const REPS: usize = 3;
 
 fn workspace() -> PathBuf {
@@ -76,22 +79,40 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    // `cargo bench` passes --bench; `cargo test --benches` does not.
+    let test_mode = args.iter().any(|a| a == "--test") || !args.iter().any(|a| a == "--bench");
     let bin = armarl();
     let dir = std::env::temp_dir().join(format!("armarl-bench-cluster-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a temp dir");
-    // The default model and learner; a batch of 8 so that most episodes carry an update.
-    let config = dir.join("bench.toml");
+    for preset in ["default", "paper"] {
+        measure(&bin, &dir, preset, test_mode);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One preset's table: both modes, `REPS` times each (once in test mode).
+fn measure(bin: &Path, dir: &Path, preset: &str, test_mode: bool) {
+    // The preset's model and learner; a batch of 8 so that most episodes carry an update.
+    let (reps, epochs, train, eval, batch) = if test_mode {
+        (1, 1, 3, 1, 2)
+    } else {
+        (REPS, 3, 20, 2, 8)
+    };
+    let config = dir.join(format!("{preset}.toml"));
     std::fs::write(
         &config,
-        "preset = \"default\"\n[learning]\nbatch_episodes = 8\n[epochs]\ncount = 3\ntrain_episodes = 20\neval_episodes = 2\n",
+        format!(
+            "preset = \"{preset}\"\n[learning]\nbatch_episodes = {batch}\n[epochs]\ncount = {epochs}\ntrain_episodes = {train}\neval_episodes = {eval}\n"
+        ),
     )
     .expect("the config is written");
     let mut runs: [Vec<Timing>; 2] = [Vec::new(), Vec::new()];
     let modes = ["in-process", "multi-process"];
-    for rep in 0..REPS {
+    for rep in 0..reps {
         for (m, mode) in modes.iter().enumerate() {
-            let out = dir.join(format!("{mode}-{rep}"));
-            let mut cmd = Command::new(&bin);
+            let out = dir.join(format!("{preset}-{mode}-{rep}"));
+            let mut cmd = Command::new(bin);
             cmd.args(["train", "--quiet", "--config"])
                 .arg(&config)
                 .arg("--out")
@@ -102,14 +123,21 @@ fn main() {
             let o = cmd.output().expect("armarl runs");
             assert!(
                 o.status.success(),
-                "{mode}: {}",
+                "{preset}, {mode}: {}",
                 String::from_utf8_lossy(&o.stderr)
             );
             runs[m].push(read_timing(&out));
         }
     }
     let per = |m: usize, f: &dyn Fn(&Timing) -> f64| median(runs[m].iter().map(f).collect());
-    println!("cluster training, default model, 3 epochs × 20 episodes, batch 8; medians of {REPS}");
+    let test = if test_mode {
+        " (test mode: one tiny run each)"
+    } else {
+        ""
+    };
+    println!(
+        "cluster training, {preset} preset's model, {epochs} epochs × {train} episodes, batch {batch}; medians of {reps}{test}"
+    );
     println!("{:<14} {:>10} {:>10}", "mode", "updates/s", "slots/s");
     let mut rates = Vec::new();
     for (m, mode) in modes.iter().enumerate() {
@@ -137,5 +165,4 @@ fn main() {
             (total - wait - bs).max(0.0)
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
