@@ -32,17 +32,17 @@ fn config_with(ports: usize, peer_timeout_s: f64) -> String {
 }
 
 /// A seeded stream for the kill moments (splitmix64): "random", and the same each run.
-struct Moments(u64);
+pub(crate) struct Moments(pub(crate) u64);
 
 impl Moments {
-    fn next(&mut self) -> u64 {
+    pub(crate) fn next(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
     }
-    fn below(&mut self, n: u64) -> u64 {
+    pub(crate) fn below(&mut self, n: u64) -> u64 {
         self.next() % n
     }
 }
@@ -76,14 +76,14 @@ fn reference() -> &'static str {
     })
 }
 
-fn rows(out: &Path) -> usize {
+pub(crate) fn rows(out: &Path) -> usize {
     read_or_empty(&out.join("metrics.csv"))
         .lines()
         .count()
         .saturating_sub(1)
 }
 
-fn wait_until(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
+pub(crate) fn wait_until(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
     let start = Instant::now();
     while !done() {
         assert!(start.elapsed() < timeout, "timed out waiting for {what}");
@@ -92,7 +92,7 @@ fn wait_until(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
 }
 
 /// The pid of a running role from `<run>/processes`.
-fn pid_of(out: &Path, role: &str) -> Option<i32> {
+pub(crate) fn pid_of(out: &Path, role: &str) -> Option<i32> {
     read_or_empty(&out.join("processes"))
         .lines()
         .filter_map(|l| {
@@ -112,7 +112,7 @@ fn running_pid(out: &Path, role: &str) -> i32 {
     pid.expect("waited for")
 }
 
-fn sigkill(pid: i32) {
+pub(crate) fn sigkill(pid: i32) {
     let status = Command::new("kill")
         .args(["-KILL", &pid.to_string()])
         .status()
@@ -120,7 +120,7 @@ fn sigkill(pid: i32) {
     assert!(status.success(), "kill -KILL {pid}");
 }
 
-fn restarts(out: &Path) -> Vec<String> {
+pub(crate) fn restarts(out: &Path) -> Vec<String> {
     read_or_empty(&out.join("events.log"))
         .lines()
         .filter(|l| {
@@ -405,7 +405,7 @@ fn signal(pid: i32, sig: &str) {
 
 /// The epoch named by a restart line of `events.log` ("after epoch N's checkpoints"),
 /// None for a restart from the start.
-fn restarted_after(line: &str) -> Option<u64> {
+pub(crate) fn restarted_after(line: &str) -> Option<u64> {
     line.split("after epoch ")
         .nth(1)?
         .split('\'')

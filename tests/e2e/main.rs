@@ -5,4 +5,5 @@ mod damage;
 mod experiment;
 mod faults;
 mod model_report;
+mod soak;
 mod train;

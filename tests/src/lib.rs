@@ -102,8 +102,11 @@ pub struct SmallConfig {
     pub train: usize,
     pub eval: usize,
     pub peer_timeout_s: f64,
-    /// When set, every role is restarted on failure (3 times) after this backoff.
+    /// When set, every role is restarted on failure (`max_restarts` times) after this
+    /// backoff.
     pub restart_backoff_s: Option<f64>,
+    /// Restarts allowed per process when `restart_backoff_s` is set.
+    pub max_restarts: u32,
 }
 
 impl Default for SmallConfig {
@@ -118,6 +121,7 @@ impl Default for SmallConfig {
             eval: 3,
             peer_timeout_s: 15.0,
             restart_backoff_s: None,
+            max_restarts: 3,
         }
     }
 }
@@ -134,6 +138,7 @@ impl SmallConfig {
             eval,
             peer_timeout_s,
             restart_backoff_s,
+            max_restarts,
         } = self;
         let mut t = format!(
             r#"preset = "default"
@@ -160,7 +165,7 @@ peer_timeout_s = {peer_timeout_s:?}
         if let Some(backoff) = restart_backoff_s {
             for role in ["bs", "world", "agents"] {
                 t.push_str(&format!(
-                    "[cluster.restart.{role}]\npolicy = \"on-failure\"\nmax_restarts = 3\nbackoff_s = {backoff:?}\n"
+                    "[cluster.restart.{role}]\npolicy = \"on-failure\"\nmax_restarts = {max_restarts}\nbackoff_s = {backoff:?}\n"
                 ));
             }
         }
