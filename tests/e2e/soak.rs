@@ -3,7 +3,9 @@
 //! times, and damages one checkpoint once (a bit flipped in the latest epoch while the
 //! launcher is dead). The run ends with the uninterrupted run's `metrics.csv` byte for
 //! byte, every kill accounted for in `events.log`, and no shared memory of any of its
-//! clusters left. Ignored in the default suite (it takes a few minutes); `.ci/run` runs it:
+//! clusters left. Ignored in the default suite, so that its kills and its timing run on
+//! their own rather than beside the other e2e tests (alone it takes about half a minute on
+//! the 2-core machine); `.ci/run` runs it:
 //! `cargo test --release -p armarl-tests --test e2e -- --ignored soak`.
 
 use std::collections::BTreeSet;
@@ -126,7 +128,7 @@ fn count(events: &str, needle: &str) -> usize {
 }
 
 #[test]
-#[ignore = "a soak test of a few minutes; .ci/run runs it"]
+#[ignore = "the soak test runs on its own: .ci/run runs it with --ignored soak"]
 fn soak_22_seeded_kills_of_any_role_and_a_damaged_checkpoint_leave_identical_metrics() {
     let dir = TempDir::new("soak");
     let config = dir.write("soak.toml", &config());
