@@ -287,10 +287,18 @@ fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
     let kept: Vec<u64> = [Some(latest), latest.checked_sub(1)]
         .into_iter()
         .flatten()
-        .filter(|&e| epoch_dir(&checkpoints, e).is_dir())
         .collect();
     let mut damaged = Vec::new();
     for epoch in kept {
+        let folder = epoch_dir(&checkpoints, epoch);
+        if !folder.is_dir() {
+            // The epoch before the latest is gone only if it never was (epoch 0) or was
+            // removed by hand; the latest's folder must be there.
+            if epoch == latest {
+                damaged.push(format!("{} does not exist", folder.display()));
+            }
+            continue;
+        }
         match check_epoch(c, dir, epoch) {
             Ok(()) => {
                 if !damaged.is_empty() {
@@ -307,14 +315,7 @@ fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
             Err(why) => damaged.push(why),
         }
     }
-    let what = if damaged.is_empty() {
-        format!(
-            "checkpoints/latest names epoch {latest}, but {} does not exist",
-            epoch_dir(&checkpoints, latest).display()
-        )
-    } else {
-        damaged.join("\n  ")
-    };
+    let what = damaged.join("\n  ");
     append_event(
         dir,
         &format!(
