@@ -148,6 +148,7 @@ pub fn is_fatal(e: &anyhow::Error) -> bool {
                     AgentRoleError::Checkpoint(_)
                         | AgentRoleError::Index { .. }
                         | AgentRoleError::NoCheckpointDir { .. }
+                        | AgentRoleError::NoAdvice { .. }
                         | AgentRoleError::Join(JoinError::Refused { .. })
                 )
             )
