@@ -105,8 +105,10 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
         );
         // The score puts the mean MSE on the straight (0) to oracle (1) scale.
         let own = (straight - mean) / (straight - oracle);
-        // (Both from values printed to 4 decimals.)
-        assert!((score - own).abs() < 1e-3, "{r:?} vs {own}");
+        // (Both from values printed to 4 decimals: a rounding of 5e-5 in an MSE moves the
+        // score by 5e-5 / (straight − oracle).)
+        let tolerance = 1e-3 * (1.0 + own.abs()) + 2e-4 / (straight - oracle);
+        assert!((score - own).abs() < tolerance, "{r:?} vs {own}");
     }
     assert_eq!(
         rows.iter().map(|r| (r[0], r[2])).collect::<Vec<_>>(),

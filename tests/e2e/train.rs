@@ -213,7 +213,8 @@ fn comm_counts_equal_the_sizes_the_protocol_defines() {
             .map(|v| v.parse().unwrap())
             .collect()
     };
-    let episodes = EPOCHS * (TRAIN + EVAL);
+    // SmallConfig's final evaluation plays as many episodes as each epoch's.
+    let episodes = EPOCHS * (TRAIN + EVAL) + EVAL;
     let slots = (episodes * SLOTS) as u64;
     // one update per training episode once the replay holds a batch
     let updates = (EPOCHS * TRAIN - BATCH + 1) as u64;
