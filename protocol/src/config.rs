@@ -286,6 +286,20 @@ pub enum Algo {
 }
 
 impl Algo {
+    /// Every scheme and reference policy, in [`Self::NAMES`] order.
+    pub const ALL: [Algo; 10] = [
+        Self::Ar,
+        Self::Vd,
+        Self::Iql,
+        Self::NoTransformer,
+        Self::NoRnn,
+        Self::NoFas,
+        Self::Heuristic,
+        Self::Straight,
+        Self::Oracle,
+        Self::OracleIndependent,
+    ];
+
     pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic | straight | oracle | oracle_independent";
 
     /// Whether the scheme trains networks (the reference policies do not).
@@ -1340,23 +1354,21 @@ mod tests {
     fn the_reference_policies_are_schemes_that_do_not_learn() {
         let c = RunConfig::from_toml_str("[learning]\nalgo = \"oracle_independent\"\n").unwrap();
         assert_eq!(c.learning.algo, Algo::OracleIndependent);
-        assert!(c.learning.algo.is_oracle() && !c.learning.algo.learns());
-        for a in [
-            Algo::Ar,
-            Algo::Vd,
-            Algo::Iql,
-            Algo::NoTransformer,
-            Algo::NoRnn,
-            Algo::NoFas,
-        ] {
-            assert!(a.learns() && !a.is_oracle(), "{a:?}");
+        let names: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
+        assert_eq!(names.join(" | "), Algo::NAMES);
+        for a in Algo::ALL {
             let named: Algo = toml::Value::String(a.name().into()).try_into().unwrap();
             assert_eq!(named, a);
-        }
-        for a in [Algo::Heuristic, Algo::Straight] {
-            assert!(!a.learns() && !a.is_oracle(), "{a:?}");
-            let named: Algo = toml::Value::String(a.name().into()).try_into().unwrap();
-            assert_eq!(named, a);
+            let reference = matches!(
+                a,
+                Algo::Heuristic | Algo::Straight | Algo::Oracle | Algo::OracleIndependent
+            );
+            assert_eq!(a.learns(), !reference, "{a:?}");
+            assert_eq!(
+                a.is_oracle(),
+                matches!(a, Algo::Oracle | Algo::OracleIndependent),
+                "{a:?}"
+            );
         }
     }
 }

@@ -788,15 +788,7 @@ fn valid_config() -> impl Strategy<Value = RunConfig> {
         prop::array::uniform2(0.1..=86_400.0f64),
     );
     let learning = (
-        prop::sample::select(vec![
-            Algo::Ar,
-            Algo::Vd,
-            Algo::Iql,
-            Algo::NoTransformer,
-            Algo::NoRnn,
-            Algo::NoFas,
-            Algo::Heuristic,
-        ]),
+        prop::sample::select(Algo::ALL.to_vec()),
         prop::sample::select(vec![QHead::Joint, QHead::Factorised]),
         any::<bool>(),
         (1usize..=4096, 1usize..=64, 1usize..=64, any::<Index>()),

@@ -489,19 +489,7 @@ fn role(dir: &Path, run: &str, name: &str, args: &[&str]) -> Child {
 }
 
 fn shm_files(run: &str) -> Vec<std::path::PathBuf> {
-    let prefix = format!("armarl_{run}_");
-    let mut found = Vec::new();
-    for d in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
-        if let Ok(entries) = std::fs::read_dir(d) {
-            found.extend(
-                entries
-                    .flatten()
-                    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-                    .map(|e| e.path()),
-            );
-        }
-    }
-    found
+    armarl_tests::shared_memory_files(run)
 }
 
 /// A cluster started role by role, without a launcher, under run id `tag | pid`: the BS,

@@ -100,28 +100,6 @@ fn kill_role(out: &Path, role: &str, ended: &BTreeSet<String>) -> String {
     killed.expect("waited for")
 }
 
-/// Files of the run prefix `armarl_<run>_` in the places iceoryx2 writes to.
-fn shared_memory_of(run: &str) -> Vec<std::path::PathBuf> {
-    let prefix = format!("armarl_{run}_");
-    let mut found = Vec::new();
-    fn walk(dir: &Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, prefix, found);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(p);
-            }
-        }
-    }
-    for d in ["/dev/shm", "/tmp/iceoryx2"] {
-        walk(Path::new(d), &prefix, &mut found);
-    }
-    found
-}
 
 fn count(events: &str, needle: &str) -> usize {
     events.lines().filter(|l| l.contains(needle)).count()
@@ -258,6 +236,6 @@ fn soak_22_seeded_kills_of_any_role_and_a_damaged_checkpoint_leave_identical_met
         runs.len()
     );
     // No cluster of the run left shared memory behind.
-    let left: Vec<_> = runs.iter().flat_map(|r| shared_memory_of(r)).collect();
+    let left: Vec<_> = runs.iter().flat_map(|r| armarl_tests::shared_memory_files(r)).collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }

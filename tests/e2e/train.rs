@@ -92,25 +92,7 @@ pub(crate) fn read(path: &Path) -> String {
 /// Files of the run's prefix in the places iceoryx2 writes to.
 pub(crate) fn leftovers(run_dir: &Path) -> Vec<PathBuf> {
     let run_id = read(&run_dir.join("run_id")).trim().to_string();
-    let prefix = format!("armarl_{run_id}_");
-    let mut found = Vec::new();
-    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, prefix, found);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(p);
-            }
-        }
-    }
-    for d in ["/dev/shm", "/tmp/iceoryx2"] {
-        walk(Path::new(d), &prefix, &mut found);
-    }
-    found
+    armarl_tests::shared_memory_files(&run_id)
 }
 
 #[test]

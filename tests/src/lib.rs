@@ -173,3 +173,27 @@ peer_timeout_s = {peer_timeout_s:?}
         t
     }
 }
+
+/// Files of the run `run_id`'s prefix `armarl_<run id>_` in the places iceoryx2 writes to
+/// (`/dev/shm` and `/tmp/iceoryx2`, searched through).
+pub fn shared_memory_files(run_id: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix, found);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(p);
+            }
+        }
+    }
+    let prefix = format!("armarl_{run_id}_");
+    let mut found = Vec::new();
+    for d in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(Path::new(d), &prefix, &mut found);
+    }
+    found
+}
