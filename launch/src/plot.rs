@@ -126,6 +126,8 @@ impl Figure for ErrorPlot<'_> {
         }
         chart
             .configure_series_labels()
+            // The errors and the references lie well above 0: the space below is free.
+            .position(SeriesLabelPosition::LowerRight)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()

@@ -100,7 +100,6 @@ fn kill_role(out: &Path, role: &str, ended: &BTreeSet<String>) -> String {
     killed.expect("waited for")
 }
 
-
 fn count(events: &str, needle: &str) -> usize {
     events.lines().filter(|l| l.contains(needle)).count()
 }
@@ -236,6 +235,9 @@ fn soak_22_seeded_kills_of_any_role_and_a_damaged_checkpoint_leave_identical_met
         runs.len()
     );
     // No cluster of the run left shared memory behind.
-    let left: Vec<_> = runs.iter().flat_map(|r| armarl_tests::shared_memory_files(r)).collect();
+    let left: Vec<_> = runs
+        .iter()
+        .flat_map(|r| armarl_tests::shared_memory_files(r))
+        .collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }
