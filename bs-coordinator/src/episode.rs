@@ -267,6 +267,44 @@ impl FinalEvaluation {
         )
     }
 
+    /// Reads what [`Self::csv`] wrote (columns found by name); `None` for another text.
+    pub fn parse(text: &str) -> Option<Self> {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next()?.split(',').collect();
+        let row: Vec<f64> = lines
+            .next()?
+            .split(',')
+            .map(|v| v.parse().ok())
+            .collect::<Option<_>>()?;
+        if row.len() != header.len() {
+            return None;
+        }
+        let get = |name: &str| header.iter().position(|h| *h == name).map(|i| row[i]);
+        Some(Self {
+            episodes: get("episodes")? as u64,
+            slots: get("slots")? as u64,
+            mean_error_m: get("mean_error_m")?,
+            mse_m2: get("mse_m2")?,
+            error_p99_m: get("error_p99_m")?,
+            deadline_miss_rate: get("deadline_miss_rate")?,
+            violations_per_episode: get("violations_per_episode")?,
+            diagnostics: Diagnostics {
+                error_median_m: get("error_median_m")?,
+                error_p95_m: get("error_p95_m")?,
+                mse_4plus_m2: get("mse_4plus_m2")?,
+                mse_3_m2: get("mse_3_m2")?,
+                mse_2minus_m2: get("mse_2minus_m2")?,
+                share_4plus: get("share_4plus")?,
+                share_3: get("share_3")?,
+                share_2minus: get("share_2minus")?,
+                predicted_mse_m2: get("predicted_mse_m2")?,
+                active_to_target_m: get("active_to_target_m")?,
+                passive_to_target_m: get("passive_to_target_m")?,
+                passive_to_bs_m: get("passive_to_bs_m")?,
+            },
+        })
+    }
+
     /// The header and the row, each ending in a newline.
     pub fn csv(&self) -> String {
         format!(
@@ -647,6 +685,17 @@ mod tests {
         );
         // Its geometry, too, whatever the estimator made of it.
         assert!(oracle.predicted_mse_m2() < straight.predicted_mse_m2());
+    }
+
+    #[test]
+    fn a_final_evaluation_reads_back_what_it_wrote() {
+        let c = RunConfig::default_preset();
+        let t = reference_totals(&c, Reference::Straight, final_ids(&c).take(3)).unwrap();
+        let e = FinalEvaluation::of(&t);
+        let back = FinalEvaluation::parse(&e.csv()).unwrap();
+        assert_eq!(back.csv(), e.csv());
+        assert_eq!(back.episodes, 3);
+        assert_eq!(FinalEvaluation::parse("episodes\n1,2\n"), None);
     }
 
     #[test]

@@ -285,10 +285,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 outcome.random_error_m,
                 outcome.final_error_m / outcome.random_error_m
             );
-            println!(
-                "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score\n{}",
-                outcome.table.trim_end()
-            );
+            println!("{}", outcome.table.trim_end());
             if outcome.restarts > 0 {
                 let times = if outcome.restarts == 1 {
                     "once"
@@ -305,7 +302,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 );
             }
             println!(
-                "results in {}: metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, checkpoints/, logs/",
+                "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, checkpoints/, logs/",
                 outcome.run_dir.display()
             );
         }

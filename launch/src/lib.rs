@@ -11,7 +11,8 @@
 //! - [`swap`]: `armarl swap`: asks a running launcher to replace an agent.
 //! - [`housekeeping`]: the run folder's lock, and shared memory of dead runs.
 //! - [`comm`]: `comm.csv` from every role's send counts.
-//! - [`plot`]: the error-per-epoch plot (PNG and SVG).
+//! - [`plot`]: the run's plots: the error per epoch and its decomposition (PNG and SVG).
+//! - [`references`]: a finished run beside the reference policies on the same episodes.
 //! - [`experiment`]: `armarl experiment`: a paper figure as a set of cached training runs.
 //! - [`figures`]: an experiment's aggregates, figure and measured claims.
 
@@ -23,6 +24,7 @@ pub mod figures;
 pub mod housekeeping;
 pub mod model_report;
 pub mod plot;
+pub mod references;
 pub mod roles;
 pub mod swap;
 pub mod train;

@@ -371,11 +371,12 @@ pub fn append_event(dir: &Path, line: &str) {
     }
 }
 
-/// The results of a finished run: comm.csv, the references, the plot, the summary.
+/// The results of a finished run: comm.csv, the references, the plots, the summary.
 fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome> {
-    use armarl_bs_coordinator::episode::{
-        FinalEvaluation, Reference, eval_ids, final_ids, reference_totals, score,
+    use crate::references::{
+        REFERENCES_FILE, ReferenceTable, TABLE_HEADER, plot_lines, read_final_evaluation,
     };
+    use armarl_bs_coordinator::episode::Reference;
     let c = &options.config;
     let dir = &options.out;
     let errors = crate::plot::read_errors(dir)?;
@@ -384,126 +385,46 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         .map(|&(_, e)| e)
         .with_context(|| format!("{} has no epoch row", dir.join("metrics.csv").display()))?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
-    let final_path = dir.join(armarl_bs_coordinator::role::FINAL_EVAL_FILE);
-    let column = |name: &str| -> anyhow::Result<f64> {
-        crate::plot::metrics_column(&final_path, name)?
-            .first()
-            .copied()
-            .with_context(|| format!("{} has no row", final_path.display()))
-    };
-    let run_mse = column("mse_m2")?;
-    let run_row = [
-        column("mean_error_m")?,
-        run_mse,
-        column("error_median_m")?,
-        column("error_p95_m")?,
-        column("deadline_miss_rate")?,
-    ];
-    // The references on the same final episodes, and on the per-epoch ones for the plot.
-    let mut references = Vec::new();
-    let mut lines = Vec::new();
-    for r in Reference::ALL {
-        let on_final = reference_totals(c, r, final_ids(c))
-            .with_context(|| format!("evaluating the {} policy", r.name()))?;
-        references.push((r, FinalEvaluation::of(&on_final)));
-        if r != Reference::OracleIndependent {
-            let on_eval = reference_totals(c, r, eval_ids(c))
-                .with_context(|| format!("evaluating the {} policy", r.name()))?;
-            lines.push((r.name(), on_eval.mean_error_m()));
-        }
-    }
-    let mse_of = |want: Reference| {
-        references
-            .iter()
-            .find(|(r, _)| *r == want)
-            .map_or(f64::NAN, |(_, e)| e.mse_m2)
-    };
-    let (straight, oracle) = (mse_of(Reference::Straight), mse_of(Reference::Oracle));
-    let labelled: Vec<(&str, f64)> = lines
-        .iter()
-        .map(|&(name, e)| {
-            (
-                if name == "random" {
-                    "random policy"
-                } else {
-                    name
-                },
-                e,
-            )
-        })
-        .collect();
-    crate::plot::plot_errors(dir, &errors, &labelled).context("plotting the error per epoch")?;
-    crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
-    let mut csv = String::from(
-        "policy,mean_error_m,mse_m2,error_median_m,error_p95_m,error_p99_m,deadline_miss_rate,score\n",
-    );
-    let mut table = String::new();
-    let algo = c.learning.algo.name();
-    let mut row = |name: &str, e: [f64; 5], p99: f64| {
-        let sc = score(e[1], straight, oracle);
-        csv.push_str(&format!(
-            "{name},{},{},{},{},{p99},{},{sc}\n",
-            e[0], e[1], e[2], e[3], e[4]
-        ));
-        table.push_str(&format!(
-            "  {name:<20} {:>9.3} {:>11.2} {:>9.3} {:>9.3} {:>8.2} % {:>7.3}\n",
-            e[0],
-            e[1],
-            e[2],
-            e[3],
-            100.0 * e[4],
-            sc
-        ));
-    };
-    row(
-        &format!("{algo} (this run)"),
-        run_row,
-        column("error_p99_m")?,
-    );
-    for (r, e) in &references {
-        row(
-            r.name(),
-            [
-                e.mean_error_m,
-                e.mse_m2,
-                e.diagnostics.error_median_m,
-                e.diagnostics.error_p95_m,
-                e.deadline_miss_rate,
-            ],
-            e.error_p99_m,
+    if !options.quiet {
+        eprintln!(
+            "evaluating the reference policies on the {} final episodes",
+            c.epochs.final_episodes
         );
     }
-    armarl_nn::checkpoint::write_atomic(&dir.join(REFERENCES_FILE), csv.as_bytes())
+    let table = ReferenceTable::evaluate(c, read_final_evaluation(dir)?)?;
+    crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
+        .context("plotting the error per epoch")?;
+    crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
+    armarl_nn::checkpoint::write_atomic(&dir.join(REFERENCES_FILE), table.csv().as_bytes())
         .context("writing references.csv")?;
-    let run_score = score(run_mse, straight, oracle);
-    let random_error_m = references
-        .iter()
-        .find(|(r, _)| *r == Reference::Random)
-        .map_or(f64::NAN, |(_, e)| e.mean_error_m);
+    let run = *table.run();
     let outcome = TrainOutcome {
         run_dir: dir.clone(),
-        final_error_m: run_row[0],
-        final_mse_m2: run_mse,
-        random_error_m,
-        score: run_score,
+        final_error_m: run.mean_error_m,
+        final_mse_m2: run.mse_m2,
+        random_error_m: table
+            .of(Reference::Random)
+            .map_or(f64::NAN, |e| e.mean_error_m),
+        score: table.score(run.mse_m2),
         last_epoch_error_m,
         restarts,
-        table: table.clone(),
+        table: format!("{TABLE_HEADER}\n{}", table.text()),
     };
     std::fs::write(
         dir.join("summary.txt"),
         format!(
             "final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
              score: {:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
-             on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score\n{table}\
+             {}\
              last epoch's evaluation mean error: {:.3} m ({} episodes)\n\
              clusters restarted after a process died: {restarts}\n",
             c.epochs.final_episodes,
-            run_row[0],
-            run_mse,
-            run_row[2],
-            run_row[3],
-            run_score,
+            run.mean_error_m,
+            run.mse_m2,
+            run.diagnostics.error_median_m,
+            run.diagnostics.error_p95_m,
+            outcome.score,
+            outcome.table,
             last_epoch_error_m,
             c.epochs.eval_episodes,
         ),
@@ -511,6 +432,3 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     .context("writing summary.txt")?;
     Ok(outcome)
 }
-
-/// The references' table of a run folder: one row per policy on the final episodes.
-pub const REFERENCES_FILE: &str = "references.csv";
