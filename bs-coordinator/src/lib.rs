@@ -8,6 +8,8 @@
 //! - [`positioning`]: the weighted Gauss–Newton/LM solver, the per-slot estimator with its
 //!   constant-velocity fallback, and Theorem 1 / Proposition 1.
 //! - [`reward`]: the shared reward of a slot.
+//! - [`tallies`]: an evaluation's tallies, its error diagnostics, the final evaluation's row
+//!   and the score.
 //! - [`tracker`]: the tracking BS, an EKF over the target's position and velocity.
 //! - [`role`]: the `bs` process: admission, the schedule, updates, metrics and checkpoints.
 
@@ -20,4 +22,5 @@ pub mod learner;
 pub mod positioning;
 pub mod reward;
 pub mod role;
+pub mod tallies;
 pub mod tracker;

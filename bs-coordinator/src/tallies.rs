@@ -1,0 +1,322 @@
+//! What an evaluation adds up to: an episode's or an epoch's tallies ([`Totals`]), where
+//! its error comes from ([`Diagnostics`], `metrics.csv`'s columns), the final evaluation's
+//! row ([`FinalEvaluation`], `final_eval.csv`), and the score between straight flight and
+//! the oracle.
+
+/// Tallies of one episode, or of several added together: what an epoch's metrics are
+/// computed from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Totals {
+    pub episodes: u64,
+    pub slots: u64,
+    pub error_sum_m: f64,
+    pub sq_error_sum_m2: f64,
+    pub reward_sum: f64,
+    /// Reports sent, and those that missed their deadline.
+    pub reports: u64,
+    pub missed: u64,
+    pub violations: u64,
+    /// Every slot's error (m), in order: the median and percentiles come from these.
+    pub errors_m: Vec<f64>,
+    /// Squared errors and slots by the reports that arrived: [`DeliveredBucket`] order.
+    pub sq_error_by_delivered: [f64; 3],
+    pub slots_by_delivered: [u64; 3],
+    /// The slots' predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` at the truth, summed over the slots whose
+    /// geometry had one.
+    pub predicted_mse_sum_m2: f64,
+    pub predicted_slots: u64,
+    /// Distances summed over slots: the active UAV to the target, the passive UAVs (their
+    /// mean) to the target and to the BS.
+    pub active_to_target_sum_m: f64,
+    pub passive_to_target_sum_m: f64,
+    pub passive_to_bs_sum_m: f64,
+}
+
+/// The slots' classes by how many reports reached the BS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeliveredBucket {
+    /// Four or more: over-determined.
+    FourOrMore = 0,
+    /// Exactly three: determined, no redundancy.
+    Three = 1,
+    /// Two or fewer: the least squares cannot position.
+    TwoOrFewer = 2,
+}
+
+impl DeliveredBucket {
+    pub fn of(delivered: usize) -> Self {
+        match delivered {
+            0..=2 => Self::TwoOrFewer,
+            3 => Self::Three,
+            _ => Self::FourOrMore,
+        }
+    }
+}
+
+/// The `q`-quantile (0 ≤ q ≤ 1) of `values` by linear interpolation between order
+/// statistics (numpy's default); NaN for no values.
+pub fn quantile(values: &[f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+}
+
+impl Totals {
+    /// Adds another set of tallies (an episode's to an epoch's).
+    pub fn add(&mut self, o: &Totals) {
+        self.episodes += o.episodes;
+        self.slots += o.slots;
+        self.error_sum_m += o.error_sum_m;
+        self.sq_error_sum_m2 += o.sq_error_sum_m2;
+        self.reward_sum += o.reward_sum;
+        self.reports += o.reports;
+        self.missed += o.missed;
+        self.violations += o.violations;
+        self.errors_m.extend_from_slice(&o.errors_m);
+        for b in 0..3 {
+            self.sq_error_by_delivered[b] += o.sq_error_by_delivered[b];
+            self.slots_by_delivered[b] += o.slots_by_delivered[b];
+        }
+        self.predicted_mse_sum_m2 += o.predicted_mse_sum_m2;
+        self.predicted_slots += o.predicted_slots;
+        self.active_to_target_sum_m += o.active_to_target_sum_m;
+        self.passive_to_target_sum_m += o.passive_to_target_sum_m;
+        self.passive_to_bs_sum_m += o.passive_to_bs_sum_m;
+    }
+
+    fn per_slot(&self, sum: f64) -> f64 {
+        sum / self.slots.max(1) as f64
+    }
+
+    pub fn mean_error_m(&self) -> f64 {
+        self.per_slot(self.error_sum_m)
+    }
+
+    pub fn mse_m2(&self) -> f64 {
+        self.per_slot(self.sq_error_sum_m2)
+    }
+
+    pub fn mean_reward(&self) -> f64 {
+        self.per_slot(self.reward_sum)
+    }
+
+    /// Share of the reports that missed their deadline.
+    pub fn miss_rate(&self) -> f64 {
+        self.missed as f64 / self.reports.max(1) as f64
+    }
+
+    pub fn violations_per_episode(&self) -> f64 {
+        self.violations as f64 / self.episodes.max(1) as f64
+    }
+
+    /// The `q`-quantile of the per-slot error (m).
+    pub fn error_quantile_m(&self, q: f64) -> f64 {
+        quantile(&self.errors_m, q)
+    }
+
+    /// MSE (m²) over the slots of one class; NaN when there was none.
+    pub fn mse_by_delivered_m2(&self, b: DeliveredBucket) -> f64 {
+        let n = self.slots_by_delivered[b as usize];
+        if n == 0 {
+            f64::NAN
+        } else {
+            self.sq_error_by_delivered[b as usize] / n as f64
+        }
+    }
+
+    /// Share of the slots in one class.
+    pub fn share_by_delivered(&self, b: DeliveredBucket) -> f64 {
+        self.slots_by_delivered[b as usize] as f64 / self.slots.max(1) as f64
+    }
+
+    /// Mean predicted MSE of the slots' geometry at the truth (m²); NaN when none had one.
+    pub fn predicted_mse_m2(&self) -> f64 {
+        if self.predicted_slots == 0 {
+            f64::NAN
+        } else {
+            self.predicted_mse_sum_m2 / self.predicted_slots as f64
+        }
+    }
+
+    pub fn active_to_target_m(&self) -> f64 {
+        self.per_slot(self.active_to_target_sum_m)
+    }
+
+    pub fn passive_to_target_m(&self) -> f64 {
+        self.per_slot(self.passive_to_target_sum_m)
+    }
+
+    pub fn passive_to_bs_m(&self) -> f64 {
+        self.per_slot(self.passive_to_bs_sum_m)
+    }
+}
+
+/// Where an evaluation's error comes from: `metrics.csv`'s diagnostic columns, in
+/// [`Diagnostics::HEADER`] order. NaN where a class had no slot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    pub error_median_m: f64,
+    pub error_p95_m: f64,
+    /// MSE (m²) and share of the slots with 4 or more, exactly 3, and 2 or fewer reports.
+    pub mse_4plus_m2: f64,
+    pub mse_3_m2: f64,
+    pub mse_2minus_m2: f64,
+    pub share_4plus: f64,
+    pub share_3: f64,
+    pub share_2minus: f64,
+    /// Mean `Tr((WᵀΣ⁻¹W)⁻¹)` of all the slot's reports at the truth (m²): what the geometry
+    /// allowed, whatever the estimator did.
+    pub predicted_mse_m2: f64,
+    pub active_to_target_m: f64,
+    pub passive_to_target_m: f64,
+    pub passive_to_bs_m: f64,
+}
+
+impl Diagnostics {
+    pub const HEADER: &'static str = "error_median_m,error_p95_m,mse_4plus_m2,mse_3_m2,mse_2minus_m2,share_4plus,share_3,share_2minus,predicted_mse_m2,active_to_target_m,passive_to_target_m,passive_to_bs_m";
+
+    pub fn of(t: &Totals) -> Self {
+        use DeliveredBucket::*;
+        Self {
+            error_median_m: t.error_quantile_m(0.5),
+            error_p95_m: t.error_quantile_m(0.95),
+            mse_4plus_m2: t.mse_by_delivered_m2(FourOrMore),
+            mse_3_m2: t.mse_by_delivered_m2(Three),
+            mse_2minus_m2: t.mse_by_delivered_m2(TwoOrFewer),
+            share_4plus: t.share_by_delivered(FourOrMore),
+            share_3: t.share_by_delivered(Three),
+            share_2minus: t.share_by_delivered(TwoOrFewer),
+            predicted_mse_m2: t.predicted_mse_m2(),
+            active_to_target_m: t.active_to_target_m(),
+            passive_to_target_m: t.passive_to_target_m(),
+            passive_to_bs_m: t.passive_to_bs_m(),
+        }
+    }
+
+    /// The values in [`Self::HEADER`] order, comma-separated.
+    pub fn csv(&self) -> String {
+        [
+            self.error_median_m,
+            self.error_p95_m,
+            self.mse_4plus_m2,
+            self.mse_3_m2,
+            self.mse_2minus_m2,
+            self.share_4plus,
+            self.share_3,
+            self.share_2minus,
+            self.predicted_mse_m2,
+            self.active_to_target_m,
+            self.passive_to_target_m,
+            self.passive_to_bs_m,
+        ]
+        .map(|v| v.to_string())
+        .join(",")
+    }
+}
+
+/// The final evaluation's figures: `final_eval.csv`'s one row (and a reference policy's,
+/// on the same episodes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FinalEvaluation {
+    pub episodes: u64,
+    pub slots: u64,
+    pub mean_error_m: f64,
+    pub mse_m2: f64,
+    pub error_p99_m: f64,
+    pub deadline_miss_rate: f64,
+    pub violations_per_episode: f64,
+    pub diagnostics: Diagnostics,
+}
+
+impl FinalEvaluation {
+    pub fn of(t: &Totals) -> Self {
+        Self {
+            episodes: t.episodes,
+            slots: t.slots,
+            mean_error_m: t.mean_error_m(),
+            mse_m2: t.mse_m2(),
+            error_p99_m: t.error_quantile_m(0.99),
+            deadline_miss_rate: t.miss_rate(),
+            violations_per_episode: t.violations_per_episode(),
+            diagnostics: Diagnostics::of(t),
+        }
+    }
+
+    pub fn header() -> String {
+        format!(
+            "episodes,slots,mean_error_m,mse_m2,error_p99_m,deadline_miss_rate,violations_per_episode,{}",
+            Diagnostics::HEADER
+        )
+    }
+
+    /// Reads what [`Self::csv`] wrote (columns found by name); `None` for another text.
+    pub fn parse(text: &str) -> Option<Self> {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next()?.split(',').collect();
+        let row: Vec<f64> = lines
+            .next()?
+            .split(',')
+            .map(|v| v.parse().ok())
+            .collect::<Option<_>>()?;
+        if row.len() != header.len() {
+            return None;
+        }
+        let get = |name: &str| header.iter().position(|h| *h == name).map(|i| row[i]);
+        Some(Self {
+            episodes: get("episodes")? as u64,
+            slots: get("slots")? as u64,
+            mean_error_m: get("mean_error_m")?,
+            mse_m2: get("mse_m2")?,
+            error_p99_m: get("error_p99_m")?,
+            deadline_miss_rate: get("deadline_miss_rate")?,
+            violations_per_episode: get("violations_per_episode")?,
+            diagnostics: Diagnostics {
+                error_median_m: get("error_median_m")?,
+                error_p95_m: get("error_p95_m")?,
+                mse_4plus_m2: get("mse_4plus_m2")?,
+                mse_3_m2: get("mse_3_m2")?,
+                mse_2minus_m2: get("mse_2minus_m2")?,
+                share_4plus: get("share_4plus")?,
+                share_3: get("share_3")?,
+                share_2minus: get("share_2minus")?,
+                predicted_mse_m2: get("predicted_mse_m2")?,
+                active_to_target_m: get("active_to_target_m")?,
+                passive_to_target_m: get("passive_to_target_m")?,
+                passive_to_bs_m: get("passive_to_bs_m")?,
+            },
+        })
+    }
+
+    /// The header and the row, each ending in a newline.
+    pub fn csv(&self) -> String {
+        format!(
+            "{}\n{},{},{},{},{},{},{},{}\n",
+            Self::header(),
+            self.episodes,
+            self.slots,
+            self.mean_error_m,
+            self.mse_m2,
+            self.error_p99_m,
+            self.deadline_miss_rate,
+            self.violations_per_episode,
+            self.diagnostics.csv()
+        )
+    }
+}
+
+/// The score of a scheme's MSE on the scale from flying straight on (0) to the oracle (1):
+/// `(MSE_straight − MSE) / (MSE_straight − MSE_oracle)`. Below 0 is worse than straight
+/// flight. NaN when the oracle is not better than straight flight (the scale has no length).
+pub fn score(mse: f64, straight_mse: f64, oracle_mse: f64) -> f64 {
+    let span = straight_mse - oracle_mse;
+    if span > 0.0 {
+        (straight_mse - mse) / span
+    } else {
+        f64::NAN
+    }
+}
