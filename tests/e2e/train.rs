@@ -151,6 +151,43 @@ fn one_seed_gives_identical_metrics_in_processes_threads_and_twice() {
 }
 
 #[test]
+fn the_reference_policies_through_the_cluster_equal_the_same_policies_in_memory() {
+    // `references.csv` holds the run (played by the cluster: agent processes, the world's
+    // planner for the oracles, the BS's estimates for the heuristic) and every reference
+    // played in memory on the same final episodes: a reference run's two rows must agree.
+    let dir = TempDir::new("train-references");
+    for algo in ["straight", "heuristic", "oracle", "oracle_independent"] {
+        let (output, out) = train(&dir, algo, &["--algo", algo, "--epochs", "1"]);
+        assert!(
+            output.status.success(),
+            "{algo}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let csv = read(&out.join("references.csv"));
+        let row = |name: &str| -> Vec<String> {
+            csv.lines()
+                .find(|l| l.split(',').next() == Some(name))
+                .unwrap_or_else(|| panic!("{algo}: no row {name} in\n{csv}"))
+                .split(',')
+                .skip(1)
+                .map(str::to_string)
+                .collect()
+        };
+        assert_eq!(
+            row(&format!("{algo} (this run)")),
+            row(algo),
+            "{algo}: the cluster and the in-memory play differ:\n{csv}"
+        );
+        if algo == "straight" {
+            assert_eq!(row(algo).last().map(String::as_str), Some("0"));
+        }
+        if algo == "oracle" {
+            assert_eq!(row(algo).last().map(String::as_str), Some("1"));
+        }
+    }
+}
+
+#[test]
 fn two_clusters_at_once_with_different_seeds_do_not_interfere() {
     let dir = TempDir::new("train-two");
     let config = dir.write("tiny.toml", &tiny(PORTS));
