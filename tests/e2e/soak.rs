@@ -100,6 +100,25 @@ fn kill_role(out: &Path, role: &str, ended: &BTreeSet<String>) -> String {
     killed.expect("waited for")
 }
 
+/// The pids `processes` lists for the running cluster.
+fn role_pids(out: &Path) -> Vec<u32> {
+    read_or_empty(&out.join("processes"))
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("role,"))
+        .filter_map(|l| l.split(',').nth(2)?.trim().parse().ok())
+        .collect()
+}
+
+/// Whether process `pid` still runs (a zombie does not).
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        // The state follows the parenthesised command name.
+        stat.rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X")
+    })
+}
+
 fn count(events: &str, needle: &str) -> usize {
     events.lines().filter(|l| l.contains(needle)).count()
 }
@@ -152,10 +171,19 @@ fn soak_22_seeded_kills_of_any_role_and_a_damaged_checkpoint_leave_identical_met
                         == launcher_kills
             });
             runs.extend(run);
+            let pids = role_pids(&out);
             child.kill().expect("SIGKILL the launcher");
             let _ = child.wait();
             launcher_kills += 1;
             if i == DAMAGE_AT {
+                // The roles stop on their parent's death, but one may still finish its
+                // epoch and name it in `latest`: damage what the resume will load, once
+                // every role of the dead launcher is gone.
+                wait_until(
+                    "the dead launcher's roles to exit",
+                    Duration::from_secs(60),
+                    || pids.iter().all(|&p| !alive(p)),
+                );
                 let latest: u64 = read(&out.join("checkpoints").join("latest"))
                     .trim()
                     .parse()
