@@ -53,11 +53,7 @@ pub struct AgentConfig {
 
 impl AgentConfig {
     pub fn from_run(c: &RunConfig, index: usize) -> Self {
-        let layout = ObservationLayout {
-            csi: c.fas.csi,
-            paths: c.report.paths,
-            ports: c.fas.ports,
-        };
+        let layout = ObservationLayout::new(c);
         let space = ActionSpace::new(&c.motion, c.fas.ports);
         let no_fas = c.learning.algo == Algo::NoFas && index > 0;
         let l = &c.learning;

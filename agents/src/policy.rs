@@ -69,11 +69,7 @@ impl HeuristicPolicy {
         Self {
             index,
             actions: ActionSpace::new(&c.motion, c.fas.ports),
-            layout: ObservationLayout {
-                csi: c.fas.csi,
-                paths: c.report.paths,
-                ports: c.fas.ports,
-            },
+            layout: ObservationLayout::new(c),
             link: LinkModel::new(&c.report, &c.fas),
             box_min: Vec3::from(c.geometry.box_min),
             box_max: Vec3::from(c.geometry.box_max),
@@ -172,11 +168,7 @@ impl StraightPolicy {
                 )
             }),
             actions,
-            layout: ObservationLayout {
-                csi: c.fas.csi,
-                paths: c.report.paths,
-                ports: c.fas.ports,
-            },
+            layout: ObservationLayout::new(c),
             link: LinkModel::new(&c.report, &c.fas),
             rng: stream(c.seeds.seed, HEURISTIC_DOMAIN, index as u64, 1),
         }

@@ -23,6 +23,7 @@ use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, expect_field, names};
 use armarl_sim_world::Vec3;
 use armarl_sim_world::motion::ActionSpace;
+use armarl_sim_world::observe::ObservationLayout;
 
 use crate::agent::{Agent, AgentConfig, AgentError};
 use crate::network::NetKind;
@@ -274,10 +275,12 @@ pub fn run<S: Transport>(
             "bs",
         )?,
         grads: wire.inbox(&names::grads(run, index))?,
-        estimate: match options.kind {
-            AgentKind::Heuristic => Some(wire.inbox(&names::estimate(run, count))?),
-            _ => None,
-        },
+        // The heuristic steers by the BS's estimate; a learner sees it with
+        // `learning.observe_estimate`.
+        estimate: (options.kind == AgentKind::Heuristic
+            || (options.kind.learns() && c.learning.observe_estimate))
+            .then(|| wire.inbox(&names::estimate(run, count)))
+            .transpose()?,
     };
     let waitset = wire.waitset()?;
     let mut listeners = vec![
@@ -329,6 +332,9 @@ pub fn run<S: Transport>(
     // Time in this epoch's update halves, reported with the checkpoint.
     let (mut forward_s, mut backward_s) = (0.0, 0.0);
     let mut estimate = Vec3::zeros();
+    let layout = ObservationLayout::new(c);
+    let box_min = Vec3::from(c.geometry.box_min);
+    let box_size = Vec3::from(c.geometry.box_max) - box_min;
     loop {
         let next = wait_for(
             &waitset,
@@ -411,29 +417,34 @@ pub fn run<S: Transport>(
                         expect_field(ports.obs.name(), "slot", slot, r.next_slot)?;
                     }
                 }
+                // The BS's estimate after the previous slot (its starting guess at slot 0).
+                if let Some(inbox) = &ports.estimate {
+                    let after = slot.checked_sub(1).unwrap_or(u32::MAX);
+                    estimate = wait_for(
+                        &waitset,
+                        &listeners,
+                        wire,
+                        timeout,
+                        || format!("the BS's estimate after slot {after}"),
+                        || -> Result<_, AgentRoleError> {
+                            let Some(s) = inbox.try_recv()? else {
+                                return Ok(None);
+                            };
+                            let e = *s.user_header();
+                            validate::estimate(inbox.name(), &e, run, (o.episode, after))?;
+                            Ok(Some(Vec3::from(e.position)))
+                        },
+                    )?;
+                }
                 let action = match &mut brain {
-                    Brain::Learner(a) => a.act(values)?,
-                    Brain::Heuristic(p) => {
-                        let after = slot.checked_sub(1).unwrap_or(u32::MAX);
-                        if let Some(inbox) = &ports.estimate {
-                            estimate = wait_for(
-                                &waitset,
-                                &listeners,
-                                wire,
-                                timeout,
-                                || format!("the BS's estimate after slot {after}"),
-                                || -> Result<_, AgentRoleError> {
-                                    let Some(s) = inbox.try_recv()? else {
-                                        return Ok(None);
-                                    };
-                                    let e = *s.user_header();
-                                    validate::estimate(inbox.name(), &e, run, (o.episode, after))?;
-                                    Ok(Some(Vec3::from(e.position)))
-                                },
-                            )?;
-                        }
-                        p.act(values, estimate)
+                    Brain::Learner(a) if layout.estimate => {
+                        // The copy with the estimate is what the episode memory keeps.
+                        let mut seen = values.to_vec();
+                        layout.write_estimate(&mut seen, estimate, box_min, box_size);
+                        a.act(&seen)?
                     }
+                    Brain::Learner(a) => a.act(values)?,
+                    Brain::Heuristic(p) => p.act(values, estimate),
                     Brain::Straight(p) => p.act(values),
                     Brain::Oracle => {
                         if o.advice >= actions {

@@ -277,11 +277,7 @@ impl<S: Transport> Ctx<'_, S> {
         )];
         if k < c.uav_count() {
             let space = ActionSpace::new(&c.motion, c.fas.ports);
-            let layout = ObservationLayout {
-                csi: c.fas.csi,
-                paths: c.report.paths,
-                ports: c.fas.ports,
-            };
+            let layout = ObservationLayout::new(c);
             let expect_kind = match c.learning.algo {
                 Algo::Heuristic => Some(kind::HEURISTIC),
                 Algo::Straight => Some(kind::STRAIGHT),
@@ -599,8 +595,7 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
             m.kinds[slot] = hello.kind;
         }
     }
-    let heuristic = ctx.members.borrow().kinds.contains(&kind::HEURISTIC);
-    ctx.broadcast_estimate.set(heuristic);
+    ctx.broadcast_estimate.set(broadcasts_estimate(ctx));
     ctx.progress(Progress {
         what: bs_to_launcher::what::READY,
         ..Progress::default()
@@ -1189,9 +1184,14 @@ fn swap_in<S: Transport>(ctx: &Ctx<'_, S>, epoch: u64) -> Result<(), BsRoleError
             ..Progress::default()
         })?;
     }
-    let heuristic = ctx.members.borrow().kinds.contains(&kind::HEURISTIC);
-    ctx.broadcast_estimate.set(heuristic);
+    ctx.broadcast_estimate.set(broadcasts_estimate(ctx));
     Ok(())
+}
+
+/// Whether the agents are sent the BS's estimate after each slot: a heuristic agent steers
+/// by it, and with `learning.observe_estimate` every learner sees it.
+fn broadcasts_estimate<S: Transport>(ctx: &Ctx<'_, S>) -> bool {
+    ctx.c.learning.observe_estimate || ctx.members.borrow().kinds.contains(&kind::HEURISTIC)
 }
 
 /// Marks `epoch` done: `checkpoints/latest` names it (written atomically), and the

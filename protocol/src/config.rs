@@ -352,6 +352,10 @@ pub struct Learning {
     /// shared by all ports, `Q_port(n) = v(χ) + α·g_n` from its own observed gain `g_n`,
     /// instead of one output per port.
     pub shared_port_scorer: bool,
+    /// Every agent's observation (active and passive) ends with the BS's latest estimate
+    /// of the target relative to the UAV, `(û − q)/box size` (3 values), which the BS
+    /// broadcasts after each slot. The paper's state has nothing of the target.
+    pub observe_estimate: bool,
     /// Width of the local Q network's hidden layer and GRU state (= χ size).
     pub hidden: usize,
     pub coordinator_heads: usize,
@@ -547,6 +551,8 @@ impl RunConfig {
                 algo: Algo::Ar,
                 q_head: QHead::Factorised,
                 shared_port_scorer: true,
+                // To be decided by measurement (issue #14); off keeps the paper's state.
+                observe_estimate: false,
                 hidden: 32,
                 coordinator_heads: 4,
                 coordinator_dim: 32,
@@ -595,6 +601,7 @@ impl RunConfig {
         c.preset = Preset::Paper;
         let l = &mut c.learning;
         l.shared_port_scorer = false;
+        l.observe_estimate = false;
         l.hidden = 64;
         l.coordinator_dim = 64;
         l.mixer_embed = 32;

@@ -790,7 +790,7 @@ fn valid_config() -> impl Strategy<Value = RunConfig> {
     let learning = (
         prop::sample::select(Algo::ALL.to_vec()),
         prop::sample::select(vec![QHead::Joint, QHead::Factorised]),
-        any::<bool>(),
+        (any::<bool>(), any::<bool>()),
         (1usize..=4096, 1usize..=64, 1usize..=64, any::<Index>()),
         (1usize..=4096, any::<Index>(), 0usize..=10_000_000),
         (
@@ -878,7 +878,7 @@ fn valid_config() -> impl Strategy<Value = RunConfig> {
             let (algo, q_head, shared, sizes, batch, rates, schedule) = l;
             c.learning.algo = algo;
             c.learning.q_head = q_head;
-            c.learning.shared_port_scorer = shared;
+            (c.learning.shared_port_scorer, c.learning.observe_estimate) = shared;
             c.learning.hidden = sizes.0;
             c.learning.coordinator_heads = sizes.1;
             c.learning.coordinator_dim = sizes.1 * sizes.2;

@@ -12,7 +12,12 @@
 //!     whatever the UAV's distance and shadowing;
 //!   - `paths`: every path's fading `√I·ε_i` as re, im (2I) and `(L^B − 100)/10` (1);
 //!   - `aod`: nothing more.
+//! - with `learning.observe_estimate`, every UAV then ends with the BS's latest estimate of
+//!   the target relative to itself, `(û − q)/(box_max − box_min)` (3). The world cannot know
+//!   û and writes zeros there; the agent fills them in from the BS's `Estimate` broadcast
+//!   with [`ObservationLayout::write_estimate`] before acting.
 
+use armarl_protocol::RunConfig;
 use armarl_protocol::config::Csi;
 
 use crate::link::SlotChannel;
@@ -35,17 +40,36 @@ pub struct ObservationLayout {
     pub csi: Csi,
     pub paths: usize,
     pub ports: usize,
+    /// Whether every observation ends with the BS's estimate relative to the UAV
+    /// (`learning.observe_estimate`).
+    pub estimate: bool,
 }
 
 impl ObservationLayout {
     const KINEMATICS: usize = 6;
+    /// Values of the relative estimate at the end of an observation.
+    pub const ESTIMATE: usize = 3;
+
+    /// The layout of a run's observations.
+    pub fn new(c: &RunConfig) -> Self {
+        Self {
+            csi: c.fas.csi,
+            paths: c.report.paths,
+            ports: c.fas.ports,
+            estimate: c.learning.observe_estimate,
+        }
+    }
+
+    fn estimate_len(&self) -> usize {
+        if self.estimate { Self::ESTIMATE } else { 0 }
+    }
 
     pub fn active_len(&self) -> usize {
-        Self::KINEMATICS
+        Self::KINEMATICS + self.estimate_len()
     }
 
     pub fn passive_len(&self) -> usize {
-        Self::KINEMATICS + self.paths + 2 + self.csi_len()
+        Self::KINEMATICS + self.paths + 2 + self.csi_len() + self.estimate_len()
     }
 
     pub fn csi_len(&self) -> usize {
@@ -62,6 +86,42 @@ impl ObservationLayout {
             self.active_len()
         } else {
             self.passive_len()
+        }
+    }
+
+    /// Where agent k's relative estimate starts in its observation, if it has one.
+    pub fn estimate_offset(&self, agent: usize) -> Option<usize> {
+        self.estimate.then(|| self.len(agent) - Self::ESTIMATE)
+    }
+
+    /// Writes the zeros the world puts where agent k's relative estimate goes (the world
+    /// cannot know the BS's estimate); nothing without `observe_estimate`.
+    pub fn clear_estimate(&self, agent: usize, out: &mut [f32]) {
+        if let Some(at) = self.estimate_offset(agent) {
+            out[at..at + Self::ESTIMATE].fill(0.0);
+        }
+    }
+
+    /// What an agent does before acting with `observe_estimate`: writes the BS's estimate
+    /// `estimate` relative to the UAV, `(û − q)/box_size`, into the last 3 values of its
+    /// observation `obs`, with the UAV's own position `q` as the observation shows it
+    /// (`(û − box_min)/box_size` minus the normalised position). Nothing else is touched.
+    ///
+    /// # Panics
+    /// Without `observe_estimate`, or when `obs` is not an observation of this layout.
+    pub fn write_estimate(&self, obs: &mut [f32], estimate: Vec3, box_min: Vec3, box_size: Vec3) {
+        assert!(self.estimate, "the layout has no estimate to write");
+        assert!(
+            obs.len() == self.active_len() || obs.len() == self.passive_len(),
+            "an observation of {} values is not of this layout ({} or {})",
+            obs.len(),
+            self.active_len(),
+            self.passive_len()
+        );
+        let u = (estimate - box_min).component_div(&box_size);
+        let at = obs.len() - Self::ESTIMATE;
+        for a in 0..Self::ESTIMATE {
+            obs[at + a] = (u[a] - f64::from(obs[a])) as f32;
         }
     }
 
@@ -166,4 +226,74 @@ impl ObservationLayout {
 /// A linear power gain in dB, floored so that a zero gain stays finite.
 pub fn gain_db(gain: f64) -> f64 {
     to_db(gain).max(GAIN_FLOOR_DB)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layout(estimate: bool) -> ObservationLayout {
+        ObservationLayout {
+            csi: Csi::Ports,
+            paths: 3,
+            ports: 4,
+            estimate,
+        }
+    }
+
+    #[test]
+    fn the_estimate_adds_three_values_to_every_observation() {
+        let (off, on) = (layout(false), layout(true));
+        for k in 0..3 {
+            assert_eq!(on.len(k), off.len(k) + 3);
+            assert_eq!(on.estimate_offset(k), Some(off.len(k)));
+            assert_eq!(off.estimate_offset(k), None);
+        }
+        // what comes before the estimate does not move
+        assert_eq!(on.port_gains_offset(), off.port_gains_offset());
+    }
+
+    #[test]
+    fn write_estimate_fills_the_last_three_values_with_the_relative_estimate() {
+        let l = layout(true);
+        let box_min = Vec3::new(-100.0, 50.0, 0.0);
+        let box_size = Vec3::new(1000.0, 800.0, 200.0);
+        let uav = UavState {
+            position: Vec3::new(250.0, 410.0, 120.0),
+            heading: 0.7,
+            climb: 0.1,
+        };
+        let estimate = Vec3::new(-20.0, 700.0, 5.0);
+        for k in 0..2 {
+            let mut obs: Vec<f32> = (0..l.len(k)).map(|i| 0.25 + i as f32).collect();
+            l.write_kinematics(&uav, box_min, box_size, &mut obs);
+            l.clear_estimate(k, &mut obs);
+            let before = obs.clone();
+            let at = obs.len() - 3;
+            assert_eq!(&before[at..], &[0.0; 3]);
+            l.write_estimate(&mut obs, estimate, box_min, box_size);
+            assert_eq!(
+                &obs[..at],
+                &before[..at],
+                "agent {k}: nothing else is touched"
+            );
+            let want = (estimate - uav.position).component_div(&box_size);
+            for a in 0..3 {
+                assert!(
+                    (f64::from(obs[at + a]) - want[a]).abs() < 1e-6,
+                    "agent {k} axis {a}: {} vs {}",
+                    obs[at + a],
+                    want[a]
+                );
+            }
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "no estimate")]
+    fn write_estimate_refuses_a_layout_without_one() {
+        let l = layout(false);
+        let mut obs = vec![0.0; l.len(0)];
+        l.write_estimate(&mut obs, Vec3::zeros(), Vec3::zeros(), Vec3::repeat(1.0));
+    }
 }

@@ -51,11 +51,7 @@ impl WorldParams {
             link: LinkModel::new(&c.report, &c.fas),
             target: TargetMotion::new(&c.target, c.motion.slot_s),
             constraints: ConstraintSet::new(&c.constraints, g),
-            layout: ObservationLayout {
-                csi: c.fas.csi,
-                paths: c.report.paths,
-                ports: c.fas.ports,
-            },
+            layout: ObservationLayout::new(c),
             bs: Vec3::from(g.bs),
             active_start: Vec3::from(g.active_start),
             passive_start: g.passive_start.iter().map(|p| Vec3::from(*p)).collect(),
@@ -295,6 +291,7 @@ impl World {
                 out,
             );
         }
+        layout.clear_estimate(agent, out);
     }
 
     /// Every agent's observation of the current slot.
