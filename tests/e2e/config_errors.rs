@@ -92,3 +92,32 @@ fn resolved_config_round_trips() {
         String::from_utf8_lossy(&default.stdout)
     );
 }
+
+#[test]
+fn observe_estimate_prints_in_both_presets_and_is_read_from_a_file() {
+    for preset in ["default", "paper"] {
+        let out = armarl(&["config", "--preset", preset]);
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout);
+        let learning = text
+            .split("[learning]")
+            .nth(1)
+            .and_then(|s| s.split("\n[").next())
+            .unwrap_or_else(|| panic!("no [learning] table:\n{text}"));
+        assert!(
+            learning
+                .lines()
+                .any(|l| l.trim() == "observe_estimate = false"),
+            "{preset}: {learning}"
+        );
+    }
+    let dir = TempDir::new("observe-estimate");
+    let path = dir.write("on.toml", "[learning]\nobserve_estimate = true\n");
+    let out = armarl(&["config", "--config", path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("observe_estimate = true"));
+}

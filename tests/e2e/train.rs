@@ -38,7 +38,17 @@ pub(crate) fn tiny(ports: usize) -> String {
 
 /// Runs `armarl train` to its end, with a hard deadline.
 pub(crate) fn train(dir: &TempDir, name: &str, extra: &[&str]) -> (Output, PathBuf) {
-    let config = dir.write("tiny.toml", &tiny(PORTS));
+    train_with(dir, name, &tiny(PORTS), extra)
+}
+
+/// [`train`] with the config `toml`.
+pub(crate) fn train_with(
+    dir: &TempDir,
+    name: &str,
+    toml: &str,
+    extra: &[&str],
+) -> (Output, PathBuf) {
+    let config = dir.write(&format!("{name}.toml"), toml);
     let out = dir.path().join(name);
     let mut args = vec![
         "train".to_string(),
@@ -151,6 +161,59 @@ fn one_seed_gives_identical_metrics_in_processes_threads_and_twice() {
 }
 
 #[test]
+fn observing_the_estimate_gives_identical_metrics_in_processes_and_threads() {
+    let dir = TempDir::new("train-estimate");
+    let toml = tiny(PORTS).replace("[learning]\n", "[learning]\nobserve_estimate = true\n");
+    assert_ne!(toml, tiny(PORTS));
+    let (a, run_a) = train_with(&dir, "a", &toml, &[]);
+    ok(&a);
+    let (b, run_b) = train_with(&dir, "b", &toml, &["--in-process"]);
+    ok(&b);
+    let ma = read(&run_a.join("metrics.csv"));
+    assert_eq!(ma, read(&run_b.join("metrics.csv")), "processes vs threads");
+    assert!(leftovers(&run_b).is_empty());
+    // every agent's observation is 3 values longer than without the option
+    let on = armarl_protocol::RunConfig::from_toml_str(&toml).unwrap();
+    assert!(on.learning.observe_estimate);
+    let off = armarl_protocol::RunConfig::from_toml_str(&tiny(PORTS)).unwrap();
+    let (on, off) = (
+        armarl_sim_world::observe::ObservationLayout::new(&on),
+        armarl_sim_world::observe::ObservationLayout::new(&off),
+    );
+    let episodes = EPOCHS * (TRAIN + EVAL) + EVAL;
+    let slots = (episodes * SLOTS) as u64;
+    let size = std::mem::size_of::<Observation>() as u64;
+    let comm = read(&run_a.join("comm.csv"));
+    let row = |service: &str| -> Vec<u64> {
+        comm.lines()
+            .find(|l| l.split(',').next() == Some(service))
+            .unwrap_or_else(|| panic!("no row {service} in\n{comm}"))
+            .split(',')
+            .skip(3)
+            .take(4)
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    for k in 0..5 {
+        assert_eq!(on.len(k), off.len(k) + 3);
+        let len = on.len(k) as u64;
+        assert_eq!(
+            row(&format!("obs/{k}")),
+            vec![
+                slots,
+                slots * size,
+                slots * len * 4,
+                slots * (size + len * 4)
+            ],
+            "obs/{k}"
+        );
+    }
+    // the BS broadcast its estimate before every slot of every episode: its starting guess
+    // and after each slot but the last
+    assert_eq!(row("estimate")[0], slots, "{comm}");
+}
+
+#[test]
 fn the_reference_policies_through_the_cluster_equal_the_same_policies_in_memory() {
     // `references.csv` holds the run (played by the cluster: agent processes, the world's
     // planner for the oracles, the BS's estimates for the heuristic) and every reference
@@ -240,11 +303,7 @@ fn comm_counts_equal_the_sizes_the_protocol_defines() {
     let size = std::mem::size_of::<Observation>() as u64;
     // the active UAV's observation; a passive one adds the port gains
     let c = armarl_protocol::RunConfig::from_toml_str(&tiny(PORTS)).unwrap();
-    let layout = armarl_sim_world::observe::ObservationLayout {
-        csi: c.fas.csi,
-        paths: c.report.paths,
-        ports: c.fas.ports,
-    };
+    let layout = armarl_sim_world::observe::ObservationLayout::new(&c);
     for k in 0..5 {
         let obs = row(&format!("obs/{k}"));
         let len = layout.len(k) as u64;
