@@ -150,23 +150,9 @@ impl StraightPolicy {
         let actions = ActionSpace::new(&c.motion, c.fas.ports);
         Self {
             index,
-            // A movement set without "keep heading, fly level" has no straight flight: take
-            // the smallest turn and climb the sets hold.
-            movement: actions.straight_level().unwrap_or_else(|| {
-                let closest = |v: &[f64]| {
-                    let mut best = 0;
-                    for (i, x) in v.iter().enumerate() {
-                        if x.abs() < v[best].abs() {
-                            best = i;
-                        }
-                    }
-                    best
-                };
-                (
-                    closest(actions.heading_changes()),
-                    closest(actions.climbs()),
-                )
-            }),
+            // A movement set without "keep heading, fly level" has no straight flight: the
+            // smallest turn and climb the sets hold.
+            movement: actions.closest_to_level(),
             actions,
             layout: ObservationLayout::new(c),
             link: LinkModel::new(&c.report, &c.fas),

@@ -52,6 +52,17 @@ pub fn advance(position: Vec3, heading: f64, climb: f64, speed: f64, dt: f64) ->
             )
 }
 
+/// Index of the value of `v` closest to `x` (the first of equal ones; 0 for an empty `v`).
+pub fn nearest(v: &[f64], x: f64) -> usize {
+    let mut best = 0;
+    for (i, y) in v.iter().enumerate() {
+        if (y - x).abs() < (v[best] - x).abs() {
+            best = i;
+        }
+    }
+    best
+}
+
 /// A decoded action.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Action {
@@ -160,6 +171,17 @@ impl ActionSpace {
         let h = self.heading_changes.iter().position(|&x| x == 0.0)?;
         let c = self.climbs.iter().position(|&x| x == 0.0)?;
         Some((h, c))
+    }
+
+    /// The movement closest to straight and level: [`Self::straight_level`] where the sets
+    /// hold it, else the smallest heading change and climb (the first of equal ones).
+    pub fn closest_to_level(&self) -> (usize, usize) {
+        self.straight_level().unwrap_or_else(|| {
+            (
+                nearest(&self.heading_changes, 0.0),
+                nearest(&self.climbs, 0.0),
+            )
+        })
     }
 
     pub fn heading_changes(&self) -> &[f64] {

@@ -95,7 +95,7 @@ use crate::Vec3;
 use crate::constraints::ConstraintSet;
 use crate::geometry::{jacobian_row, trace_of_inverse};
 use crate::link::C64;
-use crate::motion::{Action, ActionSpace, UavState};
+use crate::motion::{Action, UavState, nearest};
 use crate::streams::{StreamPurpose, stream};
 use crate::world::{SlotOutcome, World, WorldParams};
 use nalgebra::Matrix3;
@@ -171,7 +171,7 @@ pub fn for_run(c: &armarl_protocol::RunConfig, params: &WorldParams) -> Option<P
 /// passive UAV takes its own strongest port of the current slot.
 pub fn straight_actions(world: &World) -> Vec<u64> {
     let p = world.params();
-    let (h, c) = level_movement(&p.actions);
+    let (h, c) = p.actions.closest_to_level();
     let ch = &world.state().channels;
     (0..p.uav_count())
         .map(|k| {
@@ -194,22 +194,6 @@ pub fn delivered_mse(outcome: &SlotOutcome) -> f64 {
         outcome.truth,
     )
     .unwrap_or(LOST_SLOT_MSE_M2)
-}
-
-/// Indices (heading change, climb) of the movement closest to straight and level.
-fn level_movement(a: &ActionSpace) -> (usize, usize) {
-    a.straight_level()
-        .unwrap_or_else(|| (nearest(a.heading_changes(), 0.0), nearest(a.climbs(), 0.0)))
-}
-
-fn nearest(v: &[f64], x: f64) -> usize {
-    let mut best = 0;
-    for (i, y) in v.iter().enumerate() {
-        if (y - x).abs() < (v[best] - x).abs() {
-            best = i;
-        }
-    }
-    best
 }
 
 /// The oracle planner; see the module doc.
@@ -350,7 +334,7 @@ impl Planner {
         self.prepare(&ctx, world);
 
         let uavs = params.uav_count();
-        let (level_h, level_c) = level_movement(space);
+        let (level_h, level_c) = space.closest_to_level();
         let straight = level_h * climbs + level_c;
         let mut choice = vec![straight; uavs];
         if self.options.coordinated {
@@ -398,7 +382,7 @@ impl Planner {
         let (m, h_n, s_n, n) = (ctx.movements, ctx.horizon, ctx.samples, self.ports);
         let space = &p.actions;
         let climbs = space.climbs().len();
-        let (level_h, _) = level_movement(space);
+        let (level_h, _) = space.closest_to_level();
         let sc = &mut self.scratch;
 
         sc.targets.clear();
