@@ -8,9 +8,8 @@ use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
 use armarl_agents::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
-use armarl_protocol::config::Algo;
 use armarl_sim_world::StepError;
-use armarl_sim_world::planner::{self, Planner};
+use armarl_sim_world::planner::{Planner, PlannerOptions};
 use armarl_sim_world::world::WorldConfigError;
 
 use crate::positioning::{PositionEstimator, RangeReport};
@@ -193,28 +192,17 @@ pub fn reference_totals(
     reference: Reference,
     ids: impl IntoIterator<Item = EpisodeId>,
 ) -> Result<Totals, WorldConfigError> {
-    reference_each(c, reference, ids, |_| {})
-}
-
-/// [`reference_totals`], calling `each` with every episode's own tallies in order.
-fn reference_each(
-    c: &RunConfig,
-    reference: Reference,
-    ids: impl IntoIterator<Item = EpisodeId>,
-    mut each: impl FnMut(&Totals),
-) -> Result<Totals, WorldConfigError> {
     let params = WorldParams::new(c)?;
     let k = c.uav_count();
-    let mut planned = c.clone();
-    planned.learning.algo = match reference {
-        Reference::Oracle => Algo::Oracle,
-        Reference::OracleIndependent => Algo::OracleIndependent,
-        _ => c.learning.algo,
-    };
     let mut planner = match reference {
-        Reference::Oracle | Reference::OracleIndependent => planner::for_run(&planned, &params),
+        Reference::Oracle => Some(true),
+        Reference::OracleIndependent => Some(false),
         _ => None,
-    };
+    }
+    .map(|coordinated| {
+        let options = PlannerOptions::new(&c.planner, coordinated);
+        Planner::new(&params, options, c.seeds.seed)
+    });
     let mut random: Vec<RandomPolicy> = (0..k)
         .map(|i| RandomPolicy::new(c.seeds.seed, i, params.actions.count(i)))
         .collect();
@@ -232,7 +220,6 @@ fn reference_each(
             }
         })
         .expect("the policies choose from each agent's own action set");
-        each(&score.totals);
         totals.add(&score.totals);
     }
     Ok(totals)
@@ -251,39 +238,19 @@ pub fn final_ids(c: &RunConfig) -> impl Iterator<Item = EpisodeId> + use<> {
 /// Mean positioning error (m) of the uniformly random policy over the run's evaluation
 /// episodes: the reference a learned scheme is measured against.
 pub fn random_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
-    Ok(mean_of_episodes(&reference_per_episode(
-        c,
-        Reference::Random,
-    )?))
+    Ok(reference_totals(c, Reference::Random, eval_ids(c))?.mean_error_m())
 }
 
 /// Mean positioning error (m) of MODEL.md's formation heuristic over the run's evaluation
 /// episodes: the classical baseline.
 pub fn heuristic_policy_error(c: &RunConfig) -> Result<f64, WorldConfigError> {
-    Ok(mean_of_episodes(&reference_per_episode(
-        c,
-        Reference::Heuristic,
-    )?))
+    Ok(heuristic_policy_totals(c)?.mean_error_m())
 }
 
 /// The formation heuristic's tallies over the run's evaluation episodes, added up the way
 /// the BS adds an epoch's (`mse_m2()` is `metrics.csv`'s MSE).
 pub fn heuristic_policy_totals(c: &RunConfig) -> Result<Totals, WorldConfigError> {
     reference_totals(c, Reference::Heuristic, eval_ids(c))
-}
-
-/// Each evaluation episode's tallies of a reference policy, in order.
-fn reference_per_episode(
-    c: &RunConfig,
-    reference: Reference,
-) -> Result<Vec<Totals>, WorldConfigError> {
-    let mut out = Vec::new();
-    reference_each(c, reference, eval_ids(c), |t| out.push(t.clone()))?;
-    Ok(out)
-}
-
-fn mean_of_episodes(episodes: &[Totals]) -> f64 {
-    episodes.iter().map(Totals::mean_error_m).sum::<f64>() / episodes.len().max(1) as f64
 }
 
 /// A policy's score over the run's evaluation episodes.

@@ -153,12 +153,17 @@ impl PlannerOptions {
             Algo::OracleIndependent => false,
             _ => return None,
         };
-        Some(Self {
-            horizon_slots: c.planner.horizon_slots,
-            sweeps: c.planner.sweeps,
-            samples: c.planner.samples,
+        Some(Self::new(&c.planner, coordinated))
+    }
+
+    /// The config's `[planner]` keys, coordinated (`oracle`) or not (`oracle_independent`).
+    pub fn new(p: &armarl_protocol::config::Planner, coordinated: bool) -> Self {
+        Self {
+            horizon_slots: p.horizon_slots,
+            sweeps: p.sweeps,
+            samples: p.samples,
             coordinated,
-        })
+        }
     }
 }
 
