@@ -57,17 +57,12 @@ pub struct References {
 }
 
 fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
-    let in_metric = |mse: f64, mean: f64| match spec.metric.as_str() {
-        "mse_m2" => mse,
-        "rmse_m" => mse.sqrt(),
-        _ => mean,
-    };
     let mut values = [f64::NAN; 4];
     let (mut straight_mse, mut oracle_mse) = (f64::NAN, f64::NAN);
     for (v, r) in values.iter_mut().zip(LINES) {
         let t = reference_totals(&p.config, r, final_ids(&p.config))
             .with_context(|| format!("evaluating the {} policy", r.name()))?;
-        *v = in_metric(t.mse_m2(), t.mean_error_m());
+        *v = in_metric(spec, t.mse_m2(), t.mean_error_m());
         match r {
             Reference::Straight => straight_mse = t.mse_m2(),
             Reference::Oracle => oracle_mse = t.mse_m2(),
@@ -91,23 +86,24 @@ fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
 /// A run's final value in the spec's metric and its MSE, from its final evaluation
 /// (`final_eval.csv`); `None` for a run that has none.
 fn final_value(spec: &Spec, run: &Path) -> anyhow::Result<Option<(f64, f64)>> {
-    let fin = run.join(armarl_bs_coordinator::role::FINAL_EVAL_FILE);
-    if !fin.exists() {
+    if !run
+        .join(armarl_bs_coordinator::role::FINAL_EVAL_FILE)
+        .exists()
+    {
         return Ok(None);
     }
-    let first = |name: &str| -> anyhow::Result<f64> {
-        metrics_column(&fin, name)?
-            .first()
-            .copied()
-            .with_context(|| format!("{} has no row", fin.display()))
-    };
-    let mse = first("mse_m2")?;
-    let v = match spec.metric.as_str() {
+    let e = crate::references::read_final_evaluation(run)?;
+    Ok(Some((in_metric(spec, e.mse_m2, e.mean_error_m), e.mse_m2)))
+}
+
+/// A value in the spec's metric from an MSE and a mean error (the spec allows `mse_m2`,
+/// `rmse_m` and `mean_error_m`).
+fn in_metric(spec: &Spec, mse: f64, mean_error: f64) -> f64 {
+    match spec.metric.as_str() {
         "mse_m2" => mse,
         "rmse_m" => mse.sqrt(),
-        other => first(other)?,
-    };
-    Ok(Some((v, mse)))
+        _ => mean_error,
+    }
 }
 
 /// Reads every finished run of the spec.
