@@ -95,6 +95,23 @@ pub(crate) fn ok(out: &Output) {
     );
 }
 
+/// The fields after the first of the CSV line whose first field is `first`.
+fn csv_row<'a>(csv: &'a str, first: &str) -> Vec<&'a str> {
+    csv.lines()
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .find(|f| f[0] == first)
+        .unwrap_or_else(|| panic!("no row {first} in\n{csv}"))
+        .split_off(1)
+}
+
+/// A service's messages and header, payload and total bytes in `comm.csv`.
+fn comm_counts(comm: &str, service: &str) -> Vec<u64> {
+    csv_row(comm, service)[2..6]
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect()
+}
+
 pub(crate) fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -184,16 +201,7 @@ fn observing_the_estimate_gives_identical_metrics_in_processes_and_threads() {
     let slots = (episodes * SLOTS) as u64;
     let size = std::mem::size_of::<Observation>() as u64;
     let comm = read(&run_a.join("comm.csv"));
-    let row = |service: &str| -> Vec<u64> {
-        comm.lines()
-            .find(|l| l.split(',').next() == Some(service))
-            .unwrap_or_else(|| panic!("no row {service} in\n{comm}"))
-            .split(',')
-            .skip(3)
-            .take(4)
-            .map(|v| v.parse().unwrap())
-            .collect()
-    };
+    let row = |service: &str| comm_counts(&comm, service);
     for k in 0..5 {
         assert_eq!(on.len(k), off.len(k) + 3);
         let len = on.len(k) as u64;
@@ -227,25 +235,17 @@ fn the_reference_policies_through_the_cluster_equal_the_same_policies_in_memory(
             String::from_utf8_lossy(&output.stderr)
         );
         let csv = read(&out.join("references.csv"));
-        let row = |name: &str| -> Vec<String> {
-            csv.lines()
-                .find(|l| l.split(',').next() == Some(name))
-                .unwrap_or_else(|| panic!("{algo}: no row {name} in\n{csv}"))
-                .split(',')
-                .skip(1)
-                .map(str::to_string)
-                .collect()
-        };
+        let row = |name: &str| csv_row(&csv, name);
         assert_eq!(
             row(&format!("{algo} (this run)")),
             row(algo),
             "{algo}: the cluster and the in-memory play differ:\n{csv}"
         );
         if algo == "straight" {
-            assert_eq!(row(algo).last().map(String::as_str), Some("0"));
+            assert_eq!(row(algo).last().copied(), Some("0"));
         }
         if algo == "oracle" {
-            assert_eq!(row(algo).last().map(String::as_str), Some("1"));
+            assert_eq!(row(algo).last().copied(), Some("1"));
         }
     }
 }
@@ -284,17 +284,7 @@ fn comm_counts_equal_the_sizes_the_protocol_defines() {
     let (out, run) = train(&dir, "run", &[]);
     ok(&out);
     let comm = read(&run.join("comm.csv"));
-    let row = |service: &str| -> Vec<u64> {
-        let line = comm
-            .lines()
-            .find(|l| l.split(',').next() == Some(service))
-            .unwrap_or_else(|| panic!("no row {service} in\n{comm}"));
-        line.split(',')
-            .skip(3)
-            .take(4)
-            .map(|v| v.parse().unwrap())
-            .collect()
-    };
+    let row = |service: &str| comm_counts(&comm, service);
     // SmallConfig's final evaluation plays as many episodes as each epoch's.
     let episodes = EPOCHS * (TRAIN + EVAL) + EVAL;
     let slots = (episodes * SLOTS) as u64;
