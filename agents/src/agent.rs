@@ -9,10 +9,10 @@ use std::path::Path;
 use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Real};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::{Algo, QHead};
+use armarl_protocol::config::{Algo, MovementMode, QHead};
 use armarl_protocol::ids::EpisodeId;
 use armarl_protocol::wire::{episode_code, episode_from_code};
-use armarl_sim_world::motion::ActionSpace;
+use armarl_sim_world::motion::{Action, ActionSpace};
 use armarl_sim_world::observe::ObservationLayout;
 use armarl_sim_world::streams::stream;
 use rand::Rng;
@@ -37,6 +37,10 @@ pub struct AgentConfig {
     /// With `no_fas`, a passive agent learns only its movement and its port is drawn
     /// uniformly from this many ports each slot.
     pub random_ports: Option<usize>,
+    /// With `learning.movement = "straight"`, the movement every action of this agent
+    /// takes (the network then scores its ports only, or nothing for the active UAV), and
+    /// the port count that strides the wire's joint index.
+    pub fixed_movement: Option<FixedMovement>,
     /// Where the port gains start in the observation, when the factorised head adds each
     /// port's own gain to its value (`learning.shared_port_scorer`).
     pub port_gain: Option<usize>,
@@ -57,17 +61,31 @@ impl AgentConfig {
         let space = ActionSpace::new(&c.motion, c.fas.ports);
         let no_fas = c.learning.algo == Algo::NoFas && index > 0;
         let l = &c.learning;
-        let head = if index == 0 || no_fas {
-            Head::Joint {
-                actions: space.movements(),
+        let fixed_movement = (l.movement == MovementMode::Straight).then(|| {
+            let (heading_change, climb) = space.closest_to_level();
+            FixedMovement {
+                movement: space.encode(Action {
+                    heading_change,
+                    climb,
+                    port: None,
+                }),
+                ports: if index == 0 { 1 } else { space.ports() as u64 },
             }
+        });
+        let movements = if fixed_movement.is_some() {
+            1
+        } else {
+            space.movements()
+        };
+        let head = if index == 0 || no_fas {
+            Head::Joint { actions: movements }
         } else {
             match l.q_head {
                 QHead::Joint => Head::Joint {
-                    actions: space.count(index),
+                    actions: movements * space.ports(),
                 },
                 QHead::Factorised => Head::Factorised {
-                    movements: space.movements(),
+                    movements,
                     ports: space.ports(),
                 },
             }
@@ -82,6 +100,7 @@ impl AgentConfig {
             obs_dim: layout.len(index),
             head,
             random_ports: no_fas.then_some(c.fas.ports),
+            fixed_movement,
             port_gain: match head {
                 Head::Factorised { .. } if l.shared_port_scorer => layout.port_gains_offset(),
                 _ => None,
@@ -106,6 +125,15 @@ impl AgentConfig {
         let f = steps as f64 / self.eps_anneal_steps as f64;
         self.eps_start + (self.eps_end - self.eps_start) * f
     }
+}
+
+/// The movement of a learner whose movement is frozen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FixedMovement {
+    pub movement: u64,
+    /// The stride of the wire's joint index `m·N + n`: a passive UAV's port count, 1 for
+    /// the active UAV (whose network then has the one action 0).
+    pub ports: u64,
 }
 
 /// What an agent hands the BS for one update; batch-major (`b·T + t`).
@@ -285,12 +313,19 @@ impl<T: Real> Agent<T> {
             run.record.actions.push(action);
         }
         run.prev = Some(action);
-        Ok(match self.config.random_ports {
-            Some(ports) => {
-                u64::from(action) * ports as u64 + self.port_rng.random_range(0..ports as u64)
-            }
-            None => u64::from(action),
-        })
+        let a = u64::from(action);
+        Ok(
+            match (self.config.fixed_movement, self.config.random_ports) {
+                (None, None) => a,
+                (None, Some(ports)) => {
+                    a * ports as u64 + self.port_rng.random_range(0..ports as u64)
+                }
+                (Some(f), Some(ports)) => {
+                    f.movement * ports as u64 + self.port_rng.random_range(0..ports as u64)
+                }
+                (Some(f), None) => f.movement * f.ports + a,
+            },
+        )
     }
 
     /// Ends the running episode; a training episode goes into the memory.

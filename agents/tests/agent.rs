@@ -155,3 +155,37 @@ fn an_update_moves_q_against_the_gradient() {
     a.sync_target();
     assert_eq!(a.target.fc1.weight.value, a.online.fc1.weight.value);
 }
+
+#[test]
+fn a_frozen_movement_learner_flies_straight_and_level_and_learns_its_ports() {
+    use armarl_protocol::config::MovementMode;
+    use armarl_sim_world::motion::ActionSpace;
+    let mut c = RunConfig::default_preset();
+    c.learning.movement = MovementMode::Straight;
+    let space = ActionSpace::new(&c.motion, c.fas.ports);
+    let level = space.closest_to_level();
+    for k in 0..5 {
+        let cfg = AgentConfig::from_run(&c, k);
+        let expected = if k == 0 {
+            Head::Joint { actions: 1 }
+        } else {
+            Head::Factorised {
+                movements: 1,
+                ports: 32,
+            }
+        };
+        assert_eq!(cfg.head, expected, "agent {k}");
+        let mut agent = Agent::<f32>::new(cfg);
+        // Exploring (ε = 1 at the start) and greedy, every action is straight and level.
+        let mut ports = std::collections::BTreeSet::new();
+        for (e, explore) in [(0, true), (1, true), (2, false)] {
+            for a in play(&mut agent, EpisodeId::train(e), explore) {
+                let d = space.decode(k, a).unwrap();
+                assert_eq!((d.heading_change, d.climb), level, "agent {k}, action {a}");
+                ports.insert(d.port);
+            }
+        }
+        // A passive agent still chooses among its ports.
+        assert_eq!(ports.len() > 1, k > 0, "agent {k}: ports {ports:?}");
+    }
+}

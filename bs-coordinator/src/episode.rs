@@ -4,6 +4,7 @@
 //! in-memory world, for the reference policies and the learner's tests.
 
 use armarl_protocol::RunConfig;
+use armarl_protocol::config::{SHAPING_CAP_M2, Shaping as ShapingKind};
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
@@ -39,6 +40,7 @@ pub struct SlotFacts<'a> {
 pub struct EpisodeScore {
     positioner: PositionEstimator,
     reward_config: armarl_protocol::config::Reward,
+    shaping: Shaping,
     pub rewards: Vec<f32>,
     pub totals: Totals,
 }
@@ -49,6 +51,7 @@ impl EpisodeScore {
         Self {
             positioner: PositionEstimator::new(c, initial),
             reward_config: c.reward.clone(),
+            shaping: Shaping::new(c),
             rewards: Vec::with_capacity(c.motion.episode_slots),
             totals: Totals {
                 episodes: 1,
@@ -66,7 +69,9 @@ impl EpisodeScore {
     pub fn slot(&mut self, f: &SlotFacts<'_>) -> Vec3 {
         let estimate = self.positioner.estimate(f.active, f.delivered).position;
         let xi = (estimate - f.truth).norm();
-        let r = reward(&self.reward_config, xi, f.violations) as f32;
+        let slot = self.rewards.len();
+        let r = (reward(&self.reward_config, xi, f.violations)
+            + self.shaping.term(slot, f.geometry.predicted_mse_m2)) as f32;
         let t = &mut self.totals;
         t.error_sum_m += xi;
         t.sq_error_sum_m2 += xi * xi;
@@ -93,6 +98,46 @@ impl EpisodeScore {
 
     pub fn mean_error_m(&self) -> f64 {
         self.totals.mean_error_m()
+    }
+}
+
+/// The geometry term of `reward.shaping` (see [`armarl_protocol::config::Shaping`]).
+#[derive(Debug, Clone)]
+struct Shaping {
+    kind: ShapingKind,
+    scale_m2: f64,
+    gamma: f64,
+    slots: usize,
+    previous: f64,
+}
+
+impl Shaping {
+    fn new(c: &RunConfig) -> Self {
+        Self {
+            kind: c.reward.shaping,
+            scale_m2: c.reward.shaping_scale_m2,
+            gamma: c.learning.gamma,
+            slots: c.motion.episode_slots,
+            previous: 0.0,
+        }
+    }
+
+    /// The term of slot `slot`, whose geometry predicts `predicted_mse_m2` (None: a
+    /// geometry without a prediction keeps the previous slot's value).
+    fn term(&mut self, slot: usize, predicted_mse_m2: Option<f64>) -> f64 {
+        if self.kind == ShapingKind::None {
+            return 0.0;
+        }
+        let phi = predicted_mse_m2
+            .map(|p| -p.min(SHAPING_CAP_M2) / self.scale_m2)
+            .unwrap_or(self.previous);
+        let term = match self.kind {
+            ShapingKind::Geometry => phi,
+            _ if slot + 1 >= self.slots => -self.previous,
+            _ => self.gamma * phi - self.previous,
+        };
+        self.previous = phi;
+        term
     }
 }
 
@@ -296,6 +341,40 @@ pub fn evaluation(
 
 #[cfg(test)]
 mod tests {
+    use armarl_protocol::config::Shaping as ShapingKind;
+
+    #[test]
+    fn shaping_terms_telescope_to_zero_over_an_episode() {
+        let mut c = RunConfig::default_preset();
+        c.reward.shaping = ShapingKind::Potential;
+        c.reward.shaping_scale_m2 = 10.0;
+        c.learning.gamma = 0.9;
+        c.motion.episode_slots = 6;
+        let mut s = super::Shaping::new(&c);
+        let predicted = [
+            Some(40.0),
+            Some(30.0),
+            None,
+            Some(2e5),
+            Some(12.0),
+            Some(9.0),
+        ];
+        let terms: Vec<f64> = (0..6).map(|t| s.term(t, predicted[t])).collect();
+        let discounted: f64 = terms.iter().rev().fold(0.0, |acc, &f| f + 0.9 * acc);
+        assert!(discounted.abs() < 1e-12, "{terms:?}");
+        // Closing in from 40 to 30 m² is credited in the slot it happens: γ·(−3) − (−4).
+        assert!((terms[1] - (0.9 * -3.0 + 4.0)).abs() < 1e-12);
+        // A prediction above the cap counts as the cap.
+        assert!((terms[3] - (0.9 * -1e3 + 3.0)).abs() < 1e-9);
+        c.reward.shaping = ShapingKind::Geometry;
+        let mut g = super::Shaping::new(&c);
+        let terms: Vec<f64> = (0..6).map(|t| g.term(t, predicted[t])).collect();
+        assert_eq!(terms, [-4.0, -3.0, -3.0, -1e3, -1.2, -0.9]);
+        c.reward.shaping = ShapingKind::None;
+        let mut off = super::Shaping::new(&c);
+        assert!((0..6).all(|t| off.term(t, predicted[t]) == 0.0));
+    }
+
     use super::*;
 
     #[test]

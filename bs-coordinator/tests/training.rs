@@ -7,20 +7,28 @@
 mod common;
 
 use armarl_agents::{Agent, AgentConfig};
-use armarl_bs_coordinator::episode::{evaluate, heuristic_policy_error, play, random_policy_error};
+use armarl_bs_coordinator::episode::{
+    Evaluation, Reference, eval_ids, evaluation, heuristic_policy_error, play, random_policy_error,
+    reference_totals,
+};
 use armarl_bs_coordinator::learner::{BsConfig, BsLearner};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::{Algo, EstimatorMethod};
+use armarl_protocol::config::{Algo, EstimatorMethod, MovementMode, Shaping};
 use armarl_protocol::ids::EpisodeId;
-use armarl_sim_world::WorldParams;
+use armarl_sim_world::observe::ObservationLayout;
+use armarl_sim_world::{Vec3, WorldParams};
 
 /// Training episodes per seed.
 const EPISODES: u64 = 2000;
 
+/// Training episodes of the test where the movement matters by construction.
+const EPISODES_TO_FLY: u64 = 400;
+
 /// A reduced config that trains in a CI-friendly time: 3 movements (heading −30°, 0, +30°,
 /// level) and 4 ports, 10-slot episodes, a 2000-bit report (the deadline threshold rises to
 /// about −13 dB, so the port choice decides most deliveries), a smaller network, a penalty
-/// of 1 per violation and the error term clipped at 30 m. The BS positions by least squares:
+/// of 1 per violation, the error term in units of 100 m clipped at 30 m, no geometry term,
+/// γ = 0.5 and the paper's state (no estimate). The BS positions by least squares:
 /// the 0.8× margin was measured with it, and the tracker, which does not run away after
 /// missed reports, takes most of a random policy's error away (seed 2: random 8.9 m,
 /// learned 7.6 m, 0.85×).
@@ -34,8 +42,12 @@ fn reduced(seed: u64) -> RunConfig {
     c.fas.ports = 4;
     c.report.payload_bits = 2000.0;
     c.reward.penalty = 1.0;
+    c.reward.xi_scale_m = 100.0;
     c.reward.xi_clip_m = 30.0;
+    c.reward.shaping = Shaping::None;
     let l = &mut c.learning;
+    l.gamma = 0.5;
+    l.observe_estimate = false;
     l.algo = Algo::Ar;
     l.hidden = 32;
     l.coordinator_dim = 32;
@@ -65,18 +77,30 @@ fn update(agents: &mut [Agent<f32>], bs: &mut BsLearner<f32>, ids: &[EpisodeId])
     }
 }
 
-/// Trains `ar` on `c` and returns the greedy policy's evaluation error.
-fn train_and_evaluate(c: &RunConfig) -> f64 {
+/// Trains `ar` on `c` for `episodes` episodes and returns the greedy policy's evaluation.
+/// With `learning.observe_estimate` every agent's observation gets the BS's latest
+/// estimate, as the agent role writes it.
+fn train_for(c: &RunConfig, episodes: u64) -> Evaluation {
     let params = WorldParams::new(c).expect("valid config");
     let mut agents: Vec<Agent<f32>> = (0..c.uav_count())
         .map(|k| Agent::new(AgentConfig::from_run(c, k)))
         .collect();
+    let layout = ObservationLayout::new(c);
+    let box_min = Vec3::from(c.geometry.box_min);
+    let box_size = Vec3::from(c.geometry.box_max) - box_min;
+    let observe = |o: &[f32], u: Vec3| {
+        let mut o = o.to_vec();
+        if c.learning.observe_estimate {
+            layout.write_estimate(&mut o, u, box_min, box_size);
+        }
+        o
+    };
     let mut bs = BsLearner::<f32>::new(BsConfig::from_run(c));
-    for e in 0..EPISODES {
+    for e in 0..episodes {
         let id = EpisodeId::train(e);
         agents.iter_mut().for_each(|a| a.begin_episode(id, true));
-        let rewards = play(c, &params, id, |k, o, _| {
-            agents[k].act(o).expect("valid observation")
+        let rewards = play(c, &params, id, |k, o, u| {
+            agents[k].act(&observe(o, u)).expect("valid observation")
         })
         .expect("agents choose valid actions")
         .rewards;
@@ -89,7 +113,7 @@ fn train_and_evaluate(c: &RunConfig) -> f64 {
         }
     }
     let agents = std::cell::RefCell::new(agents);
-    evaluate(
+    evaluation(
         c,
         &params,
         |id| {
@@ -97,8 +121,58 @@ fn train_and_evaluate(c: &RunConfig) -> f64 {
                 a.begin_episode(id, false);
             }
         },
-        |k, o, _| agents.borrow_mut()[k].act(o).expect("valid observation"),
+        |k, o, u| {
+            agents.borrow_mut()[k]
+                .act(&observe(o, u))
+                .expect("valid observation")
+        },
     )
+}
+
+/// Trains `ar` on `c` and returns the greedy policy's evaluation error.
+fn train_and_evaluate(c: &RunConfig) -> f64 {
+    train_for(c, EPISODES).mean_error_m
+}
+
+/// The default config where the movement matters by construction: the UAVs fly 20 m/s (a
+/// slot moves them 4× as far), turn ±30° or dive and climb 45°, over 10-slot episodes with 4
+/// ports, so that flying straight and level keeps each UAV at its start's height and passes
+/// the target's side.
+fn fast_uavs(seed: u64) -> RunConfig {
+    let mut c = RunConfig::default_preset();
+    c.seeds.seed = seed;
+    c.motion.episode_slots = 10;
+    c.motion.uav_speed_mps = 20.0;
+    c.motion.heading_changes_deg = vec![-30.0, 0.0, 30.0];
+    c.motion.climb_angles_deg = vec![-45.0, 0.0, 45.0];
+    c.fas.ports = 4;
+    let l = &mut c.learning;
+    l.batch_episodes = 16;
+    l.eps_anneal_steps = 2_000;
+    c.epochs.eval_episodes = 40;
+    c.validate().expect("the fast-UAV config is valid");
+    c
+}
+
+#[test]
+fn ar_learns_to_fly_where_straight_flight_is_bad() {
+    // With its movement frozen the learner can at best match straight flight's MSE (its
+    // ports are straight flight's best ports); the default learner — the estimate in its
+    // state, the geometry in its reward — must go well below it.
+    let c = fast_uavs(1);
+    let straight = reference_totals(&c, Reference::Straight, eval_ids(&c))
+        .expect("valid config")
+        .mse_m2();
+    let learned = train_for(&c, EPISODES_TO_FLY).totals.mse_m2();
+    let mut frozen_config = c.clone();
+    frozen_config.learning.movement = MovementMode::Straight;
+    let frozen = train_for(&frozen_config, EPISODES_TO_FLY).totals.mse_m2();
+    eprintln!("straight {straight:.2} m², frozen movement {frozen:.2} m², learned {learned:.2} m²");
+    assert!(
+        learned < 0.8 * straight && learned < 0.8 * frozen,
+        "learned {learned} m² against straight flight's {straight} m² and the frozen \
+         movement's {frozen} m²"
+    );
 }
 
 #[test]

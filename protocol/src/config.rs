@@ -213,7 +213,36 @@ pub struct Reward {
     /// unbounded. A slot whose estimate was extrapolated over several missed reports can be
     /// hundreds of metres off; unclipped, such slots dominate the TD loss.
     pub xi_clip_m: f64,
+    /// A reward term from the slot's geometry, `P_t` = the predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)`
+    /// at the true target (free of fading; capped at [`SHAPING_CAP_M2`]), in units of
+    /// `shaping_scale_m2` (see [`Shaping`]).
+    pub shaping: Shaping,
+    pub shaping_scale_m2: f64,
 }
+
+/// The geometry term of the reward ([`Reward::shaping`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shaping {
+    /// No geometry term.
+    None,
+    /// Potential-based: `γ·Φ_t − Φ_{t−1}` with `Φ_t = −P_t/scale`, `Φ_{−1} = 0`, `Φ = 0`
+    /// after the last slot. The optimal policy is unchanged (Ng, Harada & Russell 1999),
+    /// and so is every action's advantage.
+    Potential,
+    /// `−P_t/scale` added to the slot's reward: what the geometry allows, without the
+    /// fading that decides which reports arrive — a dense, low-noise signal for the
+    /// movement; the objective now weighs the geometry beside the error.
+    Geometry,
+}
+
+impl Shaping {
+    pub const NAMES: &'static str = "none | potential | geometry";
+}
+
+/// The predicted MSE above which the shaping potential no longer grows (m²): a degenerate
+/// geometry's prediction is unbounded.
+pub const SHAPING_CAP_M2: f64 = 1e4;
 
 /// How the BS positions the target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -356,6 +385,11 @@ pub struct Learning {
     /// of the target relative to the UAV, `(û − q)/box size` (3 values), which the BS
     /// broadcasts after each slot. The paper's state has nothing of the target.
     pub observe_estimate: bool,
+    /// `learned`: each agent learns its movement with its port; `straight`: every UAV
+    /// flies straight and level (the movement `straight` flies) and learns only its port —
+    /// the learner with its movement frozen, the control that shows whether a learned
+    /// movement adds anything.
+    pub movement: MovementMode,
     /// Width of the local Q network's hidden layer and GRU state (= χ size).
     pub hidden: usize,
     pub coordinator_heads: usize,
@@ -374,6 +408,14 @@ pub struct Learning {
     pub eps_start: f64,
     pub eps_end: f64,
     pub eps_anneal_steps: u64,
+}
+
+/// Whether the learners choose their movement (see [`Learning::movement`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MovementMode {
+    Learned,
+    Straight,
 }
 
 /// How the processes of a training cluster wait for each other.
@@ -523,13 +565,18 @@ impl RunConfig {
                 l_min_m: 20.0,
                 l_max_m: 1000.0,
             },
-            // Tuned for learning within a few thousand episodes (issue 4's note has the
-            // measurements); the paper preset restores the system model's values.
+            // Chosen so that a movement shows in the reward (issue #9's note has the
+            // measurements: bs-coordinator/tests/reward_signal.rs): the error in units of
+            // 10 m, a small miss penalty (a miss already raises the error), and the
+            // geometry's predicted MSE in units of 10 m², which no fading blurs. The paper
+            // preset restores the paper's reward.
             reward: Reward {
                 penalty_mode: PenaltyMode::Add,
-                xi_scale_m: 100.0,
-                penalty: 1.0,
+                xi_scale_m: 10.0,
+                penalty: 0.5,
                 xi_clip_m: 30.0,
+                shaping: Shaping::Geometry,
+                shaping_scale_m2: 10.0,
             },
             estimator: Estimator {
                 // On the same recorded report streams the tracker has 1/4 of the least
@@ -551,15 +598,18 @@ impl RunConfig {
                 algo: Algo::Ar,
                 q_head: QHead::Factorised,
                 shared_port_scorer: true,
-                // To be decided by measurement (issue #14); off keeps the paper's state.
-                observe_estimate: false,
+                // A trajectory toward the target needs to know where it is (issue #9's
+                // note); the paper preset keeps the paper's state.
+                observe_estimate: true,
+                movement: MovementMode::Learned,
                 hidden: 32,
                 coordinator_heads: 4,
                 coordinator_dim: 32,
                 history_slots: 8,
                 mixer_embed: 16,
                 delta: 0.5,
-                gamma: 0.5,
+                // A movement pays off over several slots (issue #9's note).
+                gamma: 0.9,
                 batch_episodes: 32,
                 buffer_episodes: 5000,
                 lr: 3e-3,
@@ -567,7 +617,8 @@ impl RunConfig {
                 target_sync_updates: 20,
                 eps_start: 1.0,
                 eps_end: 0.05,
-                eps_anneal_steps: 5_000,
+                // 600 of the 1200 training episodes.
+                eps_anneal_steps: 15_000,
             },
             epochs: Epochs {
                 count: 60,
@@ -592,9 +643,9 @@ impl RunConfig {
     }
 
     /// The paper's literal choices where the system model departs: ranging `σ² = 1/γ` with
-    /// no processing gain, AoD-only state, shadowing drawn afresh every slot, a joint Q head
-    /// (one output per port), the replace-mode penalty of 1e6 with `ξ_scale = 1` and no
-    /// error clip; and the system model's learner values (hidden 64, γ 0.99, lr 5e-4,
+    /// no processing gain, AoD-only state without the BS's estimate, shadowing drawn afresh
+    /// every slot, a joint Q head (one output per port), the replace-mode penalty of 1e6 with
+    /// `ξ_scale = 1`, no error clip and no geometry term in the reward; and the system model's learner values (hidden 64, γ 0.99, lr 5e-4,
     /// target sync every 200 updates, ε over 50 000 steps, 200 epochs).
     pub fn paper_preset() -> Self {
         let mut c = Self::default_preset();
@@ -611,6 +662,7 @@ impl RunConfig {
         l.eps_anneal_steps = 50_000;
         c.epochs.count = 200;
         c.reward.xi_clip_m = 0.0;
+        c.reward.shaping = Shaping::None;
         c.sensing.ranging = Ranging::Paper;
         c.sensing.processing_gain = 1.0;
         c.report.shadowing_corr_m = 0.0;
@@ -847,6 +899,7 @@ impl RunConfig {
         v.positive("reward.xi_scale_m", w.xi_scale_m);
         v.range("reward.penalty", w.penalty, 0.0, f64::MAX);
         v.range("reward.xi_clip_m", w.xi_clip_m, 0.0, f64::MAX);
+        v.positive("reward.shaping_scale_m2", w.shaping_scale_m2);
 
         let e = &self.estimator;
         v.count("estimator.max_iterations", e.max_iterations, 1, 1000);
@@ -1266,6 +1319,25 @@ mod tests {
         assert_eq!(key, "cluster.restart.world.policy");
         assert!(message.contains("`on-failure`"), "{message}");
         assert!(message.contains("found the boolean true"), "{message}");
+    }
+
+    #[test]
+    fn the_reward_geometry_term_and_the_frozen_movement_are_checked_by_name() {
+        let (key, message) = key_error("[reward]\nshaping = \"potentials\"\n");
+        assert_eq!(key, "reward.shaping");
+        assert!(message.contains("`geometry`"), "{message}");
+        let v = violations("[reward]\nshaping_scale_m2 = 0.0\n");
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].key, "reward.shaping_scale_m2");
+        let (key, message) = key_error("[learning]\nmovement = \"frozen\"\n");
+        assert_eq!(key, "learning.movement");
+        assert!(message.contains("`straight`"), "{message}");
+        let c = RunConfig::from_toml_str("[learning]\nmovement = \"straight\"\n").unwrap();
+        assert_eq!(c.learning.movement, MovementMode::Straight);
+        // The paper's reward and state: no geometry term, no estimate.
+        let p = RunConfig::paper_preset();
+        assert_eq!(p.reward.shaping, Shaping::None);
+        assert!(!p.learning.observe_estimate);
     }
 
     #[test]

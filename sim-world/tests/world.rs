@@ -197,6 +197,8 @@ fn observations_in_every_csi_mode() {
     for (csi, extra) in [(Csi::Ports, 33), (Csi::Paths, 11), (Csi::Aod, 0)] {
         let mut c = RunConfig::default_preset();
         c.fas.csi = csi;
+        // The world's part; the agent appends the BS's estimate (3 values) by default.
+        c.learning.observe_estimate = false;
         let p = params(&c);
         let mut w = World::new(p, 2, EpisodeId::eval(0));
         assert_eq!(w.observation_len(0), 6);

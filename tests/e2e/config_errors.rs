@@ -94,30 +94,49 @@ fn resolved_config_round_trips() {
 }
 
 #[test]
-fn observe_estimate_prints_in_both_presets_and_is_read_from_a_file() {
-    for preset in ["default", "paper"] {
+fn the_learnable_movement_keys_print_in_both_presets_and_are_read_from_a_file() {
+    // The default preset's state and reward let a movement be learned; the paper preset
+    // keeps the paper's (issue #9).
+    for (preset, observe, shaping) in [("default", "true", "geometry"), ("paper", "false", "none")]
+    {
         let out = armarl(&["config", "--preset", preset]);
         assert!(out.status.success());
         let text = String::from_utf8_lossy(&out.stdout);
-        let learning = text
-            .split("[learning]")
-            .nth(1)
-            .and_then(|s| s.split("\n[").next())
-            .unwrap_or_else(|| panic!("no [learning] table:\n{text}"));
+        let table = |name: &str| -> String {
+            text.split(&format!("[{name}]"))
+                .nth(1)
+                .and_then(|s| s.split("\n[").next())
+                .unwrap_or_else(|| panic!("no [{name}] table:\n{text}"))
+                .to_string()
+        };
+        let has = |t: &str, line: &str| t.lines().any(|l| l.trim() == line);
+        let learning = table("learning");
         assert!(
-            learning
-                .lines()
-                .any(|l| l.trim() == "observe_estimate = false"),
+            has(&learning, &format!("observe_estimate = {observe}")),
             "{preset}: {learning}"
+        );
+        assert!(
+            has(&learning, "movement = \"learned\""),
+            "{preset}: {learning}"
+        );
+        let reward = table("reward");
+        assert!(
+            has(&reward, &format!("shaping = \"{shaping}\"")),
+            "{preset}: {reward}"
         );
     }
     let dir = TempDir::new("observe-estimate");
-    let path = dir.write("on.toml", "[learning]\nobserve_estimate = true\n");
+    let path = dir.write(
+        "off.toml",
+        "[learning]\nobserve_estimate = false\nmovement = \"straight\"\n",
+    );
     let out = armarl(&["config", "--config", path.to_str().unwrap()]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(String::from_utf8_lossy(&out.stdout).contains("observe_estimate = true"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("observe_estimate = false"), "{text}");
+    assert!(text.contains("movement = \"straight\""), "{text}");
 }

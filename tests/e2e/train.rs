@@ -192,7 +192,9 @@ fn observing_the_estimate_gives_identical_metrics_in_processes_and_threads() {
     // every agent's observation is 3 values longer than without the option
     let on = armarl_protocol::RunConfig::from_toml_str(&toml).unwrap();
     assert!(on.learning.observe_estimate);
-    let off = armarl_protocol::RunConfig::from_toml_str(&tiny(PORTS)).unwrap();
+    let off_toml = tiny(PORTS).replace("[learning]\n", "[learning]\nobserve_estimate = false\n");
+    let off = armarl_protocol::RunConfig::from_toml_str(&off_toml).unwrap();
+    assert!(!off.learning.observe_estimate);
     let (on, off) = (
         armarl_sim_world::observe::ObservationLayout::new(&on),
         armarl_sim_world::observe::ObservationLayout::new(&off),
