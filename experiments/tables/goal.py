@@ -1,0 +1,84 @@
+#!/usr/bin/env python3
+"""The goal table of issue #9 in docs/results.md: a learner's final evaluation over seeds,
+beside the same learner with its movement frozen (`learning.movement = "straight"`) and the
+reference policies on the same 100 final episodes, with the paired differences the goal is
+judged by.
+
+    python3 experiments/tables/goal.py LEARNED_DIR... -- FROZEN_DIR...
+
+The two lists are paired by seed (each run's `config.toml` names it). Prints the table (MSE
+mean with its Student-t 95% interval, the seeds' mean median, p95, miss rate and score with
+its interval) and each paired difference of the MSE (learned − other) with its interval.
+"""
+import csv
+import math
+import re
+import sys
+
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+       9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131,
+       16: 2.120, 17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086}
+
+
+def seed_of(d):
+    with open(f"{d}/config.toml") as f:
+        text = f.read()
+    m = re.search(r"\[seeds\]\s*\nseed = (\d+)", text)
+    if not m:
+        sys.exit(f"{d}/config.toml names no [seeds] seed")
+    return int(m.group(1))
+
+
+def references(d):
+    with open(f"{d}/references.csv") as f:
+        return {r["policy"].replace(" (this run)", " (run)"): {k: float(v) for k, v in r.items()
+                if k != "policy"} for r in csv.DictReader(f)}
+
+
+def interval(xs):
+    n = len(xs)
+    m = sum(xs) / n
+    if n < 2:
+        return m, float("nan")
+    sd = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1))
+    return m, T95.get(n - 1, 1.96) * sd / math.sqrt(n)
+
+
+def main(argv):
+    if "--" not in argv:
+        sys.exit(__doc__)
+    cut = argv.index("--")
+    learned = {seed_of(d): references(d) for d in argv[:cut]}
+    frozen = {seed_of(d): references(d) for d in argv[cut + 1:]}
+    seeds = sorted(learned)
+    if sorted(frozen) != seeds:
+        sys.exit(f"the seeds differ: learned {seeds}, frozen {sorted(frozen)}")
+    rows = [("AR-MARL", [learned[s]["ar (run)"] for s in seeds]),
+            ("AR-MARL, movement frozen", [frozen[s]["ar (run)"] for s in seeds])]
+    for name in ["straight", "heuristic", "oracle_independent", "oracle", "random"]:
+        rows.append((name, [learned[s][name] for s in seeds]))
+    print(f"seeds {seeds}")
+    print("| policy | MSE (m²), mean [95% CI] | median (m) | p95 (m) | misses | score [95% CI] |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name, rs in rows:
+        m, h = interval([r["mse_m2"] for r in rs])
+        sm, sh = interval([r["score"] for r in rs])
+        mean = lambda k: sum(r[k] for r in rs) / len(rs)
+        ci = lambda a, b, f: f"{a:{f}}" if b == 0 else f"{a:{f}} [{a - b:{f}}, {a + b:{f}}]"
+        print(f"| {name} | {ci(m, h, '.1f')} | {mean('error_median_m'):.2f} | "
+              f"{mean('error_p95_m'):.2f} | {100 * mean('deadline_miss_rate'):.2f} % | "
+              f"{ci(sm, sh, '.3f')} |")
+    print()
+    print("| paired difference of the MSE (m²) | mean [95% CI] | learned lower in |")
+    print("| --- | --- | --- |")
+    ar = rows[0][1]
+    for name, rs in rows[1:5]:
+        d = [a["mse_m2"] - r["mse_m2"] for a, r in zip(ar, rs)]
+        m, h = interval(d)
+        lower = sum(x < 0 for x in d)
+        print(f"| AR-MARL − {name} | {m:.2f} [{m - h:.2f}, {m + h:.2f}] | "
+              f"{lower} of {len(d)} seeds |")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
