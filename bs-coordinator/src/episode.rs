@@ -341,7 +341,7 @@ pub fn evaluation(
 
 #[cfg(test)]
 mod tests {
-    use armarl_protocol::config::Shaping as ShapingKind;
+    use super::*;
 
     #[test]
     fn shaping_terms_telescope_to_zero_over_an_episode() {
@@ -374,8 +374,6 @@ mod tests {
         let mut off = super::Shaping::new(&c);
         assert!((0..6).all(|t| off.term(t, predicted[t]) == 0.0));
     }
-
-    use super::*;
 
     #[test]
     fn the_score_is_0_at_straight_1_at_the_oracle_and_falls_as_the_mse_rises() {

@@ -217,6 +217,7 @@ pub struct Reward {
     /// at the true target (free of fading; capped at [`SHAPING_CAP_M2`]), in units of
     /// `shaping_scale_m2` (see [`Shaping`]).
     pub shaping: Shaping,
+    /// The unit of the geometry term (m²): `P_t = shaping_scale_m2` counts as 1.
     pub shaping_scale_m2: f64,
 }
 
@@ -234,10 +235,6 @@ pub enum Shaping {
     /// fading that decides which reports arrive — a dense, low-noise signal for the
     /// movement; the objective now weighs the geometry beside the error.
     Geometry,
-}
-
-impl Shaping {
-    pub const NAMES: &'static str = "none | potential | geometry";
 }
 
 /// The predicted MSE above which the shaping potential no longer grows (m²): a degenerate
@@ -567,8 +564,9 @@ impl RunConfig {
             },
             // Chosen so that a movement shows in the reward (issue #9's note has the
             // measurements: bs-coordinator/tests/reward_signal.rs): the error in units of
-            // 10 m, a small miss penalty (a miss already raises the error), and the
-            // geometry's predicted MSE in units of 10 m², which no fading blurs. The paper
+            // 10 m, half the old miss penalty (a miss already raises the error; at 0.1 the
+            // ports collapse), and the geometry's predicted MSE in units of 10 m², which
+            // no fading blurs. The paper
             // preset restores the paper's reward.
             reward: Reward {
                 penalty_mode: PenaltyMode::Add,
