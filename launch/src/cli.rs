@@ -90,7 +90,7 @@ pub enum Command {
     Experiment {
         /// The experiment: `experiments/NAME.toml`, or a spec file's path.
         name: String,
-        /// Number of seeds (1..=K; overrides the spec's).
+        /// Number of seeds (from the spec's first_seed; overrides the spec's count).
         #[arg(long, value_name = "K")]
         seeds: Option<u64>,
         /// Epochs per run (overrides the config's; another config, so other runs).

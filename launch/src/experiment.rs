@@ -31,8 +31,12 @@ pub struct Spec {
     pub figure: String,
     /// `curve`: the error per epoch of each series; `sweep`: the final error against x.
     pub kind: Kind,
-    /// Seeds `1..=seeds`.
+    /// How many seeds: `first_seed .. first_seed + seeds`.
     pub seeds: u64,
+    /// The first seed (default 1). The reported runs take seeds disjoint from the tuning
+    /// seeds (`docs/results.md` § the tuning protocol: tuning on 1 and 2, reports from 11).
+    #[serde(default = "default_first_seed")]
+    pub first_seed: u64,
     /// The column plotted and compared (a run's final value is its final evaluation's, in
     /// `final_eval.csv`; a curve's points are `metrics.csv`'s): `mse_m2` (the paper's "MSE of
     /// positioning"), `mean_error_m` or `rmse_m`.
@@ -49,6 +53,10 @@ pub struct Spec {
     /// The paper's claims this experiment measures.
     #[serde(default)]
     pub claims: Vec<Claim>,
+}
+
+fn default_first_seed() -> u64 {
+    1
 }
 
 fn default_metric() -> String {
@@ -110,6 +118,18 @@ impl Spec {
         if self.seeds == 0 {
             bail!("seeds = 0: at least one seed");
         }
+        // A seed travels as a TOML integer (i64).
+        if self
+            .first_seed
+            .checked_add(self.seeds - 1)
+            .is_none_or(|last| i64::try_from(last).is_err())
+        {
+            bail!(
+                "first_seed = {} with seeds = {}: the last seed is beyond a TOML integer",
+                self.first_seed,
+                self.seeds
+            );
+        }
         if !["mse_m2", "mean_error_m", "rmse_m"].contains(&self.metric.as_str()) {
             bail!(
                 "metric = {:?}: one of mse_m2, mean_error_m, rmse_m",
@@ -151,6 +171,11 @@ impl Spec {
             }
         }
         Ok(())
+    }
+
+    /// The seeds every point runs.
+    pub fn seed_range(&self) -> std::ops::Range<u64> {
+        self.first_seed..self.first_seed + self.seeds
     }
 
     fn xs(&self) -> Vec<Option<toml::Value>> {
@@ -224,7 +249,7 @@ pub fn points(spec: &Spec, epochs: Option<usize>) -> anyhow::Result<Vec<Point>> 
     let mut out = Vec::new();
     for (si, sv) in spec.series.values.iter().enumerate() {
         for (xi, xv) in spec.xs().into_iter().enumerate() {
-            for seed in 1..=spec.seeds {
+            for seed in spec.seed_range() {
                 let mut t = spec.config.clone();
                 set(&mut t, &spec.series.key, sv.clone())?;
                 if let (Some(sweep), Some(xv)) = (&spec.sweep, &xv) {
@@ -245,7 +270,7 @@ pub fn points(spec: &Spec, epochs: Option<usize>) -> anyhow::Result<Vec<Point>> 
                             .unwrap_or_default()
                     )
                 })?;
-                let hash = format!("{:016x}", fnv1a(&config.to_toml_string()));
+                let hash = config_hash(&config);
                 out.push(Point {
                     series: si,
                     x: xv.is_some().then_some(xi),
@@ -272,17 +297,47 @@ fn complete(dir: &Path) -> bool {
     KEPT.iter().all(|f| dir.join(f).exists())
 }
 
-/// Where a run's results are, under this experiment or (with the same config) another.
-fn find_results(results: &Path, name: &str, hash: &str) -> Option<PathBuf> {
-    let own = results.join(name).join(hash);
-    if complete(&own) {
-        return Some(own);
+/// The hash of a resolved config: a run's folder name.
+fn config_hash(config: &RunConfig) -> String {
+    format!("{:016x}", fnv1a(&config.to_toml_string()))
+}
+
+/// Every finished run under `results/`, by the hash of the config it kept: the runs of
+/// every experiment (`results/NAME/HASH/`) and runs kept by hand one level deeper
+/// (`results/STUDY/RUN/`, e.g. `experiments/goal.sh`'s), so that a run made once with the
+/// same config is never made again. A kept config must read back to exactly its own text:
+/// one written in an older format (a key since added, whose default would fill the gap)
+/// is not today's config, and its run is not reused.
+fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
+    let mut found = BTreeMap::new();
+    let subdirs = |d: &Path| -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(d)
+            .map(|r| {
+                r.flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.is_dir())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
+    };
+    for study in subdirs(results) {
+        for run in subdirs(&study) {
+            if !complete(&run) {
+                continue;
+            }
+            let Ok(text) = std::fs::read_to_string(run.join("config.toml")) else {
+                continue;
+            };
+            if let Ok(config) = RunConfig::from_toml_str(&text)
+                && config.to_toml_string() == text
+            {
+                found.entry(config_hash(&config)).or_insert(run);
+            }
+        }
     }
-    std::fs::read_dir(results)
-        .ok()?
-        .flatten()
-        .map(|e| e.path().join(hash))
-        .find(|p| complete(p))
+    found
 }
 
 /// What `armarl experiment` was asked for.
@@ -315,6 +370,8 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
             bail!("--seeds 0: at least one seed");
         }
         spec.seeds = k;
+        spec.check()
+            .with_context(|| format!("--seeds {k} with {}", options.spec_path.display()))?;
     }
     if options.jobs == 0 {
         bail!("--jobs 0: at least one job");
@@ -330,12 +387,18 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
     let points = points(&spec, options.epochs)?;
     let mut todo = Vec::new();
     let mut reused = 0;
+    let finished = finished_runs(&options.results);
     for p in &points {
         let own = dir.join(&p.hash);
-        match find_results(&options.results, &name, &p.hash) {
-            Some(found) if found == own => {}
+        let found = if complete(&own) {
+            Some(&own)
+        } else {
+            finished.get(&p.hash)
+        };
+        match found {
+            Some(found) if *found == own => {}
             Some(found) => {
-                copy_kept(&found, &own)?;
+                copy_kept(found, &own)?;
                 reused += 1;
             }
             None => todo.push(p.clone()),
@@ -589,5 +652,83 @@ mod tests {
         // Reference values of FNV-1a 64.
         assert_eq!(fnv1a(""), 0xcbf2_9ce4_8422_2325);
         assert_eq!(fnv1a("a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    const SPEC: &str = r#"
+title = "t"
+figure = "f"
+kind = "curve"
+seeds = 3
+first_seed = 11
+[config]
+preset = "default"
+[series]
+key = "learning.algo"
+values = ["ar"]
+"#;
+
+    #[test]
+    fn the_seeds_start_at_first_seed() {
+        let spec: Spec = toml::from_str(SPEC).unwrap();
+        spec.check().unwrap();
+        let seeds: Vec<u64> = points(&spec, None)
+            .unwrap()
+            .iter()
+            .map(|p| p.seed)
+            .collect();
+        assert_eq!(seeds, [11, 12, 13]);
+        let seed_of = |p: &Point| p.config.seeds.seed;
+        assert_eq!(
+            points(&spec, None)
+                .unwrap()
+                .iter()
+                .map(seed_of)
+                .collect::<Vec<_>>(),
+            [11, 12, 13]
+        );
+        let plain: Spec = toml::from_str(&SPEC.replace("first_seed = 11\n", "")).unwrap();
+        assert_eq!(plain.seed_range(), 1..4);
+        let over: Spec =
+            toml::from_str(&SPEC.replace("first_seed = 11", "first_seed = 9223372036854775806"))
+                .unwrap();
+        let e = over.check().unwrap_err().to_string();
+        assert!(e.contains("first_seed = 9223372036854775806"), "{e}");
+    }
+
+    #[test]
+    fn a_run_kept_anywhere_under_results_is_found_by_its_config_unless_its_format_is_old() {
+        let root = std::env::temp_dir().join(format!("armarl-finished-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let keep = |dir: &Path, config: &str| {
+            std::fs::create_dir_all(dir).unwrap();
+            for f in KEPT {
+                std::fs::write(dir.join(f), "").unwrap();
+            }
+            std::fs::write(dir.join("config.toml"), config).unwrap();
+        };
+        let mut c = RunConfig::default_preset();
+        c.seeds.seed = 11;
+        let text = c.to_toml_string();
+        keep(&root.join("goal-default").join("ar-s11"), &text);
+        c.seeds.seed = 12;
+        let twelve = c.to_toml_string();
+        // The same config without its last key: what an older format wrote.
+        let old = twelve.trim_end().rsplit_once('\n').unwrap().0.to_string();
+        assert!(RunConfig::from_toml_str(&old).is_ok(), "still parses");
+        keep(&root.join("goal-default").join("ar-s12"), &old);
+        // Unfinished: no summary.
+        c.seeds.seed = 13;
+        let unfinished = root.join("fig").join(config_hash(&c));
+        keep(&unfinished, &c.to_toml_string());
+        std::fs::remove_file(unfinished.join("summary.txt")).unwrap();
+
+        let found = finished_runs(&root);
+        let eleven = config_hash(&RunConfig::from_toml_str(&text).unwrap());
+        assert_eq!(
+            found.get(&eleven),
+            Some(&root.join("goal-default").join("ar-s11"))
+        );
+        assert_eq!(found.len(), 1, "{found:?}");
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
