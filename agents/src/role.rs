@@ -9,6 +9,7 @@ use std::time::Duration;
 use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
+use armarl_protocol::codes::{Command, Kind, StatusWhat};
 use armarl_protocol::ids::{EpisodeKind, RunId};
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
@@ -17,7 +18,7 @@ use armarl_protocol::transport::{
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
-use armarl_protocol::wire::membership::{Control, Status, command, kind, status};
+use armarl_protocol::wire::membership::{Control, Status};
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, expect_field, names};
@@ -40,42 +41,41 @@ pub enum AgentKind {
 }
 
 impl AgentKind {
+    const ALL: [Self; 5] = [
+        Self::Gru,
+        Self::Mlp,
+        Self::Heuristic,
+        Self::Straight,
+        Self::Oracle,
+    ];
+
+    /// The kind named `s` (its wire name: `gru`, `mlp` …).
     pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "gru" => Some(Self::Gru),
-            "mlp" => Some(Self::Mlp),
-            "heuristic" => Some(Self::Heuristic),
-            "straight" => Some(Self::Straight),
-            "oracle" => Some(Self::Oracle),
-            _ => None,
-        }
+        Self::ALL.into_iter().find(|k| k.name() == s)
     }
 
     pub fn name(self) -> &'static str {
-        kind::name(self.code())
+        self.wire().name()
     }
 
-    pub fn code(self) -> u32 {
+    /// The kind a hello says.
+    pub fn wire(self) -> Kind {
         match self {
-            Self::Gru => kind::GRU,
-            Self::Mlp => kind::MLP,
-            Self::Heuristic => kind::HEURISTIC,
-            Self::Straight => kind::STRAIGHT,
-            Self::Oracle => kind::ORACLE,
+            Self::Gru => Kind::Gru,
+            Self::Mlp => Kind::Mlp,
+            Self::Heuristic => Kind::Heuristic,
+            Self::Straight => Kind::Straight,
+            Self::Oracle => Kind::Oracle,
         }
     }
 
-    /// The kind of the code said in a hello, if it is an agent's.
-    pub fn from_code(code: u32) -> Option<Self> {
-        [
-            Self::Gru,
-            Self::Mlp,
-            Self::Heuristic,
-            Self::Straight,
-            Self::Oracle,
-        ]
-        .into_iter()
-        .find(|k| k.code() == code)
+    pub fn code(self) -> u32 {
+        self.wire().code()
+    }
+
+    /// The agent kind of a hello's kind, if it is an agent's (the world's is not).
+    pub fn from_wire(kind: Kind) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.wire() == kind)
     }
 
     /// Whether this kind has networks that learn.
@@ -171,8 +171,8 @@ pub enum AgentRoleError {
         kind: &'static str,
         what: &'static str,
     },
-    #[error("the BS sent command {0}, which an agent does not know")]
-    Command(u32),
+    #[error("the BS sent the command {0}, which this agent does not take now")]
+    Command(Command),
 }
 
 /// The file agent `k`'s checkpoint of epoch `epoch` lives in.
@@ -206,7 +206,7 @@ struct Running {
 
 /// The next message, checked; bulk payloads stay in the shared memory they arrived in.
 enum Next<S: Transport> {
-    Control(Control),
+    Control(Command, Control),
     Obs(Sample<S, [f32], Observation>),
     Update(Sample<S, [u64], UpdateRequest>),
     /// A replacement dropped messages meant for the running agent.
@@ -302,10 +302,11 @@ pub fn run<S: Transport>(
         Status {
             stamp: Stamp::new(run, Sender::Agent(index as u32)).with_version(options.hello_version),
             what: if options.replace {
-                status::JOIN
+                StatusWhat::Join
             } else {
-                status::HELLO
-            },
+                StatusWhat::Hello
+            }
+            .code(),
             kind: options.kind.code(),
             actions,
             chi,
@@ -346,12 +347,12 @@ pub fn run<S: Transport>(
         )?;
         match next {
             Next::Dropped => continue,
-            Next::Control(ctl) => match ctl.command {
-                command::STOP => {
+            Next::Control(command, ctl) => match command {
+                Command::Stop => {
                     tracing::info!(agent = index, "stopping on the BS's command");
                     return Ok(());
                 }
-                command::ACTIVATE if !active => {
+                Command::Activate if !active => {
                     // Take over the UAV's experience from the agent being replaced, then
                     // be this epoch's checkpoint of the index.
                     let path = own_checkpoint(ctl.epoch)?;
@@ -364,7 +365,7 @@ pub fn run<S: Transport>(
                     let (steps, epsilon) = brain.progress();
                     ports.membership.send_status(
                         Status {
-                            what: status::ACTIVE,
+                            what: StatusWhat::Active.code(),
                             kind: options.kind.code(),
                             epoch: ctl.epoch,
                             steps,
@@ -375,14 +376,14 @@ pub fn run<S: Transport>(
                     )?;
                     tracing::info!(agent = index, epoch = ctl.epoch, steps, "took over");
                 }
-                command::CHECKPOINT if active => {
+                Command::Checkpoint if active => {
                     if let Some(dir) = &options.checkpoint_dir {
                         save(&brain, &checkpoint_path(dir, ctl.epoch, index), index)?;
                     }
                     let (steps, epsilon) = brain.progress();
                     ports.membership.send_status(
                         Status {
-                            what: status::SAVED,
+                            what: StatusWhat::Saved.code(),
                             kind: options.kind.code(),
                             epoch: ctl.epoch,
                             steps,
@@ -568,9 +569,8 @@ fn poll<S: Transport>(
     batch_max: usize,
     active: bool,
 ) -> Result<Option<Next<S>>, AgentRoleError> {
-    if let Some(c) = ports.membership.poll(run)? {
-        validate::control(ports.membership.control.name(), &c, run)?;
-        return Ok(Some(Next::Control(c)));
+    if let Some((command, c)) = ports.membership.poll(run)? {
+        return Ok(Some(Next::Control(command, c)));
     }
     if !active {
         // A replacement waiting for its turn: what the running agent is sent is not for it.

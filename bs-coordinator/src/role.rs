@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use armarl_nn::checkpoint::{CheckpointError, epoch_dir, write_atomic};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
+use armarl_protocol::codes::{Command, Kind, ProgressWhat, Refusal, ReportsWhat, StatusWhat};
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::{EpisodeId, RunId};
 use armarl_protocol::transport::{
@@ -20,10 +21,10 @@ use armarl_protocol::transport::{
 };
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
-use armarl_protocol::wire::bs_to_launcher::{self, Progress};
-use armarl_protocol::wire::membership::{Control, Status, command, kind, refusal, status};
+use armarl_protocol::wire::bs_to_launcher::Progress;
+use armarl_protocol::wire::membership::{Control, Status};
 use armarl_protocol::wire::validate::{self, UpdateShape};
-use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
+use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_code, expect_field, names};
 use armarl_sim_world::motion::ActionSpace;
 use armarl_sim_world::observe::ObservationLayout;
@@ -37,10 +38,14 @@ use crate::positioning::RangeReport;
 
 #[derive(Debug, thiserror::Error)]
 pub enum BsRoleError {
-    #[error("the BS refused {role}: {what} {got} where the BS expects {expected}")]
+    #[error(
+        "the BS refused {role}: {what} {} where the BS expects {}",
+        what.show(*got),
+        what.show(*expected)
+    )]
     Refused {
         role: String,
-        what: &'static str,
+        what: Refusal,
         got: u64,
         expected: u64,
     },
@@ -168,14 +173,15 @@ struct Ports<S: Transport> {
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
     instance: u32,
-    kind: u32,
+    kind: Kind,
 }
 
 /// Who is who among the agents.
 struct Members {
     /// The running process of each index (its hello's instance).
     current: Vec<u32>,
-    kinds: Vec<u32>,
+    /// Each index's kind, once its hello is accepted.
+    kinds: Vec<Option<Kind>>,
     candidates: Vec<Option<Candidate>>,
     /// Statuses read (while routing replacements' hellos) but not yet consumed.
     stash: Vec<VecDeque<Status>>,
@@ -216,16 +222,16 @@ impl<S: Transport> Ctx<'_, S> {
         )
     }
 
-    fn control(&self, command: u32) -> Control {
+    fn control(&self, command: Command) -> Control {
         Control {
             stamp: self.stamp,
-            command,
+            command: command.code(),
             ..Control::default()
         }
     }
 
     /// A command to the running process of agent `k`.
-    fn agent_control(&self, k: usize, command: u32) -> Control {
+    fn agent_control(&self, k: usize, command: Command) -> Control {
         Control {
             instance: self.members.borrow().current[k],
             ..self.control(command)
@@ -243,7 +249,7 @@ impl<S: Transport> Ctx<'_, S> {
     }
 
     fn stop_all(&self) {
-        let stop = self.control(command::STOP);
+        let stop = self.control(Command::Stop);
         let _ = self.ports.world_control.send(stop, &[]);
         let m = self.members.borrow();
         for (i, a) in self.ports.agents.iter().enumerate() {
@@ -268,10 +274,10 @@ impl<S: Transport> Ctx<'_, S> {
 
     /// Why the hello of agent `k` (or the world, `k` = agent count) does not fit: the
     /// refusal code, the value expected and the value sent.
-    fn misfit(&self, k: usize, hello: &Status) -> Option<(u32, u64, u64)> {
+    fn misfit(&self, k: usize, hello: &Status) -> Option<(Refusal, u64, u64)> {
         let c = self.c;
-        let mut checks: Vec<(u32, u64, u64)> = vec![(
-            refusal::VERSION,
+        let mut checks: Vec<(Refusal, u64, u64)> = vec![(
+            Refusal::Version,
             u64::from(PROTOCOL_VERSION),
             u64::from(hello.stamp.version),
         )];
@@ -279,29 +285,31 @@ impl<S: Transport> Ctx<'_, S> {
             let space = ActionSpace::new(&c.motion, c.fas.ports);
             let layout = ObservationLayout::new(c);
             let expect_kind = match c.learning.algo {
-                Algo::Heuristic => Some(kind::HEURISTIC),
-                Algo::Straight => Some(kind::STRAIGHT),
+                Algo::Heuristic => Some(Kind::Heuristic),
+                Algo::Straight => Some(Kind::Straight),
                 // Only a world that plans sends advice: an oracle agent elsewhere is refused.
-                Algo::Oracle | Algo::OracleIndependent => Some(kind::ORACLE),
+                Algo::Oracle | Algo::OracleIndependent => Some(Kind::Oracle),
                 _ => None,
             };
-            let kind_ok = match expect_kind {
-                Some(want) => hello.kind == want,
-                None => hello.kind == kind::GRU || hello.kind == kind::MLP,
+            // An unknown kind code is refused like a wrong one, naming the code.
+            let kind_ok = match (expect_kind, Kind::try_from(hello.kind)) {
+                (_, Err(_)) => false,
+                (Some(want), Ok(got)) => got == want,
+                (None, Ok(got)) => matches!(got, Kind::Gru | Kind::Mlp),
             };
             if !kind_ok {
                 checks.push((
-                    refusal::KIND,
-                    u64::from(expect_kind.unwrap_or(kind::GRU)),
+                    Refusal::Kind,
+                    u64::from(expect_kind.unwrap_or(Kind::Gru).code()),
                     u64::from(hello.kind),
                 ));
             }
-            checks.push((refusal::ACTIONS, space.count(k) as u64, hello.actions));
+            checks.push((Refusal::Actions, space.count(k) as u64, hello.actions));
             if expect_kind.is_none() {
-                checks.push((refusal::CHI, c.learning.hidden as u64, u64::from(hello.chi)));
+                checks.push((Refusal::Chi, c.learning.hidden as u64, u64::from(hello.chi)));
             }
             checks.push((
-                refusal::OBSERVATION,
+                Refusal::Observation,
                 layout.len(k) as u64,
                 u64::from(hello.obs_len),
             ));
@@ -327,7 +335,14 @@ impl<S: Transport> Ctx<'_, S> {
                     tracing::warn!("dropped a status: {e}");
                     continue;
                 }
-                if st.what == status::JOIN {
+                let what = match StatusWhat::try_from(st.what) {
+                    Ok(w) => w,
+                    Err(e) => {
+                        tracing::warn!("{name}: dropped a status: {e}");
+                        continue;
+                    }
+                };
+                if what == StatusWhat::Join {
                     self.consider_join(i, &st)?;
                     continue;
                 }
@@ -361,7 +376,7 @@ impl<S: Transport> Ctx<'_, S> {
         let pending = {
             let m = self.members.borrow();
             (hello.instance == m.current[k] || m.candidates[k].is_some()).then_some((
-                refusal::PENDING,
+                Refusal::Pending,
                 0,
                 1,
             ))
@@ -369,49 +384,49 @@ impl<S: Transport> Ctx<'_, S> {
         if let Some((reason, expected, got)) = pending.or_else(|| self.misfit(k, hello)) {
             control.send(
                 addressed(Control {
-                    reason,
+                    reason: reason.code(),
                     expected,
                     got,
-                    ..self.control(command::REFUSE)
+                    ..self.control(Command::Refuse)
                 }),
                 &[],
             )?;
             tracing::warn!(
-                "refused a replacement of {role}: {} {} where {} is expected; {role} goes on",
-                refusal::what(reason),
-                refusal::show(reason, got),
-                refusal::show(reason, expected)
+                "refused a replacement of {role}: {reason} {} where {} is expected; {role} goes on",
+                reason.show(got),
+                reason.show(expected)
             );
             self.progress(Progress {
-                what: bs_to_launcher::what::SWAP_REFUSED,
+                what: ProgressWhat::SwapRefused.code(),
                 agent: k as u32,
-                reason,
+                reason: reason.code(),
                 expected,
                 got,
                 ..Progress::default()
             })?;
             return Ok(());
         }
-        control.send(addressed(self.control(command::ACCEPT)), &[])?;
+        control.send(addressed(self.control(Command::Accept)), &[])?;
         tracing::info!(
             "{role}: a {} replacement (instance {}) takes over at the next epoch boundary",
-            kind::name(hello.kind),
+            Refusal::Kind.show(u64::from(hello.kind)),
             hello.instance
         );
         self.members.borrow_mut().candidates[k] = Some(Candidate {
             instance: hello.instance,
-            kind: hello.kind,
+            // The hello fitted: its kind is an agent's.
+            kind: Kind::try_from(hello.kind).unwrap_or(Kind::Gru),
         });
         Ok(())
     }
 
     /// A kept status of agent `k`'s process `instance` saying `what`, if one arrived.
-    fn take_status(&self, k: usize, instance: u32, what: u32) -> Option<Status> {
+    fn take_status(&self, k: usize, instance: u32, what: StatusWhat) -> Option<Status> {
         let mut m = self.members.borrow_mut();
         let q = &mut m.stash[k];
         let at = q
             .iter()
-            .position(|s| s.instance == instance && s.what == what)?;
+            .position(|s| s.instance == instance && s.what == what.code())?;
         q.remove(at)
     }
 }
@@ -483,7 +498,7 @@ pub fn run<S: Transport>(
         broadcast_estimate: Cell::new(false),
         members: RefCell::new(Members {
             current: vec![0; k],
-            kinds: vec![0; k],
+            kinds: vec![None; k],
             candidates: vec![None; k],
             stash: vec![VecDeque::new(); k],
         }),
@@ -555,7 +570,7 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
             tracing::warn!("ignored a hello: {e}");
             continue;
         }
-        if hello.what != status::HELLO {
+        if hello.what != StatusWhat::Hello.code() {
             return Err(BsRoleError::NotHello {
                 role,
                 what: hello.what,
@@ -567,37 +582,39 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
         };
         if let Some((reason, expected, got)) = ctx.misfit(slot, &hello) {
             let refuse = Control {
-                reason,
+                reason: reason.code(),
                 expected,
                 got,
-                ..ctx.control(command::REFUSE)
+                ..ctx.control(Command::Refuse)
             };
             control.send(addressed(refuse), &[])?;
-            let what = refusal::what(reason);
             tracing::error!(
-                "refused {role}: {what} {} where {} is expected",
-                refusal::show(reason, got),
-                refusal::show(reason, expected)
+                "refused {role}: {reason} {} where {} is expected",
+                reason.show(got),
+                reason.show(expected)
             );
             return Err(BsRoleError::Refused {
                 role,
-                what,
+                what: reason,
                 got,
                 expected,
             });
         }
-        control.send(addressed(ctx.control(command::ACCEPT)), &[])?;
-        tracing::info!("{role} joined ({})", kind::name(hello.kind));
+        control.send(addressed(ctx.control(Command::Accept)), &[])?;
+        tracing::info!(
+            "{role} joined ({})",
+            Refusal::Kind.show(u64::from(hello.kind))
+        );
         joined[slot] = true;
         if slot < k {
             let mut m = ctx.members.borrow_mut();
             m.current[slot] = hello.instance;
-            m.kinds[slot] = hello.kind;
+            m.kinds[slot] = Kind::try_from(hello.kind).ok();
         }
     }
     ctx.broadcast_estimate.set(broadcasts_estimate(ctx));
     ctx.progress(Progress {
-        what: bs_to_launcher::what::READY,
+        what: ProgressWhat::Ready.code(),
         ..Progress::default()
     })?;
     Ok(())
@@ -760,7 +777,7 @@ fn schedule<S: Transport>(
                 }
             }
             ctx.progress(Progress {
-                what: bs_to_launcher::what::EPISODE,
+                what: ProgressWhat::Episode.code(),
                 epoch,
                 episodes: train_index,
                 updates: rounds,
@@ -828,7 +845,7 @@ fn schedule<S: Transport>(
             "epoch done"
         );
         ctx.progress(Progress {
-            what: bs_to_launcher::what::EPOCH,
+            what: ProgressWhat::Epoch.code(),
             epoch,
             episodes: train_index,
             updates,
@@ -857,7 +874,7 @@ fn schedule<S: Transport>(
     );
     summary.final_eval = final_eval;
     ctx.progress(Progress {
-        what: bs_to_launcher::what::DONE,
+        what: ProgressWhat::Done.code(),
         epoch: c.epochs.count as u64,
         episodes: train_index,
         updates: rounds,
@@ -872,7 +889,7 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
     ctx.ports.world_control.send(
         Control {
             episode: code,
-            ..ctx.control(command::RUN_EPISODE)
+            ..ctx.control(Command::RunEpisode)
         },
         &[],
     )?;
@@ -889,7 +906,7 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                 };
                 let r = *s.user_header();
                 let name = reports.name();
-                validate::reports(
+                let what = validate::reports(
                     name,
                     &r,
                     s.payload(),
@@ -898,7 +915,7 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                     ctx.c.uav_count(),
                 )?;
                 let begun = score.is_some();
-                if (r.what == what::BEGIN) == begun {
+                if (what == ReportsWhat::Begin) == begun {
                     return Err(WireError::Field {
                         service: name.into(),
                         field: "what",
@@ -907,7 +924,7 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                     }
                     .into());
                 }
-                if r.what == what::BEGIN {
+                if what == ReportsWhat::Begin {
                     return Ok(Some((r, false)));
                 }
                 delivered.clear();
@@ -953,7 +970,7 @@ fn run_episode<S: Transport>(ctx: &Ctx<'_, S>, id: EpisodeId) -> Result<EpisodeS
                 Estimate {
                     stamp: ctx.stamp,
                     episode: code,
-                    slot: if header.what == what::BEGIN {
+                    slot: if header.what == ReportsWhat::Begin.code() {
                         u32::MAX
                     } else {
                         header.slot
@@ -1109,7 +1126,7 @@ fn checkpoint<S: Transport>(
         a.control.send(
             Control {
                 epoch,
-                ..ctx.agent_control(i, command::CHECKPOINT)
+                ..ctx.agent_control(i, Command::Checkpoint)
             },
             &[],
         )?;
@@ -1126,7 +1143,7 @@ fn checkpoint<S: Transport>(
                     continue;
                 }
                 let current = ctx.members.borrow().current[i];
-                if let Some(st) = ctx.take_status(i, current, status::SAVED) {
+                if let Some(st) = ctx.take_status(i, current, StatusWhat::Saved) {
                     let name = ctx.ports.agents[i].status.name();
                     expect_field(name, "epoch", st.epoch, epoch)?;
                     saved[i] = Some(st);
@@ -1152,7 +1169,7 @@ fn swap_in<S: Transport>(ctx: &Ctx<'_, S>, epoch: u64) -> Result<(), BsRoleError
             Control {
                 epoch,
                 instance: cand.instance,
-                ..ctx.control(command::ACTIVATE)
+                ..ctx.control(Command::Activate)
             },
             &[],
         )?;
@@ -1160,27 +1177,27 @@ fn swap_in<S: Transport>(ctx: &Ctx<'_, S>, epoch: u64) -> Result<(), BsRoleError
         ctx.members.borrow_mut().candidates[i] = Some(cand);
         let st = ctx.wait(
             || format!("agent {i}'s replacement taking over at epoch {epoch}"),
-            || Ok(ctx.take_status(i, cand.instance, status::ACTIVE)),
+            || Ok(ctx.take_status(i, cand.instance, StatusWhat::Active)),
         )?;
         expect_field(ctx.ports.agents[i].status.name(), "epoch", st.epoch, epoch)?;
-        control.send(ctx.agent_control(i, command::STOP), &[])?;
+        control.send(ctx.agent_control(i, Command::Stop), &[])?;
         {
             let mut m = ctx.members.borrow_mut();
             m.candidates[i] = None;
             m.current[i] = cand.instance;
-            m.kinds[i] = cand.kind;
+            m.kinds[i] = Some(cand.kind);
         }
         tracing::info!(
             "agent {i} is now a {} (instance {}) from epoch {}",
-            kind::name(cand.kind),
+            cand.kind,
             cand.instance,
             epoch + 1
         );
         ctx.progress(Progress {
-            what: bs_to_launcher::what::SWAPPED,
+            what: ProgressWhat::Swapped.code(),
             agent: i as u32,
             epoch,
-            got: u64::from(cand.kind),
+            got: u64::from(cand.kind.code()),
             ..Progress::default()
         })?;
     }
@@ -1191,7 +1208,7 @@ fn swap_in<S: Transport>(ctx: &Ctx<'_, S>, epoch: u64) -> Result<(), BsRoleError
 /// Whether the agents are sent the BS's estimate after each slot: a heuristic agent steers
 /// by it, and with `learning.observe_estimate` every learner sees it.
 fn broadcasts_estimate<S: Transport>(ctx: &Ctx<'_, S>) -> bool {
-    ctx.c.learning.observe_estimate || ctx.members.borrow().kinds.contains(&kind::HEURISTIC)
+    ctx.c.learning.observe_estimate || ctx.members.borrow().kinds.contains(&Some(Kind::Heuristic))
 }
 
 /// Marks `epoch` done: `checkpoints/latest` names it (written atomically), and the

@@ -10,13 +10,13 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use armarl_agents::role::{AgentKind, checkpoint_kind};
 use armarl_protocol::RunConfig;
+use armarl_protocol::codes::{Kind, ProgressWhat, Refusal, SwapOutcome};
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{
     Ipc, Local, Shutdown, Transport, TransportError, Wire, attach, wait_for,
 };
-use armarl_protocol::wire::bs_to_launcher::{Progress, what};
-use armarl_protocol::wire::membership::{kind, refusal};
-use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest, outcome};
+use armarl_protocol::wire::bs_to_launcher::Progress;
+use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest};
 use armarl_protocol::wire::{Sender, Stamp, WireError, names, validate};
 use indicatif::{ProgressBar, ProgressStyle};
 use tokio::sync::mpsc;
@@ -69,7 +69,7 @@ struct Answer {
 }
 
 enum Event {
-    Progress(Progress),
+    Progress(ProgressWhat, Progress),
     Swap(SwapAsk),
     Ended {
         member: usize,
@@ -258,9 +258,9 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
             event = rx.recv() => {
                 let Some(event) = event else { break };
                 match event {
-                    Event::Progress(p) => match p.what {
-                        what::READY => bar.set_message("training"),
-                        what::EPISODE => {
+                    Event::Progress(what, p) => match what {
+                        ProgressWhat::Ready => bar.set_message("training"),
+                        ProgressWhat::Episode => {
                             bar.set_position(p.episodes);
                             let rate = p.updates as f64 / started.elapsed().as_secs_f64();
                             bar.set_message(format!(
@@ -268,7 +268,7 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                                 p.epoch + 1
                             ));
                         }
-                        what::EPOCH => {
+                        ProgressWhat::Epoch => {
                             last_error = p.mean_error;
                             last_eps = p.epsilon;
                             if plan.quiet {
@@ -284,21 +284,20 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                                 );
                             }
                         }
-                        what::DONE => {
+                        ProgressWhat::Done => {
                             done = true;
                             bar.set_position(total);
                         }
-                        what::SWAPPED => {
+                        ProgressWhat::Swapped => {
                             let line = cluster.swapped(p, plan.agents, &answers_tx);
                             crate::train::append_event(dir, &line);
                             say(&bar, line);
                         }
-                        what::SWAP_REFUSED => {
+                        ProgressWhat::SwapRefused => {
                             let line = cluster.swap_refused(p, &answers_tx);
                             crate::train::append_event(dir, &line);
                             say(&bar, line);
                         }
-                        _ => {}
                     },
                     Event::Swap(ask) => {
                         let answer = if stopping {
@@ -315,7 +314,7 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                                 crate::train::append_event(dir, &format!("swap of agent {} rejected: {why}", ask.agent));
                                 say(&bar, format!("swap of agent {} not started: {why}", ask.agent));
                                 let _ = answers_tx.send(Answer {
-                                    header: reply(&ask, outcome::REJECTED),
+                                    header: reply(&ask, SwapOutcome::Rejected),
                                     text: why,
                                 });
                             }
@@ -342,7 +341,7 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                                     let _ = answers_tx.send(Answer {
                                         header: SwapReply {
                                             request,
-                                            outcome: outcome::FAILED,
+                                            outcome: SwapOutcome::Failed.code(),
                                             ..SwapReply::default()
                                         },
                                         text: why,
@@ -403,11 +402,11 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
     Ok(ClusterEnd::Done)
 }
 
-fn reply(ask: &SwapAsk, outcome: u32) -> SwapReply {
+fn reply(ask: &SwapAsk, outcome: SwapOutcome) -> SwapReply {
     SwapReply {
         request: ask.request,
         agent: ask.agent,
-        outcome,
+        outcome: outcome.code(),
         ..SwapReply::default()
     }
 }
@@ -612,8 +611,15 @@ impl Cluster {
                 checkpoint_kind(file).map_err(|e| format!("{:#}", anyhow::Error::new(e)))?
             }
             (0, None) => return Err("neither a kind nor a checkpoint was given".into()),
-            (code, _) => AgentKind::from_code(code)
-                .ok_or_else(|| format!("agent kind code {code} is not known"))?,
+            (code, _) => Kind::try_from(code)
+                .ok()
+                .and_then(AgentKind::from_wire)
+                .ok_or_else(|| {
+                    format!(
+                        "agent kind code {code} is not an agent's (gru 1, mlp 2, heuristic 3, \
+                         straight 4, oracle 5)"
+                    )
+                })?,
         };
         let instance = self.next_instance[index];
         self.next_instance[index] += 1;
@@ -678,7 +684,7 @@ impl Cluster {
                 ..spec.clone()
             };
         }
-        let kind_name = kind::name(p.got as u32);
+        let kind_name = Refusal::Kind.show(p.got);
         let text = format!(
             "agent {index} is now a {kind_name} agent, from epoch {} on",
             p.epoch + 1
@@ -687,7 +693,7 @@ impl Cluster {
             header: SwapReply {
                 request,
                 agent: p.agent,
-                outcome: outcome::SWAPPED,
+                outcome: SwapOutcome::Swapped.code(),
                 epoch: p.epoch,
                 ..SwapReply::default()
             },
@@ -699,14 +705,19 @@ impl Cluster {
 
     /// The BS refused the replacement of `p.agent`; the running agent goes on.
     fn swap_refused(&mut self, p: Progress, answers: &std::sync::mpsc::Sender<Answer>) -> String {
-        let text = format!(
-            "the BS refused the replacement of agent {}: {} {} where {} is expected; agent {} goes on unchanged",
-            p.agent,
-            refusal::what(p.reason),
-            refusal::show(p.reason, p.got),
-            refusal::show(p.reason, p.expected),
-            p.agent
-        );
+        let text = match Refusal::try_from(p.reason) {
+            Ok(reason) => format!(
+                "the BS refused the replacement of agent {}: {reason} {} where {} is expected; agent {} goes on unchanged",
+                p.agent,
+                reason.show(p.got),
+                reason.show(p.expected),
+                p.agent
+            ),
+            Err(e) => format!(
+                "the BS refused the replacement of agent {} ({e}); agent {} goes on unchanged",
+                p.agent, p.agent
+            ),
+        };
         let mut request = 0;
         if let Some(m) = self.candidate(p.agent) {
             if let Standing::Candidate { request: r, .. } = self.members[m].standing {
@@ -721,7 +732,7 @@ impl Cluster {
             header: SwapReply {
                 request,
                 agent: p.agent,
-                outcome: outcome::REFUSED,
+                outcome: SwapOutcome::Refused.code(),
                 reason: p.reason,
                 expected: p.expected,
                 got: p.got,
@@ -767,8 +778,8 @@ fn listen<S: Transport>(
                 }
                 if let Some(s) = progress.try_recv()? {
                     let p = *s.user_header();
-                    match p.stamp.check(progress.name(), run, Sender::Bs) {
-                        Ok(()) => return Ok(Some(Event::Progress(p))),
+                    match validate::progress(progress.name(), &p, run) {
+                        Ok(what) => return Ok(Some(Event::Progress(what, p))),
                         Err(e) => tracing::warn!("dropped a progress message: {e}"),
                     }
                 }
@@ -783,7 +794,7 @@ fn listen<S: Transport>(
                                     stamp,
                                     request: h.request,
                                     agent: h.agent,
-                                    outcome: outcome::REJECTED,
+                                    outcome: SwapOutcome::Rejected.code(),
                                     ..SwapReply::default()
                                 },
                                 &[e.to_string().as_bytes()],

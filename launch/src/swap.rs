@@ -9,11 +9,12 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use armarl_agents::role::AgentKind;
+use armarl_protocol::codes;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{
     Ipc, Shutdown, TransportError, Watch, Wire, attach, await_subscriber, wait_for,
 };
-use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest, outcome};
+use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest};
 use armarl_protocol::wire::{Sender, Stamp, names};
 
 /// What a swap asks for.
@@ -119,6 +120,8 @@ pub fn swap(ask: &SwapAsk) -> anyhow::Result<SwapOutcome> {
             Ok(None)
         },
     )?;
-    let swapped = header.outcome == outcome::SWAPPED;
+    let outcome = codes::SwapOutcome::try_from(header.outcome)
+        .with_context(|| format!("the launcher's answer ({text})"))?;
+    let swapped = outcome == codes::SwapOutcome::Swapped;
     Ok(SwapOutcome { swapped, text })
 }

@@ -3,24 +3,29 @@
 
 use std::time::Duration;
 
+use crate::codes::{Command, Refusal, StatusWhat};
 use crate::ids::RunId;
 use crate::transport::{
     Inbox, Outbox, Transport, TransportError, Wire, await_subscriber, wait_for,
 };
-use crate::wire::membership::{Control, Status, command, refusal, status};
-use crate::wire::{Sender, Stamp, WireError, names};
+use crate::wire::membership::{Control, Status};
+use crate::wire::{Sender, Stamp, WireError, names, validate};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JoinError {
-    #[error("the BS refused this {role}: {what} {got} where the BS expects {expected}")]
+    #[error(
+        "the BS refused this {role}: {what} {} where the BS expects {}",
+        what.show(*got),
+        what.show(*expected)
+    )]
     Refused {
         role: String,
-        what: &'static str,
+        what: Refusal,
         got: u64,
         expected: u64,
     },
     #[error("the BS answered the hello with command {0}, neither accept nor refuse")]
-    Unexpected(u32),
+    Unexpected(Command),
     #[error(transparent)]
     Wire(#[from] WireError),
     #[error(transparent)]
@@ -55,15 +60,15 @@ impl<S: Transport> Membership<S> {
         })
     }
 
-    /// The next control message from the BS addressed to this process, checked; those
-    /// for another process of the role (an agent and its replacement share the service)
-    /// are skipped.
-    pub fn poll(&self, run: RunId) -> Result<Option<Control>, JoinError> {
+    /// The next control message from the BS addressed to this process, checked and its
+    /// command decoded; those for another process of the role (an agent and its
+    /// replacement share the service) are skipped.
+    pub fn poll(&self, run: RunId) -> Result<Option<(Command, Control)>, JoinError> {
         while let Some(sample) = self.control.try_recv()? {
             let c = *sample.user_header();
-            c.stamp.check(self.control.name(), run, Sender::Bs)?;
+            let command = validate::control(self.control.name(), &c, run)?;
             if c.instance == self.instance {
-                return Ok(Some(c));
+                return Ok(Some((command, c)));
             }
         }
         Ok(None)
@@ -87,7 +92,9 @@ impl<S: Transport> Membership<S> {
         wire: &Wire<S>,
         timeout: Duration,
     ) -> Result<(), JoinError> {
-        debug_assert!(hello.what == status::HELLO || hello.what == status::JOIN);
+        debug_assert!(
+            hello.what == StatusWhat::Hello.code() || hello.what == StatusWhat::Join.code()
+        );
         await_subscriber(&self.status, wire.shutdown(), timeout)?;
         // The BS creates a role's control publisher before its status subscriber: the
         // answer's publisher exists now; connecting maps it, so the answer stays readable
@@ -102,15 +109,15 @@ impl<S: Transport> Membership<S> {
             || format!("the BS's answer to the hello of {}", self.role),
             || self.poll(run),
         )?;
-        match answer.command {
-            command::ACCEPT => Ok(()),
-            command::REFUSE => Err(JoinError::Refused {
+        match answer {
+            (Command::Accept, _) => Ok(()),
+            (Command::Refuse, c) => Err(JoinError::Refused {
                 role: self.role.clone(),
-                what: refusal::what(answer.reason),
-                got: answer.got,
-                expected: answer.expected,
+                what: Refusal::try_from(c.reason).map_err(WireError::code(self.control.name()))?,
+                got: c.got,
+                expected: c.expected,
             }),
-            other => Err(JoinError::Unexpected(other)),
+            (other, _) => Err(JoinError::Unexpected(other)),
         }
     }
 }

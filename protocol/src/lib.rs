@@ -2,6 +2,7 @@
 //! name runs, agents, episodes and updates, and the protocol version.
 //!
 //! Modules:
+//! - [`codes`]: every code a header carries, as an enum that refuses unknown values.
 //! - [`config`]: the TOML run config, its `default` and `paper` presets, and validation.
 //! - [`ids`]: newtypes for run ids, agent indices, episode ids and update numbers.
 //! - [`episodes`]: per-episode data keyed by episode id, with a capacity.
@@ -9,6 +10,7 @@
 //! - [`join`]: a role's hello to the BS and the answer.
 //! - [`transport`]: iceoryx2 services, WaitSet waiting and send counts, over any service type.
 
+pub mod codes;
 pub mod config;
 pub mod episodes;
 pub mod ids;

@@ -10,6 +10,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::PROTOCOL_VERSION;
+use crate::codes::{Command, Kind, ReportsWhat, StatusWhat, UnknownCode};
 use crate::ids::{EpisodeId, EpisodeKind, RunId};
 
 /// Who sent a message.
@@ -38,14 +39,27 @@ impl Sender {
             Sender::Tool => TOOL_CODE,
         }
     }
+}
 
-    pub fn from_code(code: u32) -> Self {
+/// Codes below this are agent indices; the roles' codes are above it.
+const FIRST_ROLE_CODE: u32 = 0xFFFF_0000;
+
+impl TryFrom<u32> for Sender {
+    type Error = UnknownCode;
+
+    fn try_from(code: u32) -> Result<Self, UnknownCode> {
         match code {
-            WORLD_CODE => Sender::World,
-            BS_CODE => Sender::Bs,
-            LAUNCHER_CODE => Sender::Launcher,
-            TOOL_CODE => Sender::Tool,
-            k => Sender::Agent(k),
+            WORLD_CODE => Ok(Sender::World),
+            BS_CODE => Ok(Sender::Bs),
+            LAUNCHER_CODE => Ok(Sender::Launcher),
+            TOOL_CODE => Ok(Sender::Tool),
+            k if k < FIRST_ROLE_CODE => Ok(Sender::Agent(k)),
+            _ => Err(UnknownCode {
+                field: "sender",
+                code,
+                known: "an agent index (below 4294901760), world (4294901761), bs (4294901762), \
+                        launcher (4294901763), tool (4294901764)",
+            }),
         }
     }
 }
@@ -114,6 +128,22 @@ pub enum WireError {
     },
     #[error("{service}: episode code {code:#x} names no episode")]
     Episode { service: String, code: u64 },
+    #[error("{service}: {source}")]
+    Code {
+        service: String,
+        #[source]
+        source: UnknownCode,
+    },
+}
+
+impl WireError {
+    /// A code of `service`'s header that no variant has.
+    pub fn code(service: &str) -> impl FnOnce(UnknownCode) -> WireError + '_ {
+        move |source| WireError::Code {
+            service: service.into(),
+            source,
+        }
+    }
 }
 
 impl Stamp {
@@ -163,7 +193,7 @@ impl Stamp {
     }
 
     fn check_sender(&self, service: &str, sender: Sender) -> Result<(), WireError> {
-        let got = Sender::from_code(self.sender);
+        let got = Sender::try_from(self.sender).map_err(WireError::code(service))?;
         if got != sender {
             return Err(WireError::Sender {
                 service: service.into(),
@@ -361,43 +391,6 @@ pub mod names {
 pub mod membership {
     use super::*;
 
-    /// What a status message says.
-    pub mod status {
-        pub const HELLO: u32 = 1;
-        /// A checkpoint for the epoch in `epoch` is on disk.
-        pub const SAVED: u32 = 2;
-        /// The hello of a process that is to replace the agent of its index at the next
-        /// epoch boundary (`armarl swap`); its `instance` differs from the running one's.
-        pub const JOIN: u32 = 3;
-        /// A swapped-in agent has loaded the UAV's state of `epoch` and saved itself as
-        /// that epoch's checkpoint: it is the agent from now on.
-        pub const ACTIVE: u32 = 4;
-    }
-
-    /// The kinds an agent process can be; the world says [`kind::WORLD`].
-    pub mod kind {
-        pub const WORLD: u32 = 0;
-        pub const GRU: u32 = 1;
-        pub const MLP: u32 = 2;
-        pub const HEURISTIC: u32 = 3;
-        /// Holds its heading, flies level, takes its own best port.
-        pub const STRAIGHT: u32 = 4;
-        /// Plays the world's oracle advice (only in a run whose world plans).
-        pub const ORACLE: u32 = 5;
-
-        pub fn name(k: u32) -> &'static str {
-            match k {
-                WORLD => "world",
-                GRU => "gru",
-                MLP => "mlp",
-                HEURISTIC => "heuristic",
-                STRAIGHT => "straight",
-                ORACLE => "oracle",
-                _ => "unknown",
-            }
-        }
-    }
-
     /// A role → BS message; payload empty.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -415,7 +408,7 @@ pub mod membership {
         /// Training steps acted so far, and ε after them.
         pub steps: u64,
         pub epsilon: f64,
-        /// With [`status::SAVED`]: wall-clock seconds this agent spent in its forward and
+        /// With [`StatusWhat::Saved`]: wall-clock seconds this agent spent in its forward and
         /// backward halves of the epoch's updates (timing only, never in the metrics).
         pub forward_s: f64,
         pub backward_s: f64,
@@ -425,52 +418,6 @@ pub mod membership {
         pub _pad: u32,
     }
 
-    /// What a control message says.
-    pub mod command {
-        pub const ACCEPT: u32 = 1;
-        pub const REFUSE: u32 = 2;
-        /// World: run the episode in `episode`.
-        pub const RUN_EPISODE: u32 = 3;
-        /// Save a checkpoint for `epoch` and say [`super::status::SAVED`].
-        pub const CHECKPOINT: u32 = 4;
-        pub const STOP: u32 = 5;
-        /// To a swapped-in agent: take over from epoch `epoch`'s checkpoint and say
-        /// [`super::status::ACTIVE`].
-        pub const ACTIVATE: u32 = 6;
-    }
-
-    /// Why the BS refused a hello.
-    pub mod refusal {
-        pub const VERSION: u32 = 1;
-        pub const ACTIONS: u32 = 2;
-        pub const CHI: u32 = 3;
-        pub const KIND: u32 = 4;
-        pub const OBSERVATION: u32 = 5;
-        /// A replacement for this agent is already waiting (got 1, expected 0).
-        pub const PENDING: u32 = 6;
-
-        pub fn what(code: u32) -> &'static str {
-            match code {
-                VERSION => "protocol version",
-                ACTIONS => "action count",
-                CHI => "χ size",
-                KIND => "agent kind",
-                OBSERVATION => "observation length",
-                PENDING => "pending replacements",
-                _ => "unknown field",
-            }
-        }
-
-        /// A refused field's value as a person reads it (kinds by name).
-        pub fn show(code: u32, v: u64) -> String {
-            if code == KIND {
-                super::kind::name(v as u32).to_string()
-            } else {
-                v.to_string()
-            }
-        }
-    }
-
     /// A BS → role message; payload empty.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -478,7 +425,7 @@ pub mod membership {
     pub struct Control {
         pub stamp: Stamp,
         pub command: u32,
-        /// With [`command::REFUSE`]: which field, the value the BS expected, the value sent.
+        /// With [`Command::Refuse`](crate::codes::Command::Refuse): which [`Refusal`](crate::codes::Refusal) field, the value the BS expected, the value sent.
         pub reason: u32,
         pub expected: u64,
         pub got: u64,
@@ -536,12 +483,6 @@ pub mod world_to_bs {
     /// reporting UAV's position (x, y, z), and the ranging standard deviation (m) the UAV
     /// derived from its own echo SNR.
     pub const REPORT_VALUES: usize = 6;
-
-    pub mod what {
-        /// The episode begins; `active` holds the BS's starting guess of the target.
-        pub const BEGIN: u32 = 1;
-        pub const SLOT: u32 = 2;
-    }
 
     /// Payload: `delivered × REPORT_VALUES` f64.
     #[repr(C)]
@@ -650,22 +591,6 @@ pub mod agent_to_bs {
 pub mod bs_to_launcher {
     use super::*;
 
-    pub mod what {
-        /// Every hello was accepted; training starts.
-        pub const READY: u32 = 1;
-        /// A training episode (and its update) finished.
-        pub const EPISODE: u32 = 2;
-        /// An epoch finished; `mean_error` is its evaluation's.
-        pub const EPOCH: u32 = 3;
-        /// Every epoch is done and written.
-        pub const DONE: u32 = 4;
-        /// Agent `agent` was replaced at the end of epoch `epoch` (`armarl swap`).
-        pub const SWAPPED: u32 = 5;
-        /// A swap of agent `agent` was refused: `reason` (a [`super::membership::refusal`]
-        /// code), `expected`, `got`; the running agent goes on.
-        pub const SWAP_REFUSED: u32 = 6;
-    }
-
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("armarl::Progress")]
@@ -705,17 +630,6 @@ pub mod swap {
         pub config_len: u32,
     }
 
-    pub mod outcome {
-        /// The new agent took over at the end of epoch `epoch`.
-        pub const SWAPPED: u32 = 1;
-        /// The BS refused the new agent (`reason`, `expected`, `got`); nothing changed.
-        pub const REFUSED: u32 = 2;
-        /// The new agent could not start or failed before it joined (payload: why).
-        pub const FAILED: u32 = 3;
-        /// The launcher did not take the request (payload: why).
-        pub const REJECTED: u32 = 4;
-    }
-
     /// Payload (UTF-8): a human-readable account.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -745,9 +659,9 @@ pub mod validate {
     use super::agent_to_bs::{Tensors, tensors_len};
     use super::agent_to_world::Action;
     use super::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
-    use super::membership::{Control, command};
+    use super::membership::{Control, Status};
     use super::world_to_agent::Observation;
-    use super::world_to_bs::{REPORT_VALUES, SlotReports, what};
+    use super::world_to_bs::{REPORT_VALUES, SlotReports};
     use super::*;
 
     fn flag(service: &str, field: &'static str, v: u32) -> Result<(), WireError> {
@@ -776,17 +690,34 @@ pub mod validate {
     }
 
     /// BS → a role: a command the receiver knows.
-    pub fn control(service: &str, c: &Control, run: RunId) -> Result<(), WireError> {
+    pub fn control(service: &str, c: &Control, run: RunId) -> Result<Command, WireError> {
         c.stamp.check(service, run, Sender::Bs)?;
-        if !(command::ACCEPT..=command::ACTIVATE).contains(&c.command) {
-            return Err(WireError::Field {
-                service: service.into(),
-                field: "command",
-                got: c.command.to_string(),
-                expected: format!("{}..={}", command::ACCEPT, command::ACTIVATE),
-            });
-        }
-        Ok(())
+        Command::try_from(c.command).map_err(WireError::code(service))
+    }
+
+    /// BS → launcher: progress of this run, of a known kind.
+    pub fn progress(
+        service: &str,
+        p: &super::bs_to_launcher::Progress,
+        run: RunId,
+    ) -> Result<crate::codes::ProgressWhat, WireError> {
+        p.stamp.check(service, run, Sender::Bs)?;
+        crate::codes::ProgressWhat::try_from(p.what).map_err(WireError::code(service))
+    }
+
+    /// A role → BS: a status from `sender` of this run (of any protocol version: a hello of
+    /// another version is answered with a refusal that names it), of a known status and
+    /// kind.
+    pub fn status(
+        service: &str,
+        st: &Status,
+        run: RunId,
+        sender: Sender,
+    ) -> Result<(StatusWhat, Kind), WireError> {
+        st.stamp.check_origin(service, run, sender)?;
+        let what = StatusWhat::try_from(st.what).map_err(WireError::code(service))?;
+        let kind = Kind::try_from(st.kind).map_err(WireError::code(service))?;
+        Ok((what, kind))
     }
 
     /// World → agent: `obs_len` finite values.
@@ -834,17 +765,18 @@ pub mod validate {
         run: RunId,
         (episode, slot): (u64, u32),
         agents: usize,
-    ) -> Result<(), WireError> {
+    ) -> Result<ReportsWhat, WireError> {
         r.stamp.check(service, run, Sender::World)?;
         expect_field(service, "episode", r.episode, episode)?;
         flag(service, "done", r.done)?;
         finite3(service, "active", r.active)?;
-        match r.what {
-            what::BEGIN => {
+        let what = ReportsWhat::try_from(r.what).map_err(WireError::code(service))?;
+        match what {
+            ReportsWhat::Begin => {
                 expect_field(service, "slot", r.slot, 0)?;
-                check_payload(service, payload, 0)
+                check_payload(service, payload, 0)?;
             }
-            what::SLOT => {
+            ReportsWhat::Slot => {
                 expect_field(service, "slot", r.slot, slot)?;
                 finite3(service, "truth", r.truth)?;
                 if r.delivered as usize > agents {
@@ -898,15 +830,9 @@ pub mod validate {
                         });
                     }
                 }
-                Ok(())
             }
-            other => Err(WireError::Field {
-                service: service.into(),
-                field: "what",
-                got: other.to_string(),
-                expected: format!("{} (begin) or {} (slot)", what::BEGIN, what::SLOT),
-            }),
         }
+        Ok(what)
     }
 
     /// BS → agents: the estimate after `slot` of `episode`.
@@ -1054,10 +980,150 @@ pub mod validate {
 mod tests {
     use super::*;
 
+    /// `type name size align field@offset …` of a header.
+    macro_rules! layout {
+        ($t:ty; $($f:ident),+) => {{
+            // SAFETY: `type_name` only returns the name given by `#[type_name]`.
+            let name = unsafe { <$t as ZeroCopySend>::type_name() };
+            let mut line = format!(
+                "{name} {} {}",
+                std::mem::size_of::<$t>(),
+                std::mem::align_of::<$t>()
+            );
+            $(line += &format!(" {}@{}", stringify!($f), std::mem::offset_of!($t, $f));)+
+            line
+        }};
+    }
+
+    /// Every header's layout as built.
+    fn layouts() -> Vec<String> {
+        use agent_to_bs::Tensors;
+        use agent_to_world::Action;
+        use bs_to_agent::{Estimate, Gradients, UpdateRequest};
+        use bs_to_launcher::Progress;
+        use membership::{Control, Status};
+        use swap::{SwapReply, SwapRequest};
+        use world_to_agent::Observation;
+        use world_to_bs::SlotReports;
+        vec![
+            layout!(Stamp; run_id, version, sender),
+            layout!(Status; stamp, what, kind, actions, chi, obs_len, epoch, steps, epsilon,
+                forward_s, backward_s, instance, _pad),
+            layout!(Control; stamp, command, reason, expected, got, episode, epoch, instance,
+                _pad),
+            layout!(Observation; stamp, episode, slot, last, advice),
+            layout!(Action; stamp, episode, slot, _pad, action),
+            layout!(SlotReports; stamp, episode, slot, what, delivered, missed, violations, done,
+                active, truth, predicted_mse_m2, active_to_target_m, passive_to_target_m,
+                passive_to_bs_m),
+            layout!(Estimate; stamp, episode, slot, _pad, position),
+            layout!(UpdateRequest; stamp, update, batch, _pad),
+            layout!(Gradients; stamp, update, batch, slots, chi, sync_targets, skipped, _pad),
+            layout!(Tensors; stamp, update, batch, slots, chi, _pad),
+            layout!(Progress; stamp, what, agent, epoch, episodes, updates, mean_error, epsilon,
+                skipped, reason, _pad, expected, got),
+            layout!(SwapRequest; stamp, request, agent, kind, checkpoint_len, config_len),
+            layout!(SwapReply; stamp, request, agent, outcome, epoch, reason, _pad, expected,
+                got),
+        ]
+    }
+
+    /// The layouts of protocol version 3. A header whose size, alignment, field order or
+    /// type name changes fails here: raise `PROTOCOL_VERSION` (so that old and new
+    /// processes refuse each other at the hello) and pin the new layouts with it.
+    const PINNED: (u32, &str) = (3, "\
+armarl::Stamp 16 8 run_id@0 version@8 sender@12
+armarl::Status 88 8 stamp@0 what@16 kind@20 actions@24 chi@32 obs_len@36 epoch@40 steps@48 epsilon@56 forward_s@64 backward_s@72 instance@80 _pad@84
+armarl::Control 64 8 stamp@0 command@16 reason@20 expected@24 got@32 episode@40 epoch@48 instance@56 _pad@60
+armarl::Observation 40 8 stamp@0 episode@16 slot@24 last@28 advice@32
+armarl::Action 40 8 stamp@0 episode@16 slot@24 _pad@28 action@32
+armarl::SlotReports 128 8 stamp@0 episode@16 slot@24 what@28 delivered@32 missed@36 violations@40 done@44 active@48 truth@72 predicted_mse_m2@96 active_to_target_m@104 passive_to_target_m@112 passive_to_bs_m@120
+armarl::Estimate 56 8 stamp@0 episode@16 slot@24 _pad@28 position@32
+armarl::UpdateRequest 32 8 stamp@0 update@16 batch@24 _pad@28
+armarl::Gradients 48 8 stamp@0 update@16 batch@24 slots@28 chi@32 sync_targets@36 skipped@40 _pad@44
+armarl::Tensors 40 8 stamp@0 update@16 batch@24 slots@28 chi@32 _pad@36
+armarl::Progress 96 8 stamp@0 what@16 agent@20 epoch@24 episodes@32 updates@40 mean_error@48 epsilon@56 skipped@64 reason@72 _pad@76 expected@80 got@88
+armarl::SwapRequest 40 8 stamp@0 request@16 agent@24 kind@28 checkpoint_len@32 config_len@36
+armarl::SwapReply 64 8 stamp@0 request@16 agent@24 outcome@28 epoch@32 reason@40 _pad@44 expected@48 got@56
+");
+
     #[test]
-    fn the_protocol_version_is_pinned() {
-        // Changing a header's layout or meaning means raising this, on purpose.
-        assert_eq!(PROTOCOL_VERSION, 3);
+    fn the_header_layouts_are_pinned_to_the_protocol_version() {
+        let built = layouts().join("\n") + "\n";
+        assert_eq!(
+            (PROTOCOL_VERSION, built.as_str()),
+            PINNED,
+            "a header layout or the version changed: raise PROTOCOL_VERSION and pin:\n{built}"
+        );
+    }
+
+    #[test]
+    fn an_unknown_command_status_kind_or_sender_is_refused_by_name() {
+        use crate::codes::{Command, Kind, StatusWhat};
+        let run = RunId(7);
+        let bs = Stamp::new(run, Sender::Bs);
+        let control = |command| membership::Control {
+            stamp: bs,
+            command,
+            ..Default::default()
+        };
+        assert_eq!(
+            validate::control("ctl", &control(Command::Stop.code()), run),
+            Ok(Command::Stop)
+        );
+        let e = validate::control("ctl", &control(99), run).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "ctl: command code 99 is not one of accept (1), refuse (2), run episode (3), \
+             checkpoint (4), stop (5), activate (6)"
+        );
+
+        let agent = Stamp::new(run, Sender::Agent(2));
+        let status = |what, kind| membership::Status {
+            stamp: agent,
+            what,
+            kind,
+            ..Default::default()
+        };
+        let check = |st| validate::status("st", &st, run, Sender::Agent(2));
+        assert_eq!(check(status(3, 1)), Ok((StatusWhat::Join, Kind::Gru)));
+        let e = check(status(9, 1)).unwrap_err().to_string();
+        assert!(
+            e.starts_with("st: status code 9 is not one of hello (1)"),
+            "{e}"
+        );
+        let e = check(status(1, 77)).unwrap_err().to_string();
+        assert!(
+            e.starts_with("st: kind code 77 is not one of world (0)"),
+            "{e}"
+        );
+        // An unknown sender code is not taken for an agent.
+        let stranger = Stamp {
+            sender: 0xFFFF_0009,
+            ..agent
+        };
+        let from_stranger = membership::Status {
+            stamp: stranger,
+            ..status(1, 1)
+        };
+        let e = check(from_stranger).unwrap_err().to_string();
+        assert!(
+            e.starts_with("st: sender code 4294901769 is not one of"),
+            "{e}"
+        );
+        assert_eq!(Sender::try_from(5), Ok(Sender::Agent(5)));
+
+        let reports = world_to_bs::SlotReports {
+            stamp: Stamp::new(run, Sender::World),
+            what: 7,
+            ..Default::default()
+        };
+        let e = validate::reports("rep", &reports, &[], run, (0, 0), 5).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("rep: reports code 7 is not one of begin (1), slot (2)"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -5,7 +5,8 @@ use armarl_protocol::ids::RunId;
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
-use armarl_protocol::wire::membership::Control;
+use armarl_protocol::wire::bs_to_launcher::Progress;
+use armarl_protocol::wire::membership::{Control, Status};
 use armarl_protocol::wire::swap::SwapRequest;
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
@@ -77,6 +78,8 @@ proptest! {
         want in shape(), agents in 0usize..8, expect in (any::<u64>(), any::<u32>()),
     ) {
         let _ = validate::control("s", &Control { stamp: s, command: b, reason: c, expected: a, got: w, episode: a, epoch: w, instance: d, _pad: 0 }, RUN);
+        let _ = validate::status("s", &Status { stamp: s, what: b, kind: c, actions: a, chi: d, obs_len: e, ..Status::default() }, RUN, Sender::Agent(e % 8));
+        let _ = validate::progress("s", &Progress { stamp: s, what: b, agent: c, reason: d, ..Progress::default() }, RUN);
         let _ = validate::observation("s", &Observation { stamp: s, episode: a, slot: b, last: c, advice: w }, &p32, RUN, d as usize % 64);
         let _ = validate::action("s", &Action { stamp: s, episode: a, slot: b, _pad: 0, action: w }, RUN, agents, expect, w ^ a);
         let _ = validate::reports("s", &SlotReports {
@@ -159,7 +162,7 @@ proptest! {
             stamp: Stamp::new(RUN, Sender::World),
             episode,
             slot,
-            what: armarl_protocol::wire::world_to_bs::what::SLOT,
+            what: armarl_protocol::codes::ReportsWhat::Slot.code(),
             delivered: delivered as u32,
             ..SlotReports::default()
         };

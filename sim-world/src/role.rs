@@ -5,15 +5,16 @@
 use std::time::Duration;
 
 use armarl_protocol::RunConfig;
+use armarl_protocol::codes::{Command, Kind, ReportsWhat, StatusWhat};
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
     Inbox, Outbox, Transport, TransportError, Watch, Wire, attach, wait_for,
 };
 use armarl_protocol::wire::agent_to_world::Action;
-use armarl_protocol::wire::membership::{Status, command, kind, status};
+use armarl_protocol::wire::membership::Status;
 use armarl_protocol::wire::world_to_agent::{NO_ADVICE, Observation};
-use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports, what};
+use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, names, validate};
 
 use crate::{World, WorldParams};
@@ -33,8 +34,8 @@ pub enum WorldRoleError {
         slot: usize,
         source: crate::StepError,
     },
-    #[error("the BS sent command {0}, which the world does not know")]
-    Command(u32),
+    #[error("the BS sent the command {0}, which the world does not take")]
+    Command(Command),
 }
 
 struct Ports<S: Transport> {
@@ -83,8 +84,8 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
     ports.membership.hello(
         run,
         Status {
-            what: status::HELLO,
-            kind: kind::WORLD,
+            what: StatusWhat::Hello.code(),
+            kind: Kind::World.code(),
             ..Status::default()
         },
         &waitset,
@@ -98,7 +99,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
     // the plan with the observation.
     let mut planner = crate::planner::for_run(c, &params);
     loop {
-        let control = wait_for(
+        let (command, control) = wait_for(
             &waitset,
             &listeners,
             wire,
@@ -106,13 +107,12 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             || "the BS's next command to the world".into(),
             || ports.membership.poll(run).map_err(WorldRoleError::from),
         )?;
-        validate::control(ports.membership.control.name(), &control, run)?;
-        match control.command {
-            command::STOP => {
+        match command {
+            Command::Stop => {
                 tracing::info!("world stopping on the BS's command");
                 return Ok(());
             }
-            command::RUN_EPISODE => {
+            Command::RunEpisode => {
                 let id = episode_from_code(control.episode);
                 let mut world = World::for_episode(params.clone(), &c.seeds, id);
                 run_episode(
@@ -152,7 +152,7 @@ fn run_episode<S: Transport>(
         SlotReports {
             stamp,
             episode,
-            what: what::BEGIN,
+            what: ReportsWhat::Begin.code(),
             active: centroid.into(),
             ..SlotReports::default()
         },
@@ -232,7 +232,7 @@ fn run_episode<S: Transport>(
                 stamp,
                 episode,
                 slot: slot as u32,
-                what: what::SLOT,
+                what: ReportsWhat::Slot.code(),
                 delivered,
                 missed: out.violations.deadline,
                 violations: out.violations.total(),
