@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, anyhow};
-use armarl_bs_coordinator::episode::{Reference, final_ids, reference_totals, score};
+use armarl_bs_coordinator::episode::{Reference, eval_ids, final_ids, reference_totals, score};
 use armarl_bs_coordinator::positioning::floor_mse;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -50,6 +50,12 @@ pub const LINES: [Reference; 4] = [
 pub struct References {
     /// Random, straight, heuristic, oracle ([`LINES`]).
     pub values: [f64; 4],
+    /// The same policies on the episodes the figure plots: a curve's points are the
+    /// per-epoch evaluations (`epochs.eval_episodes` episodes), a sweep's the final
+    /// evaluation's. The MSE is heavy-tailed (a slot with two reports or fewer can cost
+    /// thousands of m²), so a few episodes seldom hold one: a line drawn from other
+    /// episodes than the curve's would not be level with it.
+    pub lines: [f64; 4],
     pub straight_mse: f64,
     pub oracle_mse: f64,
     /// Theorem 1 at Prop. 1's geometry (tables only).
@@ -58,11 +64,20 @@ pub struct References {
 
 fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
     let mut values = [f64::NAN; 4];
+    let mut lines = [f64::NAN; 4];
     let (mut straight_mse, mut oracle_mse) = (f64::NAN, f64::NAN);
-    for (v, r) in values.iter_mut().zip(LINES) {
+    for ((v, line), r) in values.iter_mut().zip(lines.iter_mut()).zip(LINES) {
         let t = reference_totals(&p.config, r, final_ids(&p.config))
             .with_context(|| format!("evaluating the {} policy", r.name()))?;
         *v = in_metric(spec, t.mse_m2(), t.mean_error_m());
+        *line = match spec.kind {
+            Kind::Sweep => *v,
+            Kind::Curve => {
+                let t = reference_totals(&p.config, r, eval_ids(&p.config))
+                    .with_context(|| format!("evaluating the {} policy", r.name()))?;
+                in_metric(spec, t.mse_m2(), t.mean_error_m())
+            }
+        };
         match r {
             Reference::Straight => straight_mse = t.mse_m2(),
             Reference::Oracle => oracle_mse = t.mse_m2(),
@@ -72,6 +87,7 @@ fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
     let floor = floor_mse(&p.config).unwrap_or(f64::NAN);
     Ok(References {
         values,
+        lines,
         straight_mse,
         oracle_mse,
         // An error in metres: Theorem 1's error, the root of its MSE.
@@ -234,17 +250,26 @@ pub fn write_all(spec: &Spec, name: &str, dir: &Path, stats: &Stats) -> anyhow::
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
     };
     if spec.kind == Kind::Curve {
-        let mut t = String::from("series,label,epoch,n,mean,std,ci95_low,ci95_high\n");
+        // The reference columns: the policies on the same evaluation episodes.
+        let mut t = String::from(
+            "series,label,epoch,n,mean,std,ci95_low,ci95_high,random,straight,heuristic,oracle\n",
+        );
         for (&(s, e), v) in &stats.per_epoch {
+            let r = stats.references.get(&(s, None)).map(|r| r.lines);
+            let [random, straight, heuristic, oracle] = r.unwrap_or([f64::NAN; 4]);
             t.push_str(&format!(
-                "{},{},{e},{},{},{},{},{}\n",
+                "{},{},{e},{},{},{},{},{},{},{},{},{}\n",
                 show(&spec.series.values[s]),
                 spec.series_label(s),
                 v.n,
                 f(v.mean),
                 f(v.std),
                 f(v.ci_low),
-                f(v.ci_high)
+                f(v.ci_high),
+                f(random),
+                f(straight),
+                f(heuristic),
+                f(oracle)
             ));
         }
         write("aggregate.csv", t)?;
@@ -376,7 +401,7 @@ impl Figure for ExperimentFigure<'_> {
         let refs: Vec<(usize, f64, [f64; 4])> = stats
             .references
             .iter()
-            .map(|(&(s, x), r)| (s, x_number(spec, x), r.values))
+            .map(|(&(s, x), r)| (s, x_number(spec, x), r.lines))
             .collect();
         // A log axis: MSE spans orders of magnitude between a diverged episode, the schemes
         // and the oracle. Every value drawn is clamped into the range.

@@ -48,7 +48,11 @@ at = 8
 "#;
 
 fn experiment(dir: &TempDir) -> std::process::Output {
-    let spec = dir.write("tiny-sweep.toml", SPEC);
+    run_spec(dir, "tiny-sweep.toml", SPEC)
+}
+
+fn run_spec(dir: &TempDir, file: &str, text: &str) -> std::process::Output {
+    let spec = dir.write(file, text);
     std::process::Command::new(armarl_bin())
         .arg("experiment")
         .arg(&spec)
@@ -170,4 +174,63 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
     assert!(err.contains("8 runs, 8 already done, 0 to run"), "{err}");
     assert!(String::from_utf8_lossy(&second.stdout).contains("0 runs trained"));
     assert_eq!(read(&out.join("final.csv")), csv);
+}
+
+/// A curve of the reference policies themselves, each run as a cluster (`learning.algo =
+/// "straight"`, `"heuristic"`): its reference columns are the in-memory episode driver's
+/// values on the same evaluation episodes, so each policy's curve must lie on its own line.
+#[test]
+fn a_curves_reference_lines_are_level_with_those_policies_played_through_the_cluster() {
+    let dir = TempDir::new("experiment-curve");
+    let spec = SPEC
+        .replace("kind = \"sweep\"", "kind = \"curve\"")
+        .replace("seeds = 2", "seeds = 1\nfirst_seed = 5")
+        .replace("count = 1", "count = 2")
+        .replace(
+            "values = [\"ar\", \"vd\"]",
+            "values = [\"straight\", \"heuristic\"]",
+        )
+        .replace(
+            "labels = [\"AR-MARL\", \"VD-MARL\"]",
+            "labels = [\"straight\", \"heuristic\"]",
+        );
+    let spec = spec[..spec.find("[sweep]").unwrap()].to_string();
+    let out = run_spec(&dir, "tiny-curve.toml", &spec);
+    ok(&out);
+    let csv = read(
+        &dir.path()
+            .join("results")
+            .join("tiny-curve")
+            .join("aggregate.csv"),
+    );
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("series,label,epoch,n,mean,std,ci95_low,ci95_high,random,straight,heuristic,oracle")
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4, "2 series × 2 epochs:\n{csv}");
+    for r in &rows {
+        let column = match r[0] {
+            "straight" => 9,
+            "heuristic" => 10,
+            other => panic!("series {other}"),
+        };
+        let (curve, line): (f64, f64) = (r[4].parse().unwrap(), r[column].parse().unwrap());
+        assert!(curve > 0.0, "{r:?}");
+        // Both printed to 4 decimals.
+        assert!(
+            (curve - line).abs() <= 1e-4 * (1.0 + line.abs()),
+            "{} through the cluster: {curve} m² against {line} m² in memory:\n{csv}",
+            r[0]
+        );
+    }
+    // The first seed is the spec's.
+    let run = std::fs::read_dir(dir.path().join("results").join("tiny-curve"))
+        .unwrap()
+        .flatten()
+        .find(|e| e.path().is_dir())
+        .unwrap()
+        .path();
+    assert!(read(&run.join("config.toml")).contains("seed = 5\n"));
 }
