@@ -16,6 +16,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Kind, ProgressWhat, Refusal, ReportsWhat, StatusWhat};
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::{EpisodeId, RunId};
+use armarl_protocol::run_dir::{self, RunDir};
 use armarl_protocol::transport::{
     Inbox, Outbox, Transport, TransportError, Watch, Wire, attach, wait_for,
 };
@@ -147,9 +148,6 @@ pub struct RunSummary {
     /// The final evaluation's tallies.
     pub final_eval: Totals,
 }
-
-/// The final evaluation's one row, in the run folder.
-pub const FINAL_EVAL_FILE: &str = "final_eval.csv";
 
 struct AgentPorts<S: Transport> {
     status: Inbox<S, u8, Status>,
@@ -640,8 +638,8 @@ impl Files {
     /// Fresh files, or (resuming after `epoch`) the existing ones cut back to the rows of
     /// epochs up to `epoch`: rows of an epoch that is to run again go.
     fn open(dir: &Path, resume: Option<u64>) -> Result<Self, BsRoleError> {
-        let metrics_path = dir.join("metrics.csv");
-        let timing_path = dir.join("timing.csv");
+        let metrics_path = dir.join(run_dir::METRICS);
+        let timing_path = dir.join(run_dir::TIMING);
         let metrics = table(&metrics_path, &metrics_header(), resume)?;
         let timing = table(&timing_path, TIMING_HEADER, resume)?;
         Ok(Self {
@@ -649,7 +647,7 @@ impl Files {
             timing,
             metrics_path,
             timing_path,
-            checkpoints: dir.join("checkpoints"),
+            checkpoints: dir.join(run_dir::CHECKPOINTS),
             dir: dir.to_path_buf(),
         })
     }
@@ -863,7 +861,7 @@ fn schedule<S: Transport>(
         final_eval.add(&run_episode(ctx, id)?.totals);
     }
     if let Some(f) = files.as_ref() {
-        let path = f.dir.join(FINAL_EVAL_FILE);
+        let path = f.dir.join(run_dir::FINAL_EVAL);
         write_atomic(&path, FinalEvaluation::of(&final_eval).csv().as_bytes())
             .map_err(io_err(&path))?;
     }
@@ -1215,7 +1213,7 @@ fn broadcasts_estimate<S: Transport>(ctx: &Ctx<'_, S>) -> bool {
 /// checkpoints of two epochs back are removed.
 fn finish_epoch(checkpoints: &Path, epoch: u64) -> Result<(), BsRoleError> {
     std::fs::create_dir_all(checkpoints).map_err(io_err(checkpoints))?;
-    let latest = checkpoints.join("latest");
+    let latest = checkpoints.join(run_dir::LATEST);
     write_atomic(&latest, format!("{epoch}\n").as_bytes()).map_err(io_err(&latest))?;
     if epoch >= 2 {
         let old = epoch_dir(checkpoints, epoch - 2);
@@ -1228,7 +1226,7 @@ fn finish_epoch(checkpoints: &Path, epoch: u64) -> Result<(), BsRoleError> {
 
 /// The last finished epoch of a run folder's checkpoints (`checkpoints/latest`), if any.
 pub fn latest_epoch(run_dir: &Path) -> Result<Option<u64>, BsRoleError> {
-    let path = run_dir.join("checkpoints").join("latest");
+    let path = RunDir::new(run_dir).latest();
     match std::fs::read_to_string(&path) {
         Ok(text) => text
             .trim()

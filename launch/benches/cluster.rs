@@ -54,7 +54,8 @@ struct Timing {
 }
 
 fn read_timing(dir: &Path) -> Timing {
-    let text = std::fs::read_to_string(dir.join("timing.csv")).expect("timing.csv is written");
+    let text = std::fs::read_to_string(armarl_protocol::run_dir::RunDir::new(dir).timing())
+        .expect("timing.csv is written");
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).expect(name);

@@ -229,7 +229,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let (c, out) = match &resume {
                 Some(dir) => {
-                    let path = dir.join("config.toml");
+                    let path = armarl_protocol::run_dir::RunDir::new(dir).config();
                     let c = RunConfig::load(&path).with_context(|| {
                         format!(
                             "loading {} (is {} a run folder?)",

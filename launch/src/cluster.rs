@@ -12,6 +12,7 @@ use armarl_agents::role::{AgentKind, checkpoint_kind};
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Kind, ProgressWhat, Refusal, SwapOutcome};
 use armarl_protocol::ids::RunId;
+use armarl_protocol::run_dir::RunDir;
 use armarl_protocol::transport::{
     Ipc, Local, Shutdown, Transport, TransportError, Wire, attach, wait_for,
 };
@@ -482,7 +483,7 @@ impl Cluster {
             Role::Agent(a) if a.instance > 0 => format!("{}.{}", role.name(), a.instance),
             _ => role.name(),
         };
-        let log = self.plan_dir.join("logs").join(format!("{name}.log"));
+        let log = RunDir::new(&self.plan_dir).role_log(&name);
         // Appended to: a restarted cluster's log follows the one before it.
         let file = std::fs::OpenOptions::new()
             .create(true)
@@ -587,8 +588,10 @@ impl Cluster {
             }
         }
         // Best effort: the file is for people and `armarl swap`, not for recovery.
-        let _ =
-            armarl_nn::checkpoint::write_atomic(&self.plan_dir.join("processes"), text.as_bytes());
+        let _ = armarl_nn::checkpoint::write_atomic(
+            &RunDir::new(&self.plan_dir).processes(),
+            text.as_bytes(),
+        );
     }
 
     /// Starts the replacement a swap asks for; it says hello itself and the BS answers.
@@ -853,7 +856,7 @@ pub fn last_lines(path: &Path, n: usize) -> String {
 
 /// In-process: every role thread logs to `logs/cluster.log`, each line with its thread name.
 fn install_thread_logging(dir: &Path) -> anyhow::Result<()> {
-    let path = dir.join("logs").join("cluster.log");
+    let path = RunDir::new(dir).role_log("cluster");
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use armarl_protocol::RunConfig;
+use armarl_protocol::run_dir::RunDir;
 use armarl_protocol::transport::CommRow;
 
 use crate::roles::read_comm_parts;
@@ -71,6 +72,6 @@ pub fn write_comm_csv(dir: &Path, c: &RunConfig) -> anyhow::Result<()> {
         text.push_str(&comm_row_csv(r, rate));
         text.push('\n');
     }
-    let path = dir.join("comm.csv");
+    let path = RunDir::new(dir).comm();
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
 }

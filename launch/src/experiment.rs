@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use armarl_protocol::RunConfig;
+use armarl_protocol::run_dir::{KEPT, RunDir};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Deserialize;
 
@@ -284,15 +285,7 @@ pub fn points(spec: &Spec, epochs: Option<usize>) -> anyhow::Result<Vec<Point>> 
     Ok(out)
 }
 
-/// The files a finished run keeps.
-const KEPT: [&str; 5] = [
-    "config.toml",
-    "metrics.csv",
-    "comm.csv",
-    "summary.txt",
-    armarl_bs_coordinator::role::FINAL_EVAL_FILE,
-];
-
+/// Whether `dir` holds every file a finished run keeps.
 fn complete(dir: &Path) -> bool {
     KEPT.iter().all(|f| dir.join(f).exists())
 }
@@ -327,7 +320,7 @@ fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
             if !complete(&run) {
                 continue;
             }
-            let Ok(text) = std::fs::read_to_string(run.join("config.toml")) else {
+            let Ok(text) = std::fs::read_to_string(RunDir::new(&run).config()) else {
                 continue;
             };
             if let Ok(config) = RunConfig::from_toml_str(&text)
@@ -525,7 +518,7 @@ fn run_one(
     let run = work.join("run");
     // A run interrupted earlier (Ctrl-C, a lost machine) continues from its last epoch.
     let resume = std::fs::read_to_string(&config).ok().as_deref() == Some(text.as_str())
-        && run.join("checkpoints").join("latest").exists();
+        && RunDir::new(&run).latest().exists();
     if !resume {
         if work.exists() {
             std::fs::remove_dir_all(&work)

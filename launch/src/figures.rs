@@ -102,10 +102,7 @@ fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
 /// A run's final value in the spec's metric and its MSE, from its final evaluation
 /// (`final_eval.csv`); `None` for a run that has none.
 fn final_value(spec: &Spec, run: &Path) -> anyhow::Result<Option<(f64, f64)>> {
-    if !run
-        .join(armarl_bs_coordinator::role::FINAL_EVAL_FILE)
-        .exists()
-    {
+    if !run.join(armarl_protocol::run_dir::FINAL_EVAL).exists() {
         return Ok(None);
     }
     let e = crate::references::read_final_evaluation(run)?;
@@ -132,7 +129,7 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
             e.insert(references(spec, p)?);
         }
         let run = dir.join(&p.hash);
-        let metrics = run.join("metrics.csv");
+        let metrics = run.join(armarl_protocol::run_dir::METRICS);
         if !metrics.exists() {
             stats.missing += 1;
             continue;

@@ -3,12 +3,13 @@
 use std::path::Path;
 
 use anyhow::{Context, anyhow};
+use armarl_protocol::run_dir::{self, RunDir};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 /// `(epoch, mean_error_m)` of every row of `metrics.csv`, epochs counted from 1.
 pub fn read_errors(dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
-    let path = dir.join("metrics.csv");
+    let path = RunDir::new(dir).metrics();
     let epochs = metrics_column(&path, "epoch")?;
     let errors = metrics_column(&path, "mean_error_m")?;
     Ok(epochs.into_iter().map(|e| e + 1.0).zip(errors).collect())
@@ -66,7 +67,7 @@ pub fn plot_errors(
     references: &[(&str, f64)],
 ) -> anyhow::Result<()> {
     let figure = ErrorPlot { points, references };
-    save_png_and_svg(&figure, &dir.join("error_per_epoch"), (800, 500))
+    save_png_and_svg(&figure, &dir.join(run_dir::ERROR_PER_EPOCH), (800, 500))
 }
 
 struct ErrorPlot<'a> {
@@ -164,7 +165,7 @@ const DECOMPOSITION: [(&str, &str); 5] = [
 /// (below): whether the error comes from the geometry, from the estimator, or from the
 /// few slots in which too few reports arrived.
 pub fn plot_decomposition(dir: &Path) -> anyhow::Result<()> {
-    let metrics = dir.join("metrics.csv");
+    let metrics = RunDir::new(dir).metrics();
     let epochs: Vec<f64> = metrics_column(&metrics, "epoch")?
         .into_iter()
         .map(|e| e + 1.0)
@@ -195,7 +196,7 @@ pub fn plot_decomposition(dir: &Path) -> anyhow::Result<()> {
         curves,
         shares,
     };
-    save_png_and_svg(&figure, &dir.join("error_decomposition"), (900, 800))
+    save_png_and_svg(&figure, &dir.join(run_dir::ERROR_DECOMPOSITION), (900, 800))
 }
 
 struct Decomposition<'a> {

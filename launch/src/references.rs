@@ -8,9 +8,7 @@ use armarl_bs_coordinator::episode::{
     FinalEvaluation, Reference, eval_ids, final_ids, reference_totals, score,
 };
 use armarl_protocol::RunConfig;
-
-/// The run folder's table of the run and the references.
-pub const REFERENCES_FILE: &str = "references.csv";
+use armarl_protocol::run_dir::RunDir;
 
 /// The header of the table as `summary.txt` and `armarl train` print it.
 pub const TABLE_HEADER: &str = "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score";
@@ -108,7 +106,7 @@ impl ReferenceTable {
 
 /// The run's final evaluation, from its `final_eval.csv`.
 pub fn read_final_evaluation(dir: &Path) -> anyhow::Result<FinalEvaluation> {
-    let path = dir.join(armarl_bs_coordinator::role::FINAL_EVAL_FILE);
+    let path = RunDir::new(dir).final_eval();
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     FinalEvaluation::parse(&text)

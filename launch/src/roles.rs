@@ -9,6 +9,7 @@ use armarl_agents::role::{AgentKind, AgentRoleOptions};
 use armarl_bs_coordinator::role::BsRoleOptions;
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::RunId;
+use armarl_protocol::run_dir::RunDir;
 use armarl_protocol::transport::{CommRow, Shutdown, Transport, TransportError, Wire};
 
 /// Which role, with its own options.
@@ -97,7 +98,7 @@ pub fn run_role<S: Transport>(
             options.poison_update = a.poison_update;
             options.panic_update = a.panic_update;
             options.resume_epoch = resume_epoch.filter(|_| !a.replace);
-            options.checkpoint_dir = out.map(|o| o.join("checkpoints"));
+            options.checkpoint_dir = out.map(|o| RunDir::new(o).checkpoints());
             armarl_agents::role::run(c, &wire, &options).map_err(anyhow::Error::from)
         }
         Role::Bs => {
@@ -188,7 +189,7 @@ fn is_stop(e: &anyhow::Error) -> bool {
 }
 
 pub fn comm_dir(out: &Path) -> PathBuf {
-    out.join("comm")
+    RunDir::new(out).comm_counts()
 }
 
 fn write_comm_part(out: &Path, role: &str, rows: &[CommRow]) -> anyhow::Result<()> {

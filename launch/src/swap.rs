@@ -11,6 +11,7 @@ use anyhow::{Context, bail};
 use armarl_agents::role::AgentKind;
 use armarl_protocol::codes;
 use armarl_protocol::ids::RunId;
+use armarl_protocol::run_dir::RunDir;
 use armarl_protocol::transport::{
     Ipc, Shutdown, TransportError, Watch, Wire, attach, await_subscriber, wait_for,
 };
@@ -42,7 +43,7 @@ fn absolute(p: &Path) -> anyhow::Result<PathBuf> {
 
 /// Sends the request to the run's launcher and waits for its answer.
 pub fn swap(ask: &SwapAsk) -> anyhow::Result<SwapOutcome> {
-    let id_path = ask.run_dir.join("run_id");
+    let id_path = RunDir::new(&ask.run_dir).run_id();
     let text = std::fs::read_to_string(&id_path).with_context(|| {
         format!(
             "{} is not a run folder of a running run (no run_id)",

@@ -15,6 +15,7 @@ use armarl_nn::checkpoint::{Checkpoint, epoch_dir};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Algo, RestartPolicy};
 use armarl_protocol::ids::RunId;
+use armarl_protocol::run_dir::{self, RunDir};
 
 use crate::cluster::{ClusterEnd, ClusterPlan, run_cluster};
 use crate::comm::write_comm_csv;
@@ -94,7 +95,7 @@ fn agent_specs(
         .map(|index| {
             let kind = match epoch {
                 Some(e) => {
-                    let path = checkpoint_path(&dir.join("checkpoints"), e, index);
+                    let path = checkpoint_path(&RunDir::new(dir).checkpoints(), e, index);
                     checkpoint_kind(&path).with_context(|| {
                         format!("reading the kind of agent {index} from its checkpoint")
                     })?
@@ -118,7 +119,8 @@ fn agent_specs(
 pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
     let c = &options.config;
     let dir = &options.out;
-    let config_path = dir.join("config.toml");
+    let files = RunDir::new(dir);
+    let config_path = files.config();
     if options.resume {
         if !config_path.exists() {
             bail!(
@@ -138,7 +140,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
                 dir.display()
             );
         }
-        std::fs::create_dir_all(dir.join("logs"))
+        std::fs::create_dir_all(files.logs())
             .with_context(|| format!("creating the run folder {}", dir.display()))?;
     }
     let _lock = RunLock::acquire(dir)?;
@@ -146,7 +148,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
     if !swept.is_empty() {
         tracing::info!(runs = swept.len(), "removed shared memory of dead runs");
     }
-    let run_id_path = dir.join("run_id");
+    let run_id_path = files.run_id();
     let mut resume_epoch = None;
     if options.resume {
         if let Some(old) = std::fs::read_to_string(&run_id_path)
@@ -169,9 +171,9 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         std::fs::write(&config_path, c.to_toml_string())
             .with_context(|| format!("writing {}", config_path.display()))?;
         // A fresh run: nothing of an earlier one in this folder may be resumed from.
-        let _ = std::fs::remove_file(dir.join("checkpoints").join("latest"));
-        let _ = std::fs::remove_dir_all(dir.join("comm"));
-        let _ = std::fs::remove_file(dir.join("events.log"));
+        let _ = std::fs::remove_file(files.latest());
+        let _ = std::fs::remove_dir_all(files.comm_counts());
+        let _ = std::fs::remove_file(files.events());
     }
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -251,7 +253,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
 
 /// What in `dir` says it holds a run: its config, metrics or checkpoints.
 fn run_files(dir: &Path) -> Vec<String> {
-    ["config.toml", "metrics.csv", "checkpoints"]
+    [run_dir::CONFIG, run_dir::METRICS, run_dir::CHECKPOINTS]
         .into_iter()
         .filter(|f| dir.join(f).exists())
         .map(str::to_string)
@@ -261,7 +263,7 @@ fn run_files(dir: &Path) -> Vec<String> {
 /// The files a cluster loads to continue after `epoch`: every agent's and, when it
 /// learns, the BS's.
 fn epoch_files(c: &RunConfig, dir: &Path, epoch: u64) -> Vec<PathBuf> {
-    let checkpoints = dir.join("checkpoints");
+    let checkpoints = RunDir::new(dir).checkpoints();
     let mut files: Vec<PathBuf> = (0..c.uav_count())
         .map(|k| checkpoint_path(&checkpoints, epoch, k))
         .collect();
@@ -291,7 +293,7 @@ fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
     let Some(latest) = latest_epoch(dir)? else {
         return Ok(None);
     };
-    let checkpoints = dir.join("checkpoints");
+    let checkpoints = RunDir::new(dir).checkpoints();
     // The BS keeps the last two epochs (`latest` and the one before).
     let kept: Vec<u64> = [Some(latest), latest.checked_sub(1)]
         .into_iter()
@@ -339,7 +341,7 @@ fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
          `armarl train --config {} --out NEW_DIR` (or `--out {} --force` to replace it)",
         dir.display(),
         dir.display(),
-        dir.join("config.toml").display(),
+        RunDir::new(dir).config().display(),
         dir.display()
     )
 }
@@ -365,7 +367,7 @@ pub fn append_event(dir: &Path, line: &str) {
     if let Ok(mut f) = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(dir.join("events.log"))
+        .open(RunDir::new(dir).events())
     {
         let _ = writeln!(f, "{secs} {line}");
     }
@@ -373,17 +375,16 @@ pub fn append_event(dir: &Path, line: &str) {
 
 /// The results of a finished run: comm.csv, the references, the plots, the summary.
 fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome> {
-    use crate::references::{
-        REFERENCES_FILE, ReferenceTable, TABLE_HEADER, plot_lines, read_final_evaluation,
-    };
+    use crate::references::{ReferenceTable, TABLE_HEADER, plot_lines, read_final_evaluation};
     use armarl_bs_coordinator::episode::Reference;
     let c = &options.config;
     let dir = &options.out;
+    let files = RunDir::new(dir);
     let errors = crate::plot::read_errors(dir)?;
     let last_epoch_error_m = errors
         .last()
         .map(|&(_, e)| e)
-        .with_context(|| format!("{} has no epoch row", dir.join("metrics.csv").display()))?;
+        .with_context(|| format!("{} has no epoch row", files.metrics().display()))?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
     if !options.quiet {
         eprintln!(
@@ -395,7 +396,7 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
         .context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
-    armarl_nn::checkpoint::write_atomic(&dir.join(REFERENCES_FILE), table.csv().as_bytes())
+    armarl_nn::checkpoint::write_atomic(&files.references(), table.csv().as_bytes())
         .context("writing references.csv")?;
     let run = *table.run();
     let outcome = TrainOutcome {
@@ -411,7 +412,7 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         table: format!("{TABLE_HEADER}\n{}", table.text()),
     };
     std::fs::write(
-        dir.join("summary.txt"),
+        files.summary(),
         format!(
             "final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
              score: {:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\

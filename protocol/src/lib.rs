@@ -8,6 +8,7 @@
 //! - [`episodes`]: per-episode data keyed by episode id, with a capacity.
 //! - [`wire`]: every message header, the service names and the receiver's checks.
 //! - [`join`]: a role's hello to the BS and the answer.
+//! - [`run_dir`]: the run folder: every file a run writes, named once.
 //! - [`transport`]: iceoryx2 services, WaitSet waiting and send counts, over any service type.
 
 pub mod codes;
@@ -15,6 +16,7 @@ pub mod config;
 pub mod episodes;
 pub mod ids;
 pub mod join;
+pub mod run_dir;
 pub mod transport;
 pub mod wire;
 
