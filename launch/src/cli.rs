@@ -195,7 +195,29 @@ pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<RunConfig> {
     }
 }
 
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// How a command ended, for `main` to turn into the process's exit code: library code never
+/// exits the process itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    Success,
+    /// A role process stopped by a signal before the run was done ([`crate::STOPPED_EXIT`]).
+    Stopped,
+    /// A role process that failed on its input, already reported on stderr and in its log
+    /// ([`crate::FATAL_EXIT`]): the launcher does not restart it.
+    Fatal,
+}
+
+impl Exit {
+    pub fn code(self) -> u8 {
+        match self {
+            Exit::Success => 0,
+            Exit::Stopped => crate::STOPPED_EXIT as u8,
+            Exit::Fatal => crate::FATAL_EXIT as u8,
+        }
+    }
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<Exit> {
     match cli.command {
         Command::ModelReport { config, json } => {
             let config = load_config(config.as_ref())?;
@@ -405,7 +427,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             );
         }
     }
-    Ok(())
+    Ok(Exit::Success)
 }
 
 /// A fault-injection flag's `AGENT:UPDATE`.
@@ -441,7 +463,7 @@ fn default_run_dir(c: &RunConfig) -> PathBuf {
 
 /// A role process: tracing to stderr (the launcher sends it to the role's log), the role's
 /// library code over inter-process services.
-fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<()> {
+fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<Exit> {
     tracing_subscriber::fmt()
         .with_ansi(false)
         .with_writer(std::io::stderr)
@@ -450,22 +472,23 @@ fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .init();
-    let fatal = |e: anyhow::Error| -> ! {
+    let fatal = |e: anyhow::Error| {
         tracing::error!("{e:#}");
         eprintln!("error: {e:#}");
-        std::process::exit(crate::FATAL_EXIT)
+        Ok(Exit::Fatal)
     };
-    let run = match RunId::parse(&args.run_id) {
-        Some(r) => r,
-        None => fatal(anyhow::anyhow!(
+    let Some(run) = RunId::parse(&args.run_id) else {
+        return fatal(anyhow::anyhow!(
             "--run-id {}: not 16 hex digits",
             args.run_id
-        )),
+        ));
     };
     let c = match RunConfig::load(&args.config) {
         Ok(c) => c,
         Err(e) => {
-            fatal(anyhow::Error::from(e).context(format!("loading {}", args.config.display())))
+            return fatal(
+                anyhow::Error::from(e).context(format!("loading {}", args.config.display())),
+            );
         }
     };
     let end = match run_role::<Ipc>(
@@ -477,12 +500,12 @@ fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<()> {
         Shutdown::new(),
     ) {
         Ok(end) => end,
-        Err(e) if is_fatal(&e) => fatal(e),
+        Err(e) if is_fatal(&e) => return fatal(e),
         Err(e) => return Err(e),
     };
     if end == RoleEnd::Stopped {
         tracing::info!("{} stopped before the run was done", role.name());
-        std::process::exit(crate::STOPPED_EXIT);
+        return Ok(Exit::Stopped);
     }
-    Ok(())
+    Ok(Exit::Success)
 }
