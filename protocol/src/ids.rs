@@ -1,22 +1,6 @@
-//! Ids as newtypes, so that an agent index is never confused with an update number.
+//! Ids as newtypes: a run's id and an episode's (its stream and number).
 
 use serde::{Deserialize, Serialize};
-
-/// Index of a controlled UAV: 0 is the active UAV, 1.. the passive ones.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct AgentIndex(pub u32);
-
-impl AgentIndex {
-    pub const ACTIVE: Self = Self(0);
-
-    pub fn is_active(self) -> bool {
-        self == Self::ACTIVE
-    }
-
-    pub fn as_usize(self) -> usize {
-        self.0 as usize
-    }
-}
 
 /// Which stream of episodes an episode belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -60,10 +44,6 @@ impl EpisodeId {
 
 /// The first evaluation episode index of the final evaluation.
 pub const FINAL_EVAL_FIRST: u64 = 1 << 32;
-
-/// Number of a learning update, counted from 0 over the whole run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct UpdateNo(pub u64);
 
 /// One training run; names its services and its shared-memory files, so that any number of
 /// clusters share one machine.

@@ -1,10 +1,10 @@
 //! What every armarl process shares: the run config schema and its validation, the ids that
-//! name runs, agents, episodes and updates, and the protocol version.
+//! name runs and episodes, the wire and its codes, the run folder, and the protocol version.
 //!
 //! Modules:
 //! - [`codes`]: every code a header carries, as an enum that refuses unknown values.
 //! - [`config`]: the TOML run config, its `default` and `paper` presets, and validation.
-//! - [`ids`]: newtypes for run ids, agent indices, episode ids and update numbers.
+//! - [`ids`]: newtypes for run ids and episode ids.
 //! - [`episodes`]: per-episode data keyed by episode id, with a capacity.
 //! - [`wire`]: every message header, the service names and the receiver's checks.
 //! - [`join`]: a role's hello to the BS and the answer.
