@@ -242,7 +242,7 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
     let mut failure: Option<(String, String, bool)> = None;
     let mut interrupted = false;
     let mut stopping = false;
-    let say = crate::experiment::say;
+    let say = crate::ui::say;
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
     loop {
@@ -291,12 +291,12 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                         }
                         ProgressWhat::Swapped => {
                             let line = cluster.swapped(p, plan.agents, &answers_tx);
-                            crate::train::append_event(dir, &line);
+                            crate::ui::append_event(dir, &line);
                             say(&bar, line);
                         }
                         ProgressWhat::SwapRefused => {
                             let line = cluster.swap_refused(p, &answers_tx);
-                            crate::train::append_event(dir, &line);
+                            crate::ui::append_event(dir, &line);
                             say(&bar, line);
                         }
                     },
@@ -308,11 +308,11 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                         };
                         match answer {
                             Ok(line) => {
-                                crate::train::append_event(dir, &line);
+                                crate::ui::append_event(dir, &line);
                                 say(&bar, line);
                             }
                             Err(why) => {
-                                crate::train::append_event(dir, &format!("swap of agent {} rejected: {why}", ask.agent));
+                                crate::ui::append_event(dir, &format!("swap of agent {} rejected: {why}", ask.agent));
                                 say(&bar, format!("swap of agent {} not started: {why}", ask.agent));
                                 let _ = answers_tx.send(Answer {
                                     header: reply(&ask, SwapOutcome::Rejected),
@@ -337,7 +337,7 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                                         Err((e, _)) => format!("{e}\n{}", cluster.log_tail(member)),
                                     };
                                     let line = format!("swap: the replacement of {name} failed: {why}");
-                                    crate::train::append_event(dir, line.lines().next().unwrap_or(""));
+                                    crate::ui::append_event(dir, line.lines().next().unwrap_or(""));
                                     say(&bar, line);
                                     let _ = answers_tx.send(Answer {
                                         header: SwapReply {
@@ -543,7 +543,7 @@ impl Cluster {
 
     fn log_tail(&self, member: usize) -> String {
         match &self.members[member].handle {
-            Handle::Process { log, .. } => last_lines(log, 15),
+            Handle::Process { log, .. } => crate::ui::last_lines(log, 15),
             Handle::Thread => String::new(),
         }
     }
@@ -843,15 +843,6 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
         .map(|s| s.to_string())
         .or_else(|| payload.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "(a panic without a message)".into())
-}
-
-/// The last `n` lines of a log file.
-pub fn last_lines(path: &Path, n: usize) -> String {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return format!("({} could not be read)", path.display());
-    };
-    let lines: Vec<&str> = text.lines().collect();
-    lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
 /// In-process: every role thread logs to `logs/cluster.log`, each line with its thread name.

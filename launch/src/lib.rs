@@ -13,14 +13,14 @@
 //! - [`comm`]: `comm.csv` from every role's send counts.
 //! - [`plot`]: the run's plots: the error per epoch and its decomposition (PNG and SVG).
 //! - [`references`]: a finished run beside the reference policies on the same episodes.
-//! - [`experiment`]: `armarl experiment`: a paper figure as a set of cached training runs.
-//! - [`figures`]: an experiment's aggregates, figure and measured claims.
+//! - [`experiment`]: `armarl experiment`: a paper figure as a set of cached training runs,
+//!   its aggregates, figure and measured claims.
+//! - [`ui`]: lines above the progress bar, `events.log`, the tail of a role's log.
 
 pub mod cli;
 pub mod cluster;
 pub mod comm;
 pub mod experiment;
-pub mod figures;
 pub mod housekeeping;
 pub mod model_report;
 pub mod plot;
@@ -28,6 +28,7 @@ pub mod references;
 pub mod roles;
 pub mod swap;
 pub mod train;
+pub mod ui;
 
 /// Exit code of a role process stopped by a signal before the run was done.
 pub const STOPPED_EXIT: i32 = 130;

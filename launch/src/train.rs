@@ -160,7 +160,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
             remove_shared_memory(old);
         }
         resume_epoch = usable_epoch(c, dir)?;
-        append_event(
+        crate::ui::append_event(
             dir,
             &format!(
                 "resumed after {}",
@@ -227,7 +227,10 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
                             _ => format!("{role}'s restart policy is never"),
                         }
                     };
-                    append_event(dir, &format!("{role} failed; not restarted: {reason}"));
+                    crate::ui::append_event(
+                        dir,
+                        &format!("{role} failed; not restarted: {reason}"),
+                    );
                     bail!("the run failed: {why}\n(not restarted: {reason})");
                 };
                 restarts_of.insert(role.clone(), n + 1);
@@ -242,7 +245,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
                     wait.as_secs_f64()
                 );
                 eprintln!("{line}");
-                append_event(dir, &line);
+                crate::ui::append_event(dir, &line);
                 std::thread::sleep(wait);
                 agents = agent_specs(c, dir, resume_epoch, &agents, faults)?;
             }
@@ -319,7 +322,7 @@ fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
                     );
                     tracing::warn!("{line}");
                     eprintln!("{line}");
-                    append_event(dir, &line);
+                    crate::ui::append_event(dir, &line);
                 }
                 return Ok(Some(epoch));
             }
@@ -327,7 +330,7 @@ fn usable_epoch(c: &RunConfig, dir: &Path) -> anyhow::Result<Option<u64>> {
         }
     }
     let what = damaged.join("\n  ");
-    append_event(
+    crate::ui::append_event(
         dir,
         &format!(
             "no kept epoch's checkpoints are intact; the run cannot continue: {}",
@@ -354,22 +357,6 @@ fn restart_policy<'c>(c: &'c RunConfig, role: &str) -> Option<&'c RestartPolicy>
         "world" => Some(&r.world),
         _ if role.starts_with("agent-") => Some(&r.agents),
         _ => None,
-    }
-}
-
-/// One line in `<run dir>/events.log`: restarts, resumes, swaps.
-pub fn append_event(dir: &Path, line: &str) {
-    use std::io::Write;
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    if let Ok(mut f) = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(RunDir::new(dir).events())
-    {
-        let _ = writeln!(f, "{secs} {line}");
     }
 }
 

@@ -16,7 +16,8 @@ use plotters::prelude::*;
 
 use crate::plot::{Figure, metrics_column, save_png_and_svg};
 
-use crate::experiment::{Kind, Point, Spec, Summary, group, show};
+use super::spec::{Kind, Point, Spec, show};
+use super::stats::{Summary, group};
 
 /// Each point's `(seed, final value)`s, keyed by `(series, x)`.
 pub type Finals = BTreeMap<(usize, Option<usize>), Vec<(u64, f64)>>;

@@ -1,0 +1,319 @@
+//! Running an experiment: the points without kept results are trained (a job per cluster,
+//! resumable), each finished run's small results are kept, then the tables and the figure
+//! are made.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use armarl_protocol::RunConfig;
+use armarl_protocol::run_dir::{KEPT, RunDir};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::spec::{Point, Spec, config_hash, points, show};
+use crate::ui::{last_lines, say};
+
+/// Whether `dir` holds every file a finished run keeps.
+fn complete(dir: &Path) -> bool {
+    KEPT.iter().all(|f| dir.join(f).exists())
+}
+
+/// Every finished run under `results/`, by the hash of the config it kept: the runs of
+/// every experiment (`results/NAME/HASH/`) and runs kept by hand one level deeper
+/// (`results/STUDY/RUN/`, e.g. `experiments/goal.sh`'s), so that a run made once with the
+/// same config is never made again. A kept config must read back to exactly its own text:
+/// one written in an older format (a key since added, whose default would fill the gap)
+/// is not today's config, and its run is not reused.
+fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
+    let mut found = BTreeMap::new();
+    let subdirs = |d: &Path| -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(d)
+            .map(|r| {
+                r.flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.is_dir())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
+    };
+    for study in subdirs(results) {
+        for run in subdirs(&study) {
+            if !complete(&run) {
+                continue;
+            }
+            let Ok(text) = std::fs::read_to_string(RunDir::new(&run).config()) else {
+                continue;
+            };
+            if let Ok(config) = RunConfig::from_toml_str(&text)
+                && config.to_toml_string() == text
+            {
+                found.entry(config_hash(&config)).or_insert(run);
+            }
+        }
+    }
+    found
+}
+
+/// What `armarl experiment` was asked for.
+#[derive(Debug, Clone)]
+pub struct ExperimentOptions {
+    pub spec_path: PathBuf,
+    /// `results/`: one folder per experiment.
+    pub results: PathBuf,
+    /// Where the runs train (their checkpoints and logs; removed once kept).
+    pub work: PathBuf,
+    pub seeds: Option<u64>,
+    pub epochs: Option<usize>,
+    pub jobs: usize,
+}
+
+/// What an experiment did.
+#[derive(Debug, Clone)]
+pub struct ExperimentOutcome {
+    pub dir: PathBuf,
+    pub ran: usize,
+    pub reused: usize,
+    pub failed: Vec<String>,
+}
+
+/// Runs the missing runs of an experiment, then aggregates, plots and measures claims.
+pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
+    let mut spec = Spec::load(&options.spec_path)?;
+    if let Some(k) = options.seeds {
+        if k == 0 {
+            bail!("--seeds 0: at least one seed");
+        }
+        spec.seeds = k;
+        spec.check()
+            .with_context(|| format!("--seeds {k} with {}", options.spec_path.display()))?;
+    }
+    if options.jobs == 0 {
+        bail!("--jobs 0: at least one job");
+    }
+    let name = options
+        .spec_path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .context("the spec file has no name")?
+        .to_string();
+    let dir = options.results.join(&name);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let points = points(&spec, options.epochs)?;
+    let mut todo = Vec::new();
+    let mut reused = 0;
+    let finished = finished_runs(&options.results);
+    for p in &points {
+        let own = dir.join(&p.hash);
+        let found = if complete(&own) {
+            Some(&own)
+        } else {
+            finished.get(&p.hash)
+        };
+        match found {
+            Some(found) if *found == own => {}
+            Some(found) => {
+                copy_kept(found, &own)?;
+                reused += 1;
+            }
+            None => todo.push(p.clone()),
+        }
+    }
+    let total = todo.len();
+    eprintln!(
+        "{name}: {} runs, {} already done{}, {total} to run with {} job(s)",
+        points.len(),
+        points.len() - total,
+        if reused > 0 {
+            format!(" ({reused} found under other experiments)")
+        } else {
+            String::new()
+        },
+        options.jobs
+    );
+    let failed = run_all(&spec, &name, options, &dir, todo)?;
+    let stats = super::figures::aggregate(&spec, &points, &dir)?;
+    super::figures::write_all(&spec, &name, &dir, &stats)?;
+    Ok(ExperimentOutcome {
+        dir,
+        ran: total - failed.len(),
+        reused,
+        failed,
+    })
+}
+
+fn copy_kept(from: &Path, to: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
+    for f in KEPT {
+        std::fs::copy(from.join(f), to.join(f))
+            .with_context(|| format!("copying {} to {}", from.join(f).display(), to.display()))?;
+    }
+    Ok(())
+}
+
+/// Runs `todo` with `jobs` clusters at once; returns the runs that failed.
+fn run_all(
+    spec: &Spec,
+    name: &str,
+    options: &ExperimentOptions,
+    dir: &Path,
+    todo: Vec<Point>,
+) -> anyhow::Result<Vec<String>> {
+    if todo.is_empty() {
+        return Ok(Vec::new());
+    }
+    let exe = std::env::current_exe().context("finding the armarl binary")?;
+    let bar = ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:28}] {pos}/{len} runs, {eta} left | {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let queue = Arc::new(Mutex::new(std::collections::VecDeque::from(todo)));
+    let failed = Arc::new(Mutex::new(Vec::new()));
+    std::thread::scope(|scope| {
+        for _ in 0..options.jobs {
+            let (queue, failed, bar, exe) = (queue.clone(), failed.clone(), bar.clone(), &exe);
+            scope.spawn(move || {
+                loop {
+                    let Some(p) = queue.lock().ok().and_then(|mut q| q.pop_front()) else {
+                        return;
+                    };
+                    let what = describe(spec, &p);
+                    bar.set_message(what.clone());
+                    let started = Instant::now();
+                    match run_one(exe, name, options, dir, &p) {
+                        Ok(final_error) => say(
+                            &bar,
+                            format!(
+                                "{what}: final mean error {final_error:.3} m ({:.0} s)",
+                                started.elapsed().as_secs_f64()
+                            ),
+                        ),
+                        Err(e) => {
+                            say(&bar, format!("{what}: FAILED: {e:#}"));
+                            if let Ok(mut f) = failed.lock() {
+                                f.push(format!("{what}: {e:#}"));
+                            }
+                        }
+                    }
+                    bar.inc(1);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let failed = failed.lock().map(|f| f.clone()).unwrap_or_default();
+    Ok(failed)
+}
+
+fn describe(spec: &Spec, p: &Point) -> String {
+    let x = match (&spec.sweep, p.x) {
+        (Some(s), Some(i)) => format!(", {} = {}", s.key, show(&s.values[i])),
+        _ => String::new(),
+    };
+    format!("{}{x}, seed {}", spec.series_label(p.series), p.seed)
+}
+
+/// One `armarl train` cluster; its small results kept, its folder removed.
+fn run_one(
+    exe: &Path,
+    name: &str,
+    options: &ExperimentOptions,
+    dir: &Path,
+    p: &Point,
+) -> anyhow::Result<f64> {
+    let work = options.work.join(name).join(&p.hash);
+    let config = work.join("run-config.toml");
+    let text = p.config.to_toml_string();
+    let run = work.join("run");
+    // A run interrupted earlier (Ctrl-C, a lost machine) continues from its last epoch.
+    let resume = std::fs::read_to_string(&config).ok().as_deref() == Some(text.as_str())
+        && RunDir::new(&run).latest().exists();
+    if !resume {
+        if work.exists() {
+            std::fs::remove_dir_all(&work)
+                .with_context(|| format!("clearing {}", work.display()))?;
+        }
+        std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+        std::fs::write(&config, &text)?;
+    }
+    let log = work.join("train.log");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log)?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["train", "--quiet"]);
+    if resume {
+        cmd.arg("--resume").arg(&run);
+    } else {
+        cmd.arg("--config").arg(&config).arg("--out").arg(&run);
+    }
+    let status = cmd
+        .stdin(Stdio::null())
+        .stdout(file.try_clone()?)
+        .stderr(file)
+        .status()
+        .context("starting armarl train")?;
+    if !status.success() {
+        bail!(
+            "armarl train {status}; its output is in {}:\n{}",
+            log.display(),
+            last_lines(&log, 10)
+        );
+    }
+    let own = dir.join(&p.hash);
+    copy_kept(&run, &own)?;
+    let errors = crate::plot::read_errors(&own)?;
+    std::fs::remove_dir_all(&work).with_context(|| format!("removing {}", work.display()))?;
+    Ok(errors.last().map(|e| e.1).unwrap_or(f64::NAN))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_kept_anywhere_under_results_is_found_by_its_config_unless_its_format_is_old() {
+        let root = std::env::temp_dir().join(format!("armarl-finished-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let keep = |dir: &Path, config: &str| {
+            std::fs::create_dir_all(dir).unwrap();
+            for f in KEPT {
+                std::fs::write(dir.join(f), "").unwrap();
+            }
+            std::fs::write(dir.join("config.toml"), config).unwrap();
+        };
+        let mut c = RunConfig::default_preset();
+        c.seeds.seed = 11;
+        let text = c.to_toml_string();
+        keep(&root.join("goal-default").join("ar-s11"), &text);
+        c.seeds.seed = 12;
+        let twelve = c.to_toml_string();
+        // The same config without its last key: what an older format wrote.
+        let old = twelve.trim_end().rsplit_once('\n').unwrap().0.to_string();
+        assert!(RunConfig::from_toml_str(&old).is_ok(), "still parses");
+        keep(&root.join("goal-default").join("ar-s12"), &old);
+        // Unfinished: no summary.
+        c.seeds.seed = 13;
+        let unfinished = root.join("fig").join(config_hash(&c));
+        keep(&unfinished, &c.to_toml_string());
+        std::fs::remove_file(unfinished.join("summary.txt")).unwrap();
+
+        let found = finished_runs(&root);
+        let eleven = config_hash(&RunConfig::from_toml_str(&text).unwrap());
+        assert_eq!(
+            found.get(&eleven),
+            Some(&root.join("goal-default").join("ar-s11"))
+        );
+        assert_eq!(found.len(), 1, "{found:?}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}
