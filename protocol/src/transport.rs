@@ -40,10 +40,22 @@ const CENSUS_EVERY: Duration = Duration::from_secs(1);
 
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
-    #[error("cannot set up iceoryx2 for run {run}: {what}")]
-    Setup { run: RunId, what: String },
-    #[error("service `{service}`: {what}")]
-    Service { service: String, what: String },
+    /// Setting up iceoryx2 (`what`: the prefix, the node, a waitset …) failed; `source` is
+    /// iceoryx2's own typed error.
+    #[error("cannot set up iceoryx2 for run {run}: {what}: {source}")]
+    Setup {
+        run: RunId,
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// An iceoryx2 operation on a service failed; `source` is iceoryx2's own typed error.
+    #[error("service `{service}`: {source}")]
+    Service {
+        service: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     #[error("waited {waited:?} for {what} and nothing came")]
     Timeout { what: String, waited: Duration },
     #[error("stopped by request")]
@@ -52,10 +64,25 @@ pub enum TransportError {
     PeerDied { peers: String },
 }
 
-fn service_error(service: &str, e: impl Debug) -> TransportError {
+fn setup_error<E: std::error::Error + Send + Sync + 'static>(
+    run: RunId,
+    what: impl Into<String>,
+) -> impl FnOnce(E) -> TransportError {
+    let what = what.into();
+    move |e| TransportError::Setup {
+        run,
+        what,
+        source: Box::new(e),
+    }
+}
+
+fn service_error(
+    service: &str,
+    e: impl std::error::Error + Send + Sync + 'static,
+) -> TransportError {
     TransportError::Service {
         service: service.into(),
-        what: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 
@@ -120,10 +147,7 @@ impl CommLog {
 fn run_config(run: RunId) -> Result<Config, TransportError> {
     let mut config = Config::default();
     config.global.prefix =
-        FileName::new(run.shm_prefix().as_bytes()).map_err(|e| TransportError::Setup {
-            run,
-            what: format!("prefix: {e:?}"),
-        })?;
+        FileName::new(run.shm_prefix().as_bytes()).map_err(setup_error(run, "the prefix"))?;
     // Dead nodes are removed only by an explicit census (the BS's watch, the launcher's
     // sweep), never as a side effect of a node being created or dropped or a service being
     // opened. Otherwise the first peer to exit after a SIGKILL removes the dead node, and
@@ -173,10 +197,7 @@ fn census_of<S: Service>(run: RunId, clean: bool) -> Result<Census, TransportErr
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| TransportError::Setup {
-        run,
-        what: format!("listing nodes: {e:?}"),
-    })?;
+    .map_err(setup_error(run, "listing nodes"))?;
     Ok(out)
 }
 
@@ -213,15 +234,14 @@ impl<S: Service> Wire<S> {
 
     /// Opens a node named `name` (its role: what a peer's [`Self::check_peers`] reports).
     pub fn open_as(run: RunId, name: &str, shutdown: Shutdown) -> Result<Self, TransportError> {
-        let setup = |what: String| TransportError::Setup { run, what };
         let config = run_config(run)?;
-        let name = NodeName::new(name).map_err(|e| setup(format!("node name {name}: {e:?}")))?;
+        let name = NodeName::new(name).map_err(setup_error(run, format!("node name {name}")))?;
         let node = NodeBuilder::new()
             .config(&config)
             .name(&name)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<S>()
-            .map_err(|e| setup(format!("node: {e:?}")))?;
+            .map_err(setup_error(run, "the node"))?;
         Ok(Self {
             node,
             run,
@@ -392,10 +412,7 @@ impl<S: Service> Wire<S> {
         WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<S>()
-            .map_err(|e| TransportError::Setup {
-                run: self.run,
-                what: format!("waitset: {e:?}"),
-            })
+            .map_err(setup_error(self.run, "a waitset"))
     }
 }
 
@@ -544,10 +561,10 @@ pub fn wait_for<S: Service, T, E: From<TransportError>>(
                 slice,
             )
             .map_err(|e| {
-                E::from(TransportError::Service {
-                    service: what(),
-                    what: format!("wait: {e:?}"),
-                })
+                E::from(service_error(
+                    &format!("waitset, waiting for {}", what()),
+                    e,
+                ))
             })?;
         match result {
             WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
@@ -589,12 +606,7 @@ pub fn attach<'w, 'a, S: Transport>(
 ) -> Result<Vec<WaitSetGuard<'w, 'a, S>>, TransportError> {
     listeners
         .iter()
-        .map(|l| {
-            S::attach_one(waitset, l).map_err(|e| TransportError::Service {
-                service: "waitset".into(),
-                what: format!("attach: {e:?}"),
-            })
-        })
+        .map(|l| S::attach_one(waitset, l).map_err(|e| service_error("waitset, attaching", e)))
         .collect()
 }
 
