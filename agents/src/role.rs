@@ -10,6 +10,7 @@ use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Kind, StatusWhat};
+use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::{EpisodeKind, RunId};
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
@@ -173,6 +174,24 @@ pub enum AgentRoleError {
     },
     #[error("the BS sent the command {0}, which this agent does not take now")]
     Command(Command),
+}
+
+impl AgentRoleError {
+    /// Whether the launcher starts this agent again ([`Disposition`]).
+    pub fn disposition(&self) -> Disposition {
+        match self {
+            AgentRoleError::NoAdvice { .. }
+            | AgentRoleError::Index { .. }
+            | AgentRoleError::Checkpoint(_)
+            | AgentRoleError::NoCheckpointDir { .. } => Disposition::Fatal,
+            AgentRoleError::Join(e) => e.disposition(),
+            AgentRoleError::Wire(e) => e.disposition(),
+            AgentRoleError::Transport(e) => e.disposition(),
+            AgentRoleError::Agent(_) | AgentRoleError::Kind { .. } | AgentRoleError::Command(_) => {
+                Disposition::Restart
+            }
+        }
+    }
 }
 
 /// The file agent `k`'s checkpoint of epoch `epoch` lives in.

@@ -15,6 +15,7 @@ use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Kind, ProgressWhat, Refusal, ReportsWhat, StatusWhat};
 use armarl_protocol::config::Algo;
+use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::{EpisodeId, RunId};
 use armarl_protocol::run_dir::{self, RunDir};
 use armarl_protocol::transport::{
@@ -68,6 +69,22 @@ pub enum BsRoleError {
     Resume { path: String, why: String },
     #[error("{role} said status {what} where a hello was expected")]
     NotHello { role: String, what: u32 },
+}
+
+impl BsRoleError {
+    /// Whether the launcher starts the BS again ([`Disposition`]).
+    pub fn disposition(&self) -> Disposition {
+        match self {
+            BsRoleError::Refused { .. }
+            | BsRoleError::Resume { .. }
+            | BsRoleError::Checkpoint(_) => Disposition::Fatal,
+            BsRoleError::Wire(e) => e.disposition(),
+            BsRoleError::Transport(e) => e.disposition(),
+            BsRoleError::Learner(_) | BsRoleError::Io { .. } | BsRoleError::NotHello { .. } => {
+                Disposition::Restart
+            }
+        }
+    }
 }
 
 /// Where the BS writes the run's results.

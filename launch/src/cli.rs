@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Preset;
+use armarl_protocol::disposition::Disposition;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::model_report::model_report;
-use crate::roles::{AgentSpec, Role, RoleEnd, is_fatal, run_role};
+use crate::roles::{AgentSpec, Role, RoleEnd, run_role};
 use armarl_agents::role::AgentKind;
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::config::Algo;
@@ -500,8 +501,8 @@ fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<Exit> {
         Shutdown::new(),
     ) {
         Ok(end) => end,
-        Err(e) if is_fatal(&e) => return fatal(e),
-        Err(e) => return Err(e),
+        Err(f) if f.disposition == Disposition::Fatal => return fatal(f.error),
+        Err(f) => return Err(f.error),
     };
     if end == RoleEnd::Stopped {
         tracing::info!("{} stopped before the run was done", role.name());

@@ -11,6 +11,7 @@ use anyhow::Context;
 use armarl_agents::role::{AgentKind, checkpoint_kind};
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Kind, ProgressWhat, Refusal, SwapOutcome};
+use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::RunDir;
 use armarl_protocol::transport::{
@@ -22,7 +23,7 @@ use armarl_protocol::wire::{Sender, Stamp, WireError, names, validate};
 use indicatif::{ProgressBar, ProgressStyle};
 use tokio::sync::mpsc;
 
-use crate::roles::{AgentSpec, Role, RoleEnd, is_fatal, run_role};
+use crate::roles::{AgentSpec, Role, RoleEnd, run_role};
 
 /// What starts one cluster.
 pub struct ClusterPlan<'a> {
@@ -450,9 +451,12 @@ impl Cluster {
                         run_role::<Local>(&role, &c, run, Some(&out), resume, shutdown)
                     }));
                     let result = match ran {
-                        Ok(r) => r.map_err(|e| {
-                            tracing::error!("{e:#}");
-                            (format!("{e:#}"), is_fatal(&e))
+                        Ok(r) => r.map_err(|f| {
+                            tracing::error!("{:#}", f.error);
+                            (
+                                format!("{:#}", f.error),
+                                f.disposition == Disposition::Fatal,
+                            )
                         }),
                         Err(payload) => {
                             let why = format!("panicked: {}", panic_message(payload.as_ref()));

@@ -8,9 +8,10 @@ use anyhow::Context;
 use armarl_agents::role::{AgentKind, AgentRoleOptions};
 use armarl_bs_coordinator::role::BsRoleOptions;
 use armarl_protocol::RunConfig;
+use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::RunDir;
-use armarl_protocol::transport::{CommRow, Shutdown, Transport, TransportError, Wire};
+use armarl_protocol::transport::{CommRow, Shutdown, Transport, Wire};
 
 /// Which role, with its own options.
 #[derive(Debug, Clone)]
@@ -76,6 +77,14 @@ pub enum RoleEnd {
     Stopped,
 }
 
+/// A role that failed: its error, and whether the launcher starts it again.
+#[derive(Debug)]
+pub struct RoleFailure {
+    pub error: anyhow::Error,
+    /// [`Disposition::Fatal`] or [`Disposition::Restart`] (a stop is not a failure).
+    pub disposition: Disposition,
+}
+
 /// Runs `role` of run `run` with results under `out` (if any), continuing after epoch
 /// `resume_epoch`'s checkpoints if given.
 pub fn run_role<S: Transport>(
@@ -85,10 +94,27 @@ pub fn run_role<S: Transport>(
     out: Option<&Path>,
     resume_epoch: Option<u64>,
     shutdown: Shutdown,
-) -> anyhow::Result<RoleEnd> {
-    let wire = Wire::<S>::open_as(run, &role.name(), shutdown)?;
-    let result: anyhow::Result<()> = match role {
-        Role::World => armarl_sim_world::role::run(c, &wire).map_err(anyhow::Error::from),
+) -> Result<RoleEnd, RoleFailure> {
+    let failed = |error: anyhow::Error, disposition| RoleFailure {
+        error: error.context(format!("{} failed", role.name())),
+        disposition,
+    };
+    let wire = Wire::<S>::open_as(run, &role.name(), shutdown).map_err(|e| {
+        let d = e.disposition();
+        failed(e.into(), d)
+    })?;
+    // Each role's error says what becomes of it, before it is only a message.
+    fn typed<E: std::error::Error + Send + Sync + 'static>(
+        r: Result<(), E>,
+        disposition: impl Fn(&E) -> Disposition,
+    ) -> Result<(), (anyhow::Error, Disposition)> {
+        r.map_err(|e| {
+            let d = disposition(&e);
+            (anyhow::Error::from(e), d)
+        })
+    }
+    let result = match role {
+        Role::World => typed(armarl_sim_world::role::run(c, &wire), |e| e.disposition()),
         Role::Agent(a) => {
             let mut options = AgentRoleOptions::new(a.index, a.kind);
             options.hello_version = a.hello_version;
@@ -99,93 +125,30 @@ pub fn run_role<S: Transport>(
             options.panic_update = a.panic_update;
             options.resume_epoch = resume_epoch.filter(|_| !a.replace);
             options.checkpoint_dir = out.map(|o| RunDir::new(o).checkpoints());
-            armarl_agents::role::run(c, &wire, &options).map_err(anyhow::Error::from)
+            typed(armarl_agents::role::run(c, &wire, &options), |e| {
+                e.disposition()
+            })
         }
         Role::Bs => {
             let options = BsRoleOptions {
                 run_dir: out.map(Path::to_path_buf),
                 resume_epoch,
             };
-            armarl_bs_coordinator::role::run(c, &wire, &options)
-                .map(|_| ())
-                .map_err(anyhow::Error::from)
+            typed(
+                armarl_bs_coordinator::role::run(c, &wire, &options).map(|_| ()),
+                |e| e.disposition(),
+            )
         }
     };
     if let Some(out) = out {
-        write_comm_part(out, &role.name(), &wire.comm().rows())?;
+        write_comm_part(out, &role.name(), &wire.comm().rows())
+            .map_err(|e| failed(e, Disposition::Restart))?;
     }
     match result {
         Ok(()) => Ok(RoleEnd::Finished),
-        Err(e) if is_stop(&e) => Ok(RoleEnd::Stopped),
-        Err(e) => Err(e.context(format!("{} failed", role.name()))),
+        Err((_, Disposition::Stopped)) => Ok(RoleEnd::Stopped),
+        Err((e, d)) => Err(failed(e, d)),
     }
-}
-
-/// Whether a role failed on its input — a refused hello, a checkpoint that does not fit, a
-/// config that does not make a world — so that starting it again would fail again.
-pub fn is_fatal(e: &anyhow::Error) -> bool {
-    use armarl_agents::role::AgentRoleError;
-    use armarl_bs_coordinator::role::BsRoleError;
-    use armarl_nn::checkpoint::CheckpointError;
-    use armarl_protocol::join::JoinError;
-    use armarl_sim_world::role::WorldRoleError;
-    e.chain().any(|c| {
-        c.downcast_ref::<CheckpointError>().is_some()
-            || matches!(
-                c.downcast_ref::<JoinError>(),
-                Some(JoinError::Refused { .. })
-            )
-            || matches!(
-                c.downcast_ref::<BsRoleError>(),
-                Some(
-                    BsRoleError::Refused { .. }
-                        | BsRoleError::Resume { .. }
-                        | BsRoleError::Checkpoint(_)
-                )
-            )
-            || matches!(
-                c.downcast_ref::<AgentRoleError>(),
-                Some(
-                    AgentRoleError::Checkpoint(_)
-                        | AgentRoleError::Index { .. }
-                        | AgentRoleError::NoCheckpointDir { .. }
-                        | AgentRoleError::NoAdvice { .. }
-                        | AgentRoleError::Join(JoinError::Refused { .. })
-                )
-            )
-            || matches!(
-                c.downcast_ref::<WorldRoleError>(),
-                Some(WorldRoleError::Config(_) | WorldRoleError::Join(JoinError::Refused { .. }))
-            )
-    })
-}
-
-/// Whether a role's error is a requested stop rather than a failure.
-fn is_stop(e: &anyhow::Error) -> bool {
-    use armarl_agents::role::AgentRoleError;
-    use armarl_bs_coordinator::role::BsRoleError;
-    use armarl_protocol::join::JoinError;
-    use armarl_sim_world::role::WorldRoleError;
-    let stopped = |t: &TransportError| matches!(t, TransportError::Stopped);
-    let join = |j: &JoinError| matches!(j, JoinError::Transport(t) if stopped(t));
-    if let Some(x) = e.downcast_ref::<AgentRoleError>() {
-        return match x {
-            AgentRoleError::Transport(t) => stopped(t),
-            AgentRoleError::Join(j) => join(j),
-            _ => false,
-        };
-    }
-    if let Some(x) = e.downcast_ref::<WorldRoleError>() {
-        return match x {
-            WorldRoleError::Transport(t) => stopped(t),
-            WorldRoleError::Join(j) => join(j),
-            _ => false,
-        };
-    }
-    if let Some(BsRoleError::Transport(t)) = e.downcast_ref::<BsRoleError>() {
-        return stopped(t);
-    }
-    e.downcast_ref::<TransportError>().is_some_and(stopped)
 }
 
 pub fn comm_dir(out: &Path) -> PathBuf {

@@ -4,6 +4,7 @@
 //! Modules:
 //! - [`codes`]: every code a header carries, as an enum that refuses unknown values.
 //! - [`config`]: the TOML run config, its `default` and `paper` presets, and validation.
+//! - [`disposition`]: whether the launcher restarts a role that failed, or not.
 //! - [`ids`]: newtypes for run ids and episode ids.
 //! - [`episodes`]: per-episode data keyed by episode id, with a capacity.
 //! - [`wire`]: every message header, the service names and the receiver's checks.
@@ -13,6 +14,7 @@
 
 pub mod codes;
 pub mod config;
+pub mod disposition;
 pub mod episodes;
 pub mod ids;
 pub mod join;

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Kind, ReportsWhat, StatusWhat};
+use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
@@ -36,6 +37,19 @@ pub enum WorldRoleError {
     },
     #[error("the BS sent the command {0}, which the world does not take")]
     Command(Command),
+}
+
+impl WorldRoleError {
+    /// Whether the launcher starts the world again ([`Disposition`]).
+    pub fn disposition(&self) -> Disposition {
+        match self {
+            WorldRoleError::Config(_) => Disposition::Fatal,
+            WorldRoleError::Join(e) => e.disposition(),
+            WorldRoleError::Wire(e) => e.disposition(),
+            WorldRoleError::Transport(e) => e.disposition(),
+            WorldRoleError::Step { .. } | WorldRoleError::Command(_) => Disposition::Restart,
+        }
+    }
 }
 
 struct Ports<S: Transport> {
