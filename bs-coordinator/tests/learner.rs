@@ -4,7 +4,9 @@
 mod common;
 
 use armarl_agents::{Agent, AgentConfig};
-use armarl_bs_coordinator::learner::coordinator::{Coordinator, CoordinatorCache};
+use armarl_bs_coordinator::learner::coordinator::{
+    Coordinator, CoordinatorCache, CoordinatorConfig,
+};
 use armarl_bs_coordinator::learner::mixer::{Mixer, MixerCache};
 use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner, Mixing};
 use armarl_nn::gradcheck::{assert_close, max_relative_error, max_relative_error_input, reference};
@@ -104,7 +106,15 @@ fn mixer_gradients_match_finite_differences() {
 fn coordinator_gradients_match_finite_differences() {
     // 2 episodes, 4 slots, 3 agents, χ of 5, model dim 4 with 2 heads, band 2.
     let (b, t, k, h) = (2, 4, 3, 5);
-    let mut c = Coordinator::<f64>::new("coordinator", k, t, h, 4, 2, 2, &mut rng());
+    let shape = CoordinatorConfig {
+        agents: k,
+        slots: t,
+        chi_dim: h,
+        dim: 4,
+        heads: 2,
+        band: 2,
+    };
+    let mut c = Coordinator::<f64>::new("coordinator", &shape, &mut rng());
     let chi = pattern(b * t * k * h, 0.6);
     let g = pattern(b * t * 4, 3.3);
     let run = |c: &Coordinator<f64>, chi: &[f64]| {

@@ -14,6 +14,22 @@ use armarl_nn::linear::{Linear, relu, relu_backward};
 use armarl_nn::{Module, Param, Real};
 use rand::Rng;
 
+/// The coordinator's shape: what [`Coordinator::new`] is built from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CoordinatorConfig {
+    /// K: the agents, one token each per slot.
+    pub agents: usize,
+    /// T: the slots of an episode.
+    pub slots: usize,
+    /// H: the size of each agent's embedding χ.
+    pub chi_dim: usize,
+    /// D: the model dimension.
+    pub dim: usize,
+    pub heads: usize,
+    /// The attention's band (slots each token sees back and ahead).
+    pub band: usize,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Coordinator<T> {
     pub agents: usize,
@@ -57,17 +73,16 @@ fn zeroed<T: Real>(v: &mut Vec<T>, n: usize) {
 pub const FFN_MULT: usize = 2;
 
 impl<T: Real> Coordinator<T> {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new<R: Rng>(
-        prefix: &str,
-        agents: usize,
-        slots: usize,
-        chi_dim: usize,
-        dim: usize,
-        heads: usize,
-        band: usize,
-        rng: &mut R,
-    ) -> Self {
+    /// Fresh parameters named `prefix.*`, drawn from `rng`.
+    pub fn new<R: Rng>(prefix: &str, config: &CoordinatorConfig, rng: &mut R) -> Self {
+        let CoordinatorConfig {
+            agents,
+            slots,
+            chi_dim,
+            dim,
+            heads,
+            band,
+        } = *config;
         let emb = 1.0 / (dim as f64).sqrt();
         Self {
             agents,

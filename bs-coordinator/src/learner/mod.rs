@@ -22,7 +22,7 @@ use armarl_protocol::wire::{episode_code, episode_from_code};
 use armarl_sim_world::streams::stream;
 use rand_chacha::ChaCha8Rng;
 
-use coordinator::{Coordinator, CoordinatorCache};
+use coordinator::{Coordinator, CoordinatorCache, CoordinatorConfig};
 use mixer::{Mixer, MixerCache};
 use replay::Replay;
 
@@ -102,12 +102,14 @@ impl<T: Real> Mixing<T> {
             | Algo::OracleIndependent => Self::Attention {
                 coordinator: Box::new(Coordinator::new(
                     "coordinator",
-                    c.agents,
-                    c.slots,
-                    c.chi_dim,
-                    c.dim,
-                    c.heads,
-                    c.band,
+                    &CoordinatorConfig {
+                        agents: c.agents,
+                        slots: c.slots,
+                        chi_dim: c.chi_dim,
+                        dim: c.dim,
+                        heads: c.heads,
+                        band: c.band,
+                    },
                     rng,
                 )),
                 mixer: Mixer::new("mixer", c.agents, c.dim, c.embed, rng),
