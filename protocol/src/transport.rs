@@ -516,6 +516,33 @@ where
     }
 }
 
+/// What a role waits with: its waitset and attached listeners, its wire (for the
+/// shutdown flag and the census) and how long a peer may be silent.
+pub struct Waiter<'w, S: Service> {
+    pub waitset: &'w WaitSet<S>,
+    pub listeners: &'w [&'w Listener<S>],
+    pub wire: &'w Wire<S>,
+    pub timeout: Duration,
+}
+
+impl<S: Service> Waiter<'_, S> {
+    /// [`wait_for`] with this waiter's waitset, listeners, wire and timeout.
+    pub fn wait<T, E: From<TransportError>>(
+        &self,
+        what: impl Fn() -> String,
+        poll: impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<T, E> {
+        wait_for(
+            self.waitset,
+            self.listeners,
+            self.wire,
+            self.timeout,
+            what,
+            poll,
+        )
+    }
+}
+
 /// Waits in `waitset` (with `listeners` attached) until `poll` yields something, the
 /// deadline passes, or a stop is requested. `poll` runs first and after every wake-up; every
 /// listener is drained on each wake-up, so a message sent while `poll` ran wakes the next

@@ -10,7 +10,7 @@ use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
-    Inbox, Outbox, Transport, TransportError, Watch, Wire, attach, wait_for,
+    Inbox, Outbox, Transport, TransportError, Waiter, Watch, Wire, attach, wait_for,
 };
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::membership::Status;
@@ -129,16 +129,18 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             Command::RunEpisode => {
                 let id = episode_from_code(control.episode);
                 let mut world = World::for_episode(params.clone(), &c.seeds, id);
+                let waiter = Waiter {
+                    waitset: &waitset,
+                    listeners: &listeners,
+                    wire,
+                    timeout: peer_timeout,
+                };
                 run_episode(
                     &ports,
                     &mut world,
                     planner.as_mut(),
-                    run,
-                    control.episode,
-                    &waitset,
-                    &listeners,
-                    wire,
-                    peer_timeout,
+                    (run, control.episode),
+                    &waiter,
                     &mut obs_buf,
                 )?;
             }
@@ -147,17 +149,14 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Plays episode `episode` (its code) of run `run` in lockstep: observations out, every
+/// agent's action in, the slot's reports to the BS.
 fn run_episode<S: Transport>(
     ports: &Ports<S>,
     world: &mut World,
     mut planner: Option<&mut crate::planner::Planner>,
-    run: RunId,
-    episode: u64,
-    waitset: &iceoryx2::prelude::WaitSet<S>,
-    listeners: &[&iceoryx2::port::listener::Listener<S>],
-    wire: &Wire<S>,
-    timeout: Duration,
+    (run, episode): (RunId, u64),
+    waiter: &Waiter<'_, S>,
     obs_buf: &mut Vec<f32>,
 ) -> Result<(), WorldRoleError> {
     let stamp = Stamp::new(run, Sender::World);
@@ -194,11 +193,7 @@ fn run_episode<S: Transport>(
             )?;
         }
         actions.iter_mut().for_each(|a| *a = None);
-        wait_for(
-            waitset,
-            listeners,
-            wire,
-            timeout,
+        waiter.wait(
             || format!("the agents' actions for slot {slot}"),
             || {
                 for (i, inbox) in ports.actions.iter().enumerate() {
