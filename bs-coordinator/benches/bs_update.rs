@@ -19,10 +19,10 @@ fn bs_update(c: &mut Criterion) {
             let mut cfg = RunConfig::preset(preset);
             cfg.learning.algo = algo;
             let bc = BsConfig::from_run(&cfg);
-            let (b, t, chi, agents) = (bc.batch, bc.slots, bc.chi_dim, bc.agents);
+            let (b, t, chi, agents) = (bc.batch, bc.shape.slots, bc.shape.chi_dim, bc.shape.agents);
             let name = format!(
                 "bs_update_{preset_name}_{algo:?}_b{b}_t{t}_th{}_chi{chi}",
-                bc.band
+                bc.shape.band
             )
             .to_lowercase();
             let mut bs = BsLearner::<f32>::new(bc);

@@ -33,12 +33,8 @@ const SAMPLE_DOMAIN: u64 = 0x4253_5341_4D50_0002;
 #[derive(Debug, Clone, PartialEq)]
 pub struct BsConfig {
     pub algo: Algo,
-    pub agents: usize,
-    pub slots: usize,
-    pub chi_dim: usize,
-    pub dim: usize,
-    pub heads: usize,
-    pub band: usize,
+    /// The agents, slots and χ size, and the coordinator's dimension, heads and band.
+    pub shape: CoordinatorConfig,
     pub embed: usize,
     pub gamma: f64,
     pub delta: f64,
@@ -55,12 +51,14 @@ impl BsConfig {
         let l = &c.learning;
         Self {
             algo: l.algo,
-            agents: c.uav_count(),
-            slots: c.motion.episode_slots,
-            chi_dim: l.hidden,
-            dim: l.coordinator_dim,
-            heads: l.coordinator_heads,
-            band: l.history_slots,
+            shape: CoordinatorConfig {
+                agents: c.uav_count(),
+                slots: c.motion.episode_slots,
+                chi_dim: l.hidden,
+                dim: l.coordinator_dim,
+                heads: l.coordinator_heads,
+                band: l.history_slots,
+            },
             embed: l.mixer_embed,
             gamma: l.gamma,
             delta: l.delta,
@@ -100,22 +98,17 @@ impl<T: Real> Mixing<T> {
             | Algo::Straight
             | Algo::Oracle
             | Algo::OracleIndependent => Self::Attention {
-                coordinator: Box::new(Coordinator::new(
-                    "coordinator",
-                    &CoordinatorConfig {
-                        agents: c.agents,
-                        slots: c.slots,
-                        chi_dim: c.chi_dim,
-                        dim: c.dim,
-                        heads: c.heads,
-                        band: c.band,
-                    },
-                    rng,
-                )),
-                mixer: Mixer::new("mixer", c.agents, c.dim, c.embed, rng),
+                coordinator: Box::new(Coordinator::new("coordinator", &c.shape, rng)),
+                mixer: Mixer::new("mixer", c.shape.agents, c.shape.dim, c.embed, rng),
             },
             Algo::NoTransformer => Self::Concat {
-                mixer: Mixer::new("mixer", c.agents, c.agents * c.chi_dim, c.embed, rng),
+                mixer: Mixer::new(
+                    "mixer",
+                    c.shape.agents,
+                    c.shape.agents * c.shape.chi_dim,
+                    c.embed,
+                    rng,
+                ),
             },
             Algo::Vd => Self::Sum,
             Algo::Iql => Self::Independent,
@@ -335,7 +328,7 @@ impl<T: Real> BsLearner<T> {
     }
 
     fn check(&self, agents: &[AgentBatch<'_, T>], rows: usize) -> Result<(), BsError> {
-        let (k, h) = (self.config.agents, self.config.chi_dim);
+        let (k, h) = (self.config.shape.agents, self.config.shape.chi_dim);
         if agents.len() != k {
             return Err(BsError::AgentCount {
                 expected: k,
@@ -373,7 +366,11 @@ impl<T: Real> BsLearner<T> {
         rewards: &[T],
         agents: &[AgentBatch<'_, T>],
     ) -> Result<LossOutput<T>, BsError> {
-        let (k, h, t) = (self.config.agents, self.config.chi_dim, self.config.slots);
+        let (k, h, t) = (
+            self.config.shape.agents,
+            self.config.shape.chi_dim,
+            self.config.shape.slots,
+        );
         let rows = rewards.len();
         self.check(agents, rows)?;
         let batch = rows / t;
@@ -510,7 +507,7 @@ impl<T: Real> BsLearner<T> {
         ids: &[EpisodeId],
         agents: &[AgentBatch<'_, T>],
     ) -> Result<BsUpdate<T>, BsError> {
-        let t = self.config.slots;
+        let t = self.config.shape.slots;
         let mut rewards = Vec::with_capacity(ids.len() * t);
         for id in ids {
             let r = self
@@ -566,7 +563,7 @@ impl<T: Real> BsLearner<T> {
         set.add_metadata("epoch", &epoch.to_string());
         set.add_metadata("algo", &format!("{:?}", self.config.algo));
         set.add_metadata("sampler_word_pos", &self.sampler.get_word_pos().to_string());
-        let t = self.config.slots;
+        let t = self.config.shape.slots;
         let ids: Vec<u64> = self.replay.ids().map(|&id| episode_code(id)).collect();
         let mut rewards = Vec::with_capacity(ids.len() * t);
         for id in self.replay.ids() {
@@ -599,7 +596,7 @@ impl<T: Real> BsLearner<T> {
         let skipped = ck.metadata_number("skipped_updates")?;
         let epoch = ck.metadata_number("epoch")?;
         let pos: u128 = ck.metadata_parsed("sampler_word_pos")?;
-        let t = self.config.slots;
+        let t = self.config.shape.slots;
         let (_, ids) = ck.read_plain("replay.episodes", &|s| s.len() == 1)?;
         let e = ids.len();
         let (_, rewards) = ck.read_plain("replay.rewards", &|s| s == [e, t])?;
