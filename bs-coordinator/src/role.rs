@@ -19,7 +19,7 @@ use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::{EpisodeId, RunId};
 use armarl_protocol::run_dir::{self, RunDir};
 use armarl_protocol::transport::{
-    Inbox, Outbox, Transport, TransportError, Watch, Wire, attach, wait_for,
+    Inbox, Outbox, Transport, TransportError, Waiter, Watch, Wire, attach,
 };
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
@@ -32,7 +32,6 @@ use armarl_sim_world::motion::ActionSpace;
 use armarl_sim_world::observe::ObservationLayout;
 use armarl_sim_world::{SlotGeometry, Vec3};
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::WaitSet;
 
 use crate::episode::{Diagnostics, EpisodeScore, FinalEvaluation, SlotFacts, Totals};
 use crate::learner::{AgentBatch, BsConfig, BsError, BsLearner};
@@ -204,13 +203,10 @@ struct Members {
 
 struct Ctx<'a, S: Transport> {
     c: &'a RunConfig,
-    wire: &'a Wire<S>,
     run: RunId,
     stamp: Stamp,
     ports: &'a Ports<S>,
-    waitset: &'a WaitSet<S>,
-    listeners: &'a [&'a Listener<S>],
-    timeout: Duration,
+    waiter: Waiter<'a, S>,
     broadcast_estimate: Cell<bool>,
     members: RefCell<Members>,
     /// Off while the first hellos are read: then the status inboxes are admission's.
@@ -224,17 +220,10 @@ impl<S: Transport> Ctx<'_, S> {
         what: impl Fn() -> String,
         mut poll: impl FnMut() -> Result<Option<T>, BsRoleError>,
     ) -> Result<T, BsRoleError> {
-        wait_for(
-            self.waitset,
-            self.listeners,
-            self.wire,
-            self.timeout,
-            what,
-            || {
-                self.route_statuses()?;
-                poll()
-            },
-        )
+        self.waiter.wait(what, || {
+            self.route_statuses()?;
+            poll()
+        })
     }
 
     fn control(&self, command: Command) -> Control {
@@ -503,13 +492,15 @@ pub fn run<S: Transport>(
     let _guards = attach(&waitset, &listeners)?;
     let mut ctx = Ctx {
         c,
-        wire,
         run,
         stamp: Stamp::new(run, Sender::Bs),
         ports: &ports,
-        waitset: &waitset,
-        listeners: &listeners,
-        timeout: Duration::from_secs_f64(c.cluster.hello_timeout_s),
+        waiter: Waiter {
+            waitset: &waitset,
+            listeners: &listeners,
+            wire,
+            timeout: Duration::from_secs_f64(c.cluster.hello_timeout_s),
+        },
         broadcast_estimate: Cell::new(false),
         members: RefCell::new(Members {
             current: vec![0; k],
@@ -520,7 +511,7 @@ pub fn run<S: Transport>(
         routing: Cell::new(false),
     };
     let result = admit(&mut ctx).and_then(|()| {
-        ctx.timeout = Duration::from_secs_f64(c.cluster.peer_timeout_s);
+        ctx.waiter.timeout = Duration::from_secs_f64(c.cluster.peer_timeout_s);
         ctx.routing.set(true);
         schedule(&ctx, options)
     });
