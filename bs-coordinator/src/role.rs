@@ -332,17 +332,10 @@ impl<S: Transport> Ctx<'_, S> {
             while let Some(sample) = a.status.try_recv()? {
                 let st = *sample.user_header();
                 let name = a.status.name();
-                if let Err(e) = st
-                    .stamp
-                    .check_origin(name, self.run, Sender::Agent(i as u32))
-                {
-                    tracing::warn!("dropped a status: {e}");
-                    continue;
-                }
-                let what = match StatusWhat::try_from(st.what) {
+                let what = match validate::status(name, &st, self.run, Sender::Agent(i as u32)) {
                     Ok(w) => w,
                     Err(e) => {
-                        tracing::warn!("{name}: dropped a status: {e}");
+                        tracing::warn!("dropped a status: {e}");
                         continue;
                     }
                 };

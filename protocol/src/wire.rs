@@ -10,7 +10,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::PROTOCOL_VERSION;
-use crate::codes::{Command, Kind, ReportsWhat, StatusWhat, UnknownCode};
+use crate::codes::{Command, ReportsWhat, StatusWhat, UnknownCode};
 use crate::ids::{EpisodeId, EpisodeKind, RunId};
 
 /// Who sent a message.
@@ -706,18 +706,17 @@ pub mod validate {
     }
 
     /// A role → BS: a status from `sender` of this run (of any protocol version: a hello of
-    /// another version is answered with a refusal that names it), of a known status and
-    /// kind.
+    /// another version is answered with a refusal that names it) saying a known status. Its
+    /// kind is the BS's to judge: a wrong or unknown kind in a hello is answered with a
+    /// refusal (reason: agent kind), not dropped.
     pub fn status(
         service: &str,
         st: &Status,
         run: RunId,
         sender: Sender,
-    ) -> Result<(StatusWhat, Kind), WireError> {
+    ) -> Result<StatusWhat, WireError> {
         st.stamp.check_origin(service, run, sender)?;
-        let what = StatusWhat::try_from(st.what).map_err(WireError::code(service))?;
-        let kind = Kind::try_from(st.kind).map_err(WireError::code(service))?;
-        Ok((what, kind))
+        StatusWhat::try_from(st.what).map_err(WireError::code(service))
     }
 
     /// World → agent: `obs_len` finite values.
@@ -1086,13 +1085,15 @@ armarl::SwapReply 64 8 stamp@0 request@16 agent@24 outcome@28 epoch@32 reason@40
             ..Default::default()
         };
         let check = |st| validate::status("st", &st, run, Sender::Agent(2));
-        assert_eq!(check(status(3, 1)), Ok((StatusWhat::Join, Kind::Gru)));
+        assert_eq!(check(status(3, 1)), Ok(StatusWhat::Join));
         let e = check(status(9, 1)).unwrap_err().to_string();
         assert!(
             e.starts_with("st: status code 9 is not one of hello (1)"),
             "{e}"
         );
-        let e = check(status(1, 77)).unwrap_err().to_string();
+        // The kind is left to the BS's admission, which refuses an unknown one by name.
+        assert_eq!(check(status(1, 77)), Ok(StatusWhat::Hello));
+        let e = WireError::code("st")(Kind::try_from(77).unwrap_err()).to_string();
         assert!(
             e.starts_with("st: kind code 77 is not one of world (0)"),
             "{e}"
