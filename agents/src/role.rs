@@ -42,7 +42,8 @@ pub enum AgentKind {
 }
 
 impl AgentKind {
-    const ALL: [Self; 5] = [
+    /// Every agent kind.
+    pub const ALL: [Self; 5] = [
         Self::Gru,
         Self::Mlp,
         Self::Heuristic,

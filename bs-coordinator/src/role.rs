@@ -406,7 +406,7 @@ impl<S: Transport> Ctx<'_, S> {
         control.send(addressed(self.control(Command::Accept)), &[])?;
         tracing::info!(
             "{role}: a {} replacement (instance {}) takes over at the next epoch boundary",
-            Refusal::Kind.show(u64::from(hello.kind)),
+            Kind::describe(u64::from(hello.kind)),
             hello.instance
         );
         self.members.borrow_mut().candidates[k] = Some(Candidate {
@@ -600,10 +600,7 @@ fn admit<S: Transport>(ctx: &mut Ctx<'_, S>) -> Result<(), BsRoleError> {
             });
         }
         control.send(addressed(ctx.control(Command::Accept)), &[])?;
-        tracing::info!(
-            "{role} joined ({})",
-            Refusal::Kind.show(u64::from(hello.kind))
-        );
+        tracing::info!("{role} joined ({})", Kind::describe(u64::from(hello.kind)));
         joined[slot] = true;
         if slot < k {
             let mut m = ctx.members.borrow_mut();

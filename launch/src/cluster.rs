@@ -622,9 +622,13 @@ impl Cluster {
                 .ok()
                 .and_then(AgentKind::from_wire)
                 .ok_or_else(|| {
+                    let known: Vec<String> = AgentKind::ALL
+                        .iter()
+                        .map(|k| format!("{} {}", k.name(), k.code()))
+                        .collect();
                     format!(
-                        "agent kind code {code} is not an agent's (gru 1, mlp 2, heuristic 3, \
-                         straight 4, oracle 5)"
+                        "agent kind code {code} is not an agent's ({})",
+                        known.join(", ")
                     )
                 })?,
         };
@@ -691,7 +695,7 @@ impl Cluster {
                 ..spec.clone()
             };
         }
-        let kind_name = Refusal::Kind.show(p.got);
+        let kind_name = Kind::describe(p.got);
         let text = format!(
             "agent {index} is now a {kind_name} agent, from epoch {} on",
             p.epoch + 1

@@ -135,14 +135,21 @@ wire_code! {
     }
 }
 
+impl Kind {
+    /// A kind code as a person reads it: its name, or "unknown kind N".
+    pub fn describe(code: u64) -> String {
+        match u32::try_from(code).ok().map(Kind::try_from) {
+            Some(Ok(k)) => k.name().to_string(),
+            _ => format!("unknown kind {code}"),
+        }
+    }
+}
+
 impl Refusal {
     /// A refused field's value as a person reads it (kinds by name).
     pub fn show(self, v: u64) -> String {
         match self {
-            Refusal::Kind => match u32::try_from(v).ok().map(Kind::try_from) {
-                Some(Ok(k)) => k.name().to_string(),
-                _ => format!("unknown kind {v}"),
-            },
+            Refusal::Kind => Kind::describe(v),
             _ => v.to_string(),
         }
     }
