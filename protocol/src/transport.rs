@@ -525,6 +525,15 @@ pub struct Waiter<'w, S: Service> {
     pub timeout: Duration,
 }
 
+// By hand: a derive would ask `S: Copy`, but only references are copied.
+impl<S: Service> Clone for Waiter<'_, S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<S: Service> Copy for Waiter<'_, S> {}
+
 impl<S: Service> Waiter<'_, S> {
     /// [`wait_for`] with this waiter's waitset, listeners, wire and timeout.
     pub fn wait<T, E: From<TransportError>>(
