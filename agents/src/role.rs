@@ -16,9 +16,11 @@ use armarl_protocol::join::{JoinError, Membership};
 use armarl_protocol::transport::{
     Inbox, Outbox, Sample, Transport, TransportError, Watch, Wire, attach, wait_for,
 };
-use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
+use armarl_protocol::wire::agent_to_bs::{TensorParts, Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
-use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
+use armarl_protocol::wire::bs_to_agent::{
+    Estimate, Gradients, UpdateRequest, gradients_len, split_gradients,
+};
 use armarl_protocol::wire::membership::{Control, Status};
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
@@ -531,7 +533,13 @@ pub fn run<S: Transport>(
                         chi: h as u32,
                         _pad: 0,
                     },
-                    &[&out.q_taken, &out.chi, &out.q_target, &out.chi_target],
+                    &TensorParts {
+                        q_taken: &out.q_taken,
+                        chi: &out.chi,
+                        q_target: &out.q_target,
+                        chi_target: &out.chi_target,
+                    }
+                    .parts(),
                 )?;
                 let want = UpdateShape {
                     update: req.update,
@@ -570,7 +578,13 @@ pub fn run<S: Transport>(
                     continue;
                 }
                 let sync = g.sync_targets == 1;
-                let (dq, dchi) = grads_sample.payload().split_at(b * t);
+                let payload = grads_sample.payload();
+                let (dq, dchi) =
+                    split_gradients(payload, b, t, h).ok_or_else(|| WireError::PayloadLength {
+                        service: ports.grads.name().into(),
+                        got: payload.len(),
+                        expected: gradients_len(b, t, h),
+                    })?;
                 let t1 = std::time::Instant::now();
                 agent.update_backward(dq, dchi)?;
                 backward_s += t1.elapsed().as_secs_f64();

@@ -479,12 +479,23 @@ pub mod agent_to_world {
 pub mod world_to_bs {
     use super::*;
 
-    /// Values per delivered report in the payload: agent index, measured range (m), the
-    /// reporting UAV's position (x, y, z), and the ranging standard deviation (m) the UAV
-    /// derived from its own echo SNR.
-    pub const REPORT_VALUES: usize = 6;
+    /// One delivered report, an element of [`SlotReports`]' payload.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+    #[type_name("armarl::Report")]
+    pub struct Report {
+        /// The reporting agent's index.
+        pub agent: u32,
+        pub _pad: u32,
+        /// The measured bistatic range (m).
+        pub range_m: f64,
+        /// The reporting UAV's position.
+        pub position: [f64; 3],
+        /// The ranging standard deviation (m) the UAV derived from its own echo SNR.
+        pub sigma_m: f64,
+    }
 
-    /// Payload: `delivered × REPORT_VALUES` f64.
+    /// Payload: `delivered` [`Report`]s.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("armarl::SlotReports")]
@@ -562,6 +573,17 @@ pub mod bs_to_agent {
     pub fn gradients_len(batch: usize, slots: usize, chi: usize) -> usize {
         batch * slots * (1 + chi)
     }
+
+    /// A [`Gradients`] payload's two parts, batch-major (`b·T + t`): `∂L/∂Q_k` `[B,T]`,
+    /// then `∂L/∂χ_k` `[B,T,H]`. None unless it holds exactly [`gradients_len`] values.
+    pub fn split_gradients<T>(
+        payload: &[T],
+        batch: usize,
+        slots: usize,
+        chi: usize,
+    ) -> Option<(&[T], &[T])> {
+        (payload.len() == gradients_len(batch, slots, chi)).then(|| payload.split_at(batch * slots))
+    }
 }
 
 /// Agent k → BS: its half of an update's forward pass.
@@ -584,6 +606,42 @@ pub mod agent_to_bs {
 
     pub fn tensors_len(batch: usize, slots: usize, chi: usize) -> usize {
         2 * batch * slots * (1 + chi)
+    }
+
+    /// A [`Tensors`] payload's four parts, each batch-major (`b·T + t`), in payload order:
+    /// `Q_k` `[B,T]`, `χ_k` `[B,T,H]`, the target value at the online argmax `[B,T]`,
+    /// `χ^-_k` `[B,T,H]`.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct TensorParts<'a, T> {
+        pub q_taken: &'a [T],
+        pub chi: &'a [T],
+        pub q_target: &'a [T],
+        pub chi_target: &'a [T],
+    }
+
+    impl<'a, T> TensorParts<'a, T> {
+        /// The parts of a payload of `batch` episodes of `slots` slots with χ of `chi`
+        /// values; None unless it holds exactly [`tensors_len`] values.
+        pub fn split(payload: &'a [T], batch: usize, slots: usize, chi: usize) -> Option<Self> {
+            if payload.len() != tensors_len(batch, slots, chi) {
+                return None;
+            }
+            let (q, x) = (batch * slots, batch * slots * chi);
+            let (q_taken, rest) = payload.split_at(q);
+            let (chi, rest) = rest.split_at(x);
+            let (q_target, chi_target) = rest.split_at(q);
+            Some(Self {
+                q_taken,
+                chi,
+                q_target,
+                chi_target,
+            })
+        }
+
+        /// The parts in payload order, for the sender.
+        pub fn parts(&self) -> [&'a [T]; 4] {
+            [self.q_taken, self.chi, self.q_target, self.chi_target]
+        }
     }
 }
 
@@ -661,7 +719,7 @@ pub mod validate {
     use super::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
     use super::membership::{Control, Status};
     use super::world_to_agent::Observation;
-    use super::world_to_bs::{REPORT_VALUES, SlotReports};
+    use super::world_to_bs::{Report, SlotReports};
     use super::*;
 
     fn flag(service: &str, field: &'static str, v: u32) -> Result<(), WireError> {
@@ -755,12 +813,54 @@ pub mod validate {
         Ok(())
     }
 
+    fn reports_len(service: &str, payload: &[Report], expected: usize) -> Result<(), WireError> {
+        if payload.len() != expected {
+            return Err(WireError::PayloadLength {
+                service: service.into(),
+                got: payload.len(),
+                expected,
+            });
+        }
+        Ok(())
+    }
+
+    /// One report of a slot: from an agent below `agents`, finite, with a positive
+    /// ranging deviation.
+    fn report(service: &str, v: &Report, agents: usize) -> Result<(), WireError> {
+        if v.agent as usize >= agents {
+            return Err(WireError::Field {
+                service: service.into(),
+                field: "report's agent",
+                got: v.agent.to_string(),
+                expected: format!("an index below {agents}"),
+            });
+        }
+        if !v.range_m.is_finite() {
+            return Err(WireError::Field {
+                service: service.into(),
+                field: "report's range_m",
+                got: v.range_m.to_string(),
+                expected: "a finite range (m)".into(),
+            });
+        }
+        finite3(service, "report's position", v.position)?;
+        if !(v.sigma_m.is_finite() && v.sigma_m > 0.0) {
+            return Err(WireError::Field {
+                service: service.into(),
+                field: "report's sigma",
+                got: v.sigma_m.to_string(),
+                expected: "a positive ranging deviation (m)".into(),
+            });
+        }
+        Ok(())
+    }
+
     /// World → BS: the begin (slot 0, no reports) or slot `slot` of `episode`, with at most
     /// `agents` reports of finite values from agents `0..agents`.
     pub fn reports(
         service: &str,
         r: &SlotReports,
-        payload: &[f64],
+        payload: &[Report],
         run: RunId,
         (episode, slot): (u64, u32),
         agents: usize,
@@ -773,7 +873,7 @@ pub mod validate {
         match what {
             ReportsWhat::Begin => {
                 expect_field(service, "slot", r.slot, 0)?;
-                check_payload(service, payload, 0)?;
+                reports_len(service, payload, 0)?;
             }
             ReportsWhat::Slot => {
                 expect_field(service, "slot", r.slot, slot)?;
@@ -786,25 +886,9 @@ pub mod validate {
                         expected: format!("at most {agents}"),
                     });
                 }
-                check_payload(service, payload, r.delivered as usize * REPORT_VALUES)?;
-                for v in payload.chunks_exact(REPORT_VALUES) {
-                    let k = v[0];
-                    if k < 0.0 || k >= agents as f64 || k.fract() != 0.0 {
-                        return Err(WireError::Field {
-                            service: service.into(),
-                            field: "report's agent",
-                            got: k.to_string(),
-                            expected: format!("an index below {agents}"),
-                        });
-                    }
-                    if v[5].is_nan() || v[5] <= 0.0 {
-                        return Err(WireError::Field {
-                            service: service.into(),
-                            field: "report's sigma",
-                            got: v[5].to_string(),
-                            expected: "a positive ranging deviation (m)".into(),
-                        });
-                    }
+                reports_len(service, payload, r.delivered as usize)?;
+                for v in payload {
+                    report(service, v, agents)?;
                 }
                 let p = r.predicted_mse_m2;
                 if !(p.is_finite() && (p >= 0.0 || p == -1.0)) {
@@ -1003,7 +1087,7 @@ mod tests {
         use membership::{Control, Status};
         use swap::{SwapReply, SwapRequest};
         use world_to_agent::Observation;
-        use world_to_bs::SlotReports;
+        use world_to_bs::{Report, SlotReports};
         vec![
             layout!(Stamp; run_id, version, sender),
             layout!(Status; stamp, what, kind, actions, chi, obs_len, epoch, steps, epsilon,
@@ -1015,6 +1099,7 @@ mod tests {
             layout!(SlotReports; stamp, episode, slot, what, delivered, missed, violations, done,
                 active, truth, predicted_mse_m2, active_to_target_m, passive_to_target_m,
                 passive_to_bs_m),
+            layout!(Report; agent, _pad, range_m, position, sigma_m),
             layout!(Estimate; stamp, episode, slot, _pad, position),
             layout!(UpdateRequest; stamp, update, batch, _pad),
             layout!(Gradients; stamp, update, batch, slots, chi, sync_targets, skipped, _pad),
@@ -1027,16 +1112,17 @@ mod tests {
         ]
     }
 
-    /// The layouts of protocol version 3. A header whose size, alignment, field order or
+    /// The layouts of protocol version 4. A header whose size, alignment, field order or
     /// type name changes fails here: raise `PROTOCOL_VERSION` (so that old and new
     /// processes refuse each other at the hello) and pin the new layouts with it.
-    const PINNED: (u32, &str) = (3, "\
+    const PINNED: (u32, &str) = (4, "\
 armarl::Stamp 16 8 run_id@0 version@8 sender@12
 armarl::Status 88 8 stamp@0 what@16 kind@20 actions@24 chi@32 obs_len@36 epoch@40 steps@48 epsilon@56 forward_s@64 backward_s@72 instance@80 _pad@84
 armarl::Control 64 8 stamp@0 command@16 reason@20 expected@24 got@32 episode@40 epoch@48 instance@56 _pad@60
 armarl::Observation 40 8 stamp@0 episode@16 slot@24 last@28 advice@32
 armarl::Action 40 8 stamp@0 episode@16 slot@24 _pad@28 action@32
 armarl::SlotReports 128 8 stamp@0 episode@16 slot@24 what@28 delivered@32 missed@36 violations@40 done@44 active@48 truth@72 predicted_mse_m2@96 active_to_target_m@104 passive_to_target_m@112 passive_to_bs_m@120
+armarl::Report 48 8 agent@0 _pad@4 range_m@8 position@16 sigma_m@40
 armarl::Estimate 56 8 stamp@0 episode@16 slot@24 _pad@28 position@32
 armarl::UpdateRequest 32 8 stamp@0 update@16 batch@24 _pad@28
 armarl::Gradients 48 8 stamp@0 update@16 batch@24 slots@28 chi@32 sync_targets@36 skipped@40 _pad@44
@@ -1045,6 +1131,28 @@ armarl::Progress 96 8 stamp@0 what@16 agent@20 epoch@24 episodes@32 updates@40 m
 armarl::SwapRequest 40 8 stamp@0 request@16 agent@24 kind@28 checkpoint_len@32 config_len@36
 armarl::SwapReply 64 8 stamp@0 request@16 agent@24 outcome@28 epoch@32 reason@40 _pad@44 expected@48 got@56
 ");
+
+    #[test]
+    fn a_tensor_or_gradient_payload_splits_into_its_parts_in_the_order_the_sender_put_them() {
+        use agent_to_bs::{TensorParts, tensors_len};
+        use bs_to_agent::{gradients_len, split_gradients};
+        let (b, t, h) = (2, 3, 4);
+        let payload: Vec<u32> = (0..tensors_len(b, t, h) as u32).collect();
+        let parts = TensorParts::split(&payload, b, t, h).unwrap();
+        assert_eq!(parts.q_taken, &payload[..6]);
+        assert_eq!(parts.chi, &payload[6..30]);
+        assert_eq!(parts.q_target, &payload[30..36]);
+        assert_eq!(parts.chi_target, &payload[36..]);
+        assert_eq!(parts.parts().concat(), payload);
+        assert_eq!(TensorParts::split(&payload[1..], b, t, h), None);
+        assert_eq!(TensorParts::split(&payload, b, t, h + 1), None);
+
+        let grads = &payload[..gradients_len(b, t, h)];
+        let (dq, dchi) = split_gradients(grads, b, t, h).unwrap();
+        assert_eq!((dq.len(), dchi.len()), (6, 24));
+        assert_eq!([dq, dchi].concat(), grads);
+        assert_eq!(split_gradients(&payload, b, t, h), None);
+    }
 
     #[test]
     fn the_header_layouts_are_pinned_to_the_protocol_version() {

@@ -10,7 +10,7 @@ use armarl_protocol::wire::membership::{Control, Status};
 use armarl_protocol::wire::swap::SwapRequest;
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
-use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
+use armarl_protocol::wire::world_to_bs::{Report, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, episode_from_code};
 use proptest::prelude::*;
 
@@ -82,10 +82,14 @@ proptest! {
         let _ = validate::progress("s", &Progress { stamp: s, what: b, agent: c, reason: d, ..Progress::default() }, RUN);
         let _ = validate::observation("s", &Observation { stamp: s, episode: a, slot: b, last: c, advice: w }, &p32, RUN, d as usize % 64);
         let _ = validate::action("s", &Action { stamp: s, episode: a, slot: b, _pad: 0, action: w }, RUN, agents, expect, w ^ a);
+        let reports: Vec<Report> = p64
+            .chunks_exact(6)
+            .map(|v| Report { agent: (v[0].to_bits() % 16) as u32, _pad: 0, range_m: v[1], position: [v[2], v[3], v[4]], sigma_m: v[5] })
+            .collect();
         let _ = validate::reports("s", &SlotReports {
             stamp: s, episode: a, slot: b, what: c % 4, delivered: d % 16, missed: e, violations: e, done: c % 3, active: pos, truth,
             predicted_mse_m2: pos[0], active_to_target_m: pos[1], passive_to_target_m: pos[2], passive_to_bs_m: truth[0],
-        }, &p64, RUN, expect, agents);
+        }, &reports, RUN, expect, agents);
         let _ = validate::estimate("s", &Estimate { stamp: s, episode: a, slot: b, _pad: 0, position: pos }, RUN, expect);
         let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
         let _ = validate::tensors("s", &Tensors { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, _pad: 0 }, &p32, RUN, agents, want);
@@ -166,21 +170,30 @@ proptest! {
             delivered: delivered as u32,
             ..SlotReports::default()
         };
-        let mut payload = Vec::new();
-        for k in 0..delivered {
-            payload.extend_from_slice(&[k as f64, 10.0, 1.0, 2.0, 3.0, 1.5]);
-        }
+        let payload: Vec<Report> = (0..delivered)
+            .map(|k| Report {
+                agent: k as u32,
+                _pad: 0,
+                range_m: 10.0,
+                position: [1.0, 2.0, 3.0],
+                sigma_m: 1.5,
+            })
+            .collect();
         prop_assert!(validate::reports("r", &r, &payload, RUN, (episode, slot), agents).is_ok());
         prop_assert!(validate::reports("r", &r, &payload, RUN, (episode, slot + off_slot), agents).is_err());
         prop_assert!(validate::reports("r", &r, &payload, RUN, (episode ^ 1, slot), agents).is_err());
         if delivered > 0 {
-            let mut bad = payload.clone();
-            bad[0] = agents as f64;
-            prop_assert!(validate::reports("r", &r, &bad, RUN, (episode, slot), agents).is_err());
-            prop_assert!(validate::reports("r", &r, &payload[..payload.len() - REPORT_VALUES + 1], RUN, (episode, slot), agents).is_err());
-            let mut no_sigma = payload.clone();
-            no_sigma[REPORT_VALUES - 1] = 0.0;
-            prop_assert!(validate::reports("r", &r, &no_sigma, RUN, (episode, slot), agents).is_err());
+            let spoilt = |f: &dyn Fn(&mut Report)| {
+                let mut bad = payload.clone();
+                f(&mut bad[0]);
+                validate::reports("r", &r, &bad, RUN, (episode, slot), agents)
+            };
+            prop_assert!(spoilt(&|v| v.agent = agents as u32).is_err());
+            prop_assert!(spoilt(&|v| v.sigma_m = 0.0).is_err());
+            prop_assert!(spoilt(&|v| v.sigma_m = f64::NAN).is_err());
+            prop_assert!(spoilt(&|v| v.range_m = f64::INFINITY).is_err());
+            prop_assert!(spoilt(&|v| v.position[2] = f64::NAN).is_err());
+            prop_assert!(validate::reports("r", &r, &payload[..payload.len() - 1], RUN, (episode, slot), agents).is_err());
         }
         let bad_geometry = SlotReports { predicted_mse_m2: -0.5, ..r };
         prop_assert!(validate::reports("r", &bad_geometry, &payload, RUN, (episode, slot), agents).is_err());

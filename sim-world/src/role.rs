@@ -15,7 +15,7 @@ use armarl_protocol::transport::{
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::membership::Status;
 use armarl_protocol::wire::world_to_agent::{NO_ADVICE, Observation};
-use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
+use armarl_protocol::wire::world_to_bs::{Report, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, names, validate};
 
 use crate::{World, WorldParams};
@@ -56,7 +56,7 @@ struct Ports<S: Transport> {
     membership: Membership<S>,
     obs: Vec<Outbox<S, f32, Observation>>,
     actions: Vec<Inbox<S, u8, Action>>,
-    reports: Outbox<S, f64, SlotReports>,
+    reports: Outbox<S, Report, SlotReports>,
 }
 
 /// Runs the world until the BS says stop.
@@ -83,7 +83,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             .collect::<Result<_, _>>()?,
         reports: wire.outbox(
             &names::reports(run, params.episode_slots),
-            params.passive_count() * REPORT_VALUES,
+            params.passive_count(),
             "world",
             "bs",
         )?,
@@ -227,14 +227,13 @@ fn run_episode<S: Transport>(
         let mut delivered = 0;
         for r in out.delivered() {
             delivered += 1;
-            payload.extend_from_slice(&[
-                r.agent as f64,
-                r.estimate_m,
-                r.position.x,
-                r.position.y,
-                r.position.z,
-                r.sigma_m,
-            ]);
+            payload.push(Report {
+                agent: r.agent as u32,
+                _pad: 0,
+                range_m: r.estimate_m,
+                position: r.position.into(),
+                sigma_m: r.sigma_m,
+            });
         }
         ports.reports.send(
             SlotReports {

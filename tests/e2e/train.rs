@@ -10,7 +10,7 @@ use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest, gradients_len};
 use armarl_protocol::wire::world_to_agent::Observation;
-use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
+use armarl_protocol::wire::world_to_bs::{Report, SlotReports};
 use armarl_tests::{SmallConfig, TempDir, armarl_bin};
 
 /// Epochs, training and evaluation episodes, batch of the tiny config.
@@ -342,8 +342,10 @@ fn comm_counts_equal_the_sizes_the_protocol_defines() {
     let messages = slots + episodes as u64;
     assert_eq!(reports[0], messages);
     assert_eq!(reports[1], messages * rh);
-    assert_eq!(reports[2] % (REPORT_VALUES as u64 * 8), 0);
-    assert!(reports[2] <= slots * 4 * REPORT_VALUES as u64 * 8);
+    let report = std::mem::size_of::<Report>() as u64;
+    assert_eq!(report, 48);
+    assert_eq!(reports[2] % report, 0);
+    assert!(reports[2] <= slots * 4 * report);
 }
 
 #[test]

@@ -140,14 +140,10 @@ impl<T: Real> Module<T> for Mixing<T> {
     }
 }
 
-/// One agent's tensors for an update, batch-major (`b·T + t`).
-#[derive(Debug, Clone, Copy)]
-pub struct AgentBatch<'a, T> {
-    pub q_taken: &'a [T],
-    pub chi: &'a [T],
-    pub q_target: &'a [T],
-    pub chi_target: &'a [T],
-}
+/// One agent's tensors for an update, batch-major (`b·T + t`): the parts of its
+/// [`Tensors`](armarl_protocol::wire::agent_to_bs::Tensors) payload, whose layout is the
+/// protocol's.
+pub type AgentBatch<'a, T> = armarl_protocol::wire::agent_to_bs::TensorParts<'a, T>;
 
 /// The loss and what goes back to the agents.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,7 +7,7 @@ use armarl_protocol::transport::Transport;
 use armarl_protocol::wire::bs_to_agent::Estimate;
 use armarl_protocol::wire::membership::Control;
 use armarl_protocol::wire::validate;
-use armarl_protocol::wire::world_to_bs::{REPORT_VALUES, SlotReports};
+use armarl_protocol::wire::world_to_bs::SlotReports;
 use armarl_protocol::wire::{WireError, episode_code};
 use armarl_sim_world::{SlotGeometry, Vec3};
 
@@ -92,15 +92,11 @@ impl<S: Transport> Ctx<'_, S> {
                     .into());
                 }
                 delivered.clear();
-                delivered.extend(
-                    s.payload()
-                        .chunks_exact(REPORT_VALUES)
-                        .map(|v| RangeReport {
-                            position: Vec3::new(v[2], v[3], v[4]),
-                            range_m: v[1],
-                            sigma_m: v[5],
-                        }),
-                );
+                delivered.extend(s.payload().iter().map(|v| RangeReport {
+                    position: Vec3::from(v.position),
+                    range_m: v.range_m,
+                    sigma_m: v.sigma_m,
+                }));
                 Ok(Some(r))
             },
         )

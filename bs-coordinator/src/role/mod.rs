@@ -30,7 +30,7 @@ use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use armarl_protocol::wire::membership::{Control, Status};
-use armarl_protocol::wire::world_to_bs::SlotReports;
+use armarl_protocol::wire::world_to_bs::{Report, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, WireError, names};
 use iceoryx2::port::listener::Listener;
 
@@ -117,7 +117,7 @@ struct Ports<S: Transport> {
     world_status: Inbox<S, u8, Status>,
     world_control: Outbox<S, u8, Control>,
     agents: Vec<AgentPorts<S>>,
-    reports: Inbox<S, f64, SlotReports>,
+    reports: Inbox<S, Report, SlotReports>,
     estimate: Outbox<S, u8, Estimate>,
     update: Outbox<S, u64, UpdateRequest>,
     progress: Outbox<S, u8, Progress>,

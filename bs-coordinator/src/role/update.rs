@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use armarl_protocol::ids::EpisodeId;
 use armarl_protocol::transport::Transport;
+use armarl_protocol::wire::agent_to_bs::TensorParts;
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
 use armarl_protocol::wire::episode_code;
 use armarl_protocol::wire::validate::{self, UpdateShape};
@@ -78,19 +79,11 @@ impl<S: Transport> Ctx<'_, S> {
         )?;
         clock.wait_agents += t0.elapsed();
         let t1 = Instant::now();
-        let (bt, bth) = (b * t, b * t * h);
+        // Each payload was checked to hold exactly its parts (validate::tensors).
         let batches: Vec<AgentBatch<'_, f32>> = samples
             .iter()
             .flatten()
-            .map(|s| {
-                let p = s.payload();
-                AgentBatch {
-                    q_taken: &p[..bt],
-                    chi: &p[bt..bt + bth],
-                    q_target: &p[bt + bth..2 * bt + bth],
-                    chi_target: &p[2 * bt + bth..],
-                }
-            })
+            .filter_map(|s| TensorParts::split(s.payload(), b, t, h))
             .collect();
         let upd = match learner.update(ids, &batches) {
             Ok(u) => Some(u),
