@@ -1,0 +1,106 @@
+//! The agent's half of an update: its forward pass over the batch's episodes out to the
+//! BS, the BS's gradients in (or the round's skip), its backward pass and optimizer step.
+
+use std::time::Instant;
+
+use armarl_protocol::transport::Transport;
+use armarl_protocol::wire::agent_to_bs::{TensorParts, Tensors};
+use armarl_protocol::wire::bs_to_agent::{UpdateRequest, gradients_len, split_gradients};
+use armarl_protocol::wire::validate::{self, UpdateShape};
+use armarl_protocol::wire::{WireError, episode_from_code};
+
+use super::brain::Brain;
+use super::{AgentRoleError, Session};
+
+impl<S: Transport> Session<'_, S> {
+    /// Runs this agent's half of update `req` over the episodes `codes`.
+    pub(super) fn on_update(
+        &mut self,
+        req: UpdateRequest,
+        codes: &[u64],
+    ) -> Result<(), AgentRoleError> {
+        let (index, options) = (self.index, self.options);
+        let Brain::Learner(agent) = &mut self.brain else {
+            return Err(AgentRoleError::Kind {
+                index,
+                kind: options.kind.name(),
+                what: "take part in an update",
+            });
+        };
+        if options.panic_update == Some(req.update) {
+            // Deliberate, behind a hidden test flag: what a bug would do here.
+            panic!(
+                "fault injection: agent {index} panics at update {}",
+                req.update
+            );
+        }
+        let ids: Vec<_> = codes.iter().map(|&c| episode_from_code(c)).collect();
+        let (b, t, h) = (ids.len(), self.slots, self.hidden);
+        let t0 = Instant::now();
+        let mut out = agent.update_forward(&ids)?;
+        if options.poison_update == Some(req.update) {
+            tracing::warn!(update = req.update, "fault injection: a NaN in Q");
+            out.q_taken[0] = f32::NAN;
+        }
+        self.forward_s += t0.elapsed().as_secs_f64();
+        let ports = self.ports;
+        ports.tensors.send(
+            Tensors {
+                stamp: self.stamp,
+                update: req.update,
+                batch: b as u32,
+                slots: t as u32,
+                chi: h as u32,
+                _pad: 0,
+            },
+            &TensorParts {
+                q_taken: &out.q_taken,
+                chi: &out.chi,
+                q_target: &out.q_target,
+                chi_target: &out.chi_target,
+            }
+            .parts(),
+        )?;
+        let want = UpdateShape {
+            update: req.update,
+            batch: b,
+            slots: t,
+            chi: h,
+        };
+        let run = self.run;
+        let grads = self.waiter.wait(
+            || format!("the BS's gradients of update {}", req.update),
+            || -> Result<_, AgentRoleError> {
+                let Some(s) = ports.grads.try_recv()? else {
+                    return Ok(None);
+                };
+                validate::gradients(ports.grads.name(), s.user_header(), s.payload(), run, want)?;
+                Ok(Some(s))
+            },
+        )?;
+        let g = *grads.user_header();
+        if g.skipped == 1 {
+            tracing::warn!(
+                agent = index,
+                update = req.update,
+                "the BS skipped this update (a value was not finite)"
+            );
+            agent.discard_update();
+            return Ok(());
+        }
+        let payload = grads.payload();
+        let (dq, dchi) =
+            split_gradients(payload, b, t, h).ok_or_else(|| WireError::PayloadLength {
+                service: ports.grads.name().into(),
+                got: payload.len(),
+                expected: gradients_len(b, t, h),
+            })?;
+        let t1 = Instant::now();
+        agent.update_backward(dq, dchi)?;
+        self.backward_s += t1.elapsed().as_secs_f64();
+        if g.sync_targets == 1 {
+            agent.sync_target();
+        }
+        Ok(())
+    }
+}
