@@ -11,7 +11,6 @@ use clap::{Parser, Subcommand, ValueEnum};
 use crate::model_report::model_report;
 use crate::roles::{AgentSpec, Role, RoleEnd, run_role};
 use armarl_agents::role::AgentKind;
-use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{Ipc, Shutdown};
@@ -134,29 +133,8 @@ pub enum Command {
     /// (Started by `armarl train`.) One agent role.
     #[command(hide = true)]
     Agent {
-        #[arg(long)]
-        index: usize,
-        /// gru | mlp | heuristic | straight | oracle
-        #[arg(long)]
-        kind: String,
-        /// The protocol version said in the hello (tests of the BS's refusal only).
-        #[arg(long)]
-        hello_version: Option<u32>,
-        /// This process's number among those started for the index.
-        #[arg(long, default_value_t = 0)]
-        instance: u32,
-        /// Join a running cluster to replace the agent of this index.
-        #[arg(long)]
-        replace: bool,
-        /// Start from this checkpoint's networks.
-        #[arg(long, value_name = "FILE")]
-        networks: Option<PathBuf>,
-        /// Fault injection: a NaN in the tensors of this update.
-        #[arg(long, value_name = "U")]
-        poison_update: Option<u64>,
-        /// Fault injection: panic when asked for this update.
-        #[arg(long, value_name = "U")]
-        panic_update: Option<u64>,
+        #[command(flatten)]
+        agent: AgentSpec,
         #[command(flatten)]
         role: RoleArgs,
     },
@@ -398,34 +376,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
         }
         Command::World(args) => return run_role_process(Role::World, &args),
         Command::Bs(args) => return run_role_process(Role::Bs, &args),
-        Command::Agent {
-            index,
-            kind,
-            hello_version,
-            instance,
-            replace,
-            networks,
-            poison_update,
-            panic_update,
-            role,
-        } => {
-            let kind = AgentKind::parse(&kind).with_context(|| {
-                format!(
-                    "--kind {kind}: not an agent kind (gru | mlp | heuristic | straight | oracle)"
-                )
-            })?;
-            return run_role_process(
-                Role::Agent(AgentSpec {
-                    hello_version: hello_version.unwrap_or(PROTOCOL_VERSION),
-                    instance,
-                    replace,
-                    networks,
-                    poison_update,
-                    panic_update,
-                    ..AgentSpec::new(index, kind)
-                }),
-                &role,
-            );
+        Command::Agent { agent, role } => {
+            return run_role_process(Role::Agent(agent), &role);
         }
     }
     Ok(Exit::Success)

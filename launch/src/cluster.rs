@@ -122,34 +122,12 @@ pub fn role_args(
         Role::World => vec!["world".to_string()],
         Role::Bs => vec!["bs".to_string()],
         Role::Agent(a) => {
-            let mut v = vec![
-                "agent".to_string(),
-                "--index".into(),
-                a.index.to_string(),
-                "--kind".into(),
-                a.kind.name().into(),
-                "--instance".into(),
-                a.instance.to_string(),
-            ];
-            if a.hello_version != armarl_protocol::PROTOCOL_VERSION {
-                v.extend(["--hello-version".into(), a.hello_version.to_string()]);
-            }
-            if a.replace {
-                v.push("--replace".into());
-            }
-            if let Some(n) = &a.networks {
-                v.extend(["--networks".into(), n.display().to_string()]);
-            }
-            if let Some(u) = a.poison_update {
-                v.extend(["--poison-update".into(), u.to_string()]);
-            }
-            if let Some(u) = a.panic_update {
-                v.extend(["--panic-update".into(), u.to_string()]);
-            }
             if let Some(c) = &a.config {
                 config = c.display().to_string();
             }
-            v
+            std::iter::once("agent".to_string())
+                .chain(a.to_args())
+                .collect()
         }
     };
     args.extend([

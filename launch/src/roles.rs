@@ -21,25 +21,45 @@ pub enum Role {
     Bs,
 }
 
-/// How one agent process is started.
-#[derive(Debug, Clone, PartialEq)]
+/// How one agent process is started: the launcher's plan of it and, as `clap::Args`, the
+/// `armarl agent` process's own flags ([`AgentSpec::to_args`] writes them back).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct AgentSpec {
+    /// Which UAV (0 is the active radar UAV).
+    #[arg(long)]
     pub index: usize,
+    /// gru | mlp | heuristic | straight | oracle
+    #[arg(long, value_parser = parse_kind)]
     pub kind: AgentKind,
     /// Said in the hello: [`armarl_protocol::PROTOCOL_VERSION`] except in refusal tests.
+    #[arg(long, default_value_t = armarl_protocol::PROTOCOL_VERSION)]
     pub hello_version: u32,
     /// Its number among the processes started for this index within one cluster.
+    #[arg(long, default_value_t = 0)]
     pub instance: u32,
     /// Joins a running cluster to replace the agent of its index (`armarl swap`).
+    #[arg(long)]
     pub replace: bool,
-    /// Networks to start from.
+    /// Networks to start from (a checkpoint file).
+    #[arg(long, value_name = "FILE")]
     pub networks: Option<PathBuf>,
-    /// Another config file than the run's (a swapped-in agent built for another setup).
+    /// Another config file than the run's (a swapped-in agent built for another setup):
+    /// the process is started with it as its `--config`.
+    #[arg(skip)]
     pub config: Option<PathBuf>,
     /// Fault injection (tests): a NaN in the forward tensors of this update.
+    #[arg(long, value_name = "U")]
     pub poison_update: Option<u64>,
     /// Fault injection (tests): the role panics when asked for this update.
+    #[arg(long, value_name = "U")]
     pub panic_update: Option<u64>,
+}
+
+fn parse_kind(s: &str) -> Result<AgentKind, String> {
+    AgentKind::parse(s).ok_or_else(|| {
+        let kinds: Vec<&str> = AgentKind::ALL.iter().map(|k| k.name()).collect();
+        format!("not an agent kind ({})", kinds.join(" | "))
+    })
 }
 
 impl AgentSpec {
@@ -54,6 +74,51 @@ impl AgentSpec {
             config: None,
             poison_update: None,
             panic_update: None,
+        }
+    }
+
+    /// The `armarl agent` flags that start this agent (all but `config`, which is the
+    /// process's `--config`).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec![
+            "--index".to_string(),
+            self.index.to_string(),
+            "--kind".into(),
+            self.kind.name().into(),
+            "--instance".into(),
+            self.instance.to_string(),
+        ];
+        if self.hello_version != armarl_protocol::PROTOCOL_VERSION {
+            v.extend(["--hello-version".into(), self.hello_version.to_string()]);
+        }
+        if self.replace {
+            v.push("--replace".into());
+        }
+        if let Some(n) = &self.networks {
+            v.extend(["--networks".into(), n.display().to_string()]);
+        }
+        if let Some(u) = self.poison_update {
+            v.extend(["--poison-update".into(), u.to_string()]);
+        }
+        if let Some(u) = self.panic_update {
+            v.extend(["--panic-update".into(), u.to_string()]);
+        }
+        v
+    }
+
+    /// The agent library's options for this agent, with its checkpoints under the run
+    /// folder `out` and (unless it is a replacement) resuming after `resume_epoch`.
+    pub fn options(&self, out: Option<&Path>, resume_epoch: Option<u64>) -> AgentRoleOptions {
+        AgentRoleOptions {
+            hello_version: self.hello_version,
+            instance: self.instance,
+            replace: self.replace,
+            networks: self.networks.clone(),
+            poison_update: self.poison_update,
+            panic_update: self.panic_update,
+            resume_epoch: resume_epoch.filter(|_| !self.replace),
+            checkpoint_dir: out.map(|o| RunDir::new(o).checkpoints()),
+            ..AgentRoleOptions::new(self.index, self.kind)
         }
     }
 }
@@ -115,20 +180,10 @@ pub fn run_role<S: Transport>(
     }
     let result = match role {
         Role::World => typed(armarl_sim_world::role::run(c, &wire), |e| e.disposition()),
-        Role::Agent(a) => {
-            let mut options = AgentRoleOptions::new(a.index, a.kind);
-            options.hello_version = a.hello_version;
-            options.instance = a.instance;
-            options.replace = a.replace;
-            options.networks = a.networks.clone();
-            options.poison_update = a.poison_update;
-            options.panic_update = a.panic_update;
-            options.resume_epoch = resume_epoch.filter(|_| !a.replace);
-            options.checkpoint_dir = out.map(|o| RunDir::new(o).checkpoints());
-            typed(armarl_agents::role::run(c, &wire, &options), |e| {
-                e.disposition()
-            })
-        }
+        Role::Agent(a) => typed(
+            armarl_agents::role::run(c, &wire, &a.options(out, resume_epoch)),
+            |e| e.disposition(),
+        ),
         Role::Bs => {
             let options = BsRoleOptions {
                 run_dir: out.map(Path::to_path_buf),
@@ -223,4 +278,44 @@ pub fn read_comm_parts(out: &Path) -> anyhow::Result<Vec<CommRow>> {
     }
     rows.sort_by(|a, b| a.service.cmp(&b.service));
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Agent {
+        #[command(flatten)]
+        spec: AgentSpec,
+    }
+
+    #[test]
+    fn an_agent_spec_starts_a_process_that_parses_back_to_the_same_spec() {
+        let every_flag = AgentSpec {
+            hello_version: 2,
+            instance: 3,
+            replace: true,
+            networks: Some("a b/agent-1.safetensors".into()),
+            poison_update: Some(7),
+            panic_update: Some(9),
+            ..AgentSpec::new(4, AgentKind::Mlp)
+        };
+        for spec in [AgentSpec::new(0, AgentKind::Gru), every_flag] {
+            let args = std::iter::once("agent".to_string()).chain(spec.to_args());
+            let parsed = Agent::try_parse_from(args).unwrap().spec;
+            assert_eq!(parsed, spec);
+        }
+        for kind in AgentKind::ALL {
+            let spec = AgentSpec::new(1, kind);
+            let args = std::iter::once("agent".to_string()).chain(spec.to_args());
+            assert_eq!(Agent::try_parse_from(args).unwrap().spec, spec);
+        }
+        let e = Agent::try_parse_from(["agent", "--index", "1", "--kind", "lstm"])
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("lstm") && e.contains("gru | mlp"), "{e}");
+    }
 }
