@@ -1125,3 +1125,64 @@ fn seeds_above_i64_max_are_refused_and_i64_max_round_trips() {
     let text = c.to_toml_string();
     assert_eq!(RunConfig::from_toml_str(&text).unwrap(), c, "{text:?}");
 }
+
+/// The table of bounds that `validate` checks, walked key by key: at each edge of its
+/// bound a key is not refused by its bound, just outside it the refusal names the key, the
+/// value and the bound. (A bound relating two keys may refuse an edge value too, e.g.
+/// `learning.coordinator_heads = 64` that does not divide `learning.coordinator_dim`; only
+/// the table's own refusals count here.)
+#[test]
+fn every_limit_refuses_just_outside_its_bound_and_allows_its_edges() {
+    use armarl_protocol::config::{Bound, LIMITS};
+    let base = preset_doc(Preset::Default);
+    for limit in LIMITS {
+        let path: Vec<Seg> = limit.key.split('.').map(|k| Seg::Key(k.into())).collect();
+        let old = node_mut(&mut base.clone(), &path).clone();
+        // (value, whether this key may refuse it)
+        let probes: Vec<(f64, bool)> = match limit.bound {
+            Bound::Positive => vec![(f64::MIN_POSITIVE, false), (0.0, true), (-1.0, true)],
+            Bound::Range(lo, hi) => {
+                let mut p = vec![(lo, false), (lo - lo.abs().max(1.0), true)];
+                if hi < f64::MAX {
+                    p.extend([(hi, false), (hi + hi.abs().max(1.0), true)]);
+                }
+                p
+            }
+            Bound::Count(lo, hi) => {
+                let mut p = vec![(lo as f64, false)];
+                if lo > 0 {
+                    p.push((lo as f64 - 1.0, true));
+                }
+                if hi <= 1_000_000 {
+                    p.extend([(hi as f64, false), (hi as f64 + 1.0, true)]);
+                }
+                p
+            }
+        };
+        for (x, refused) in probes {
+            let value = match &old {
+                Value::Float(_) => Value::Float(x),
+                Value::Integer(_) => Value::Integer(x as i64),
+                // A list's length: that many copies of its first element.
+                Value::Array(a) => Value::Array(vec![a[0].clone(); x as usize]),
+                other => panic!("{}: a bound on {other:?}", limit.key),
+            };
+            let mut doc = base.clone();
+            *node_mut(&mut doc, &path) = value;
+            let text = toml::to_string(&doc).unwrap();
+            let named = match RunConfig::from_toml_str(&text) {
+                Ok(c) => {
+                    assert!(same_f64((limit.get)(&c), x), "{}: read {}", limit.key, x);
+                    false
+                }
+                Err(ConfigLoadError::Invalid(vs)) => vs.iter().any(|v| {
+                    v.key == limit.key && same_f64(v.value, x) && v.allowed == limit.bound.allowed()
+                }),
+                Err(e) => panic!("{} = {x}: {e}", limit.key),
+            };
+            assert_eq!(named, refused, "{} = {x} ({limit:?})", limit.key);
+        }
+    }
+    // Every bound the table holds is a key of the schema.
+    assert!(LIMITS.len() > 60, "{}", LIMITS.len());
+}
