@@ -1,0 +1,343 @@
+use super::agent_to_bs::{Tensors, tensors_len};
+use super::agent_to_world::Action;
+use super::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
+use super::membership::{Control, Status};
+use super::world_to_agent::Observation;
+use super::world_to_bs::{Report, SlotReports};
+use super::*;
+
+fn flag(service: &str, field: &'static str, v: u32) -> Result<(), WireError> {
+    if v > 1 {
+        return Err(WireError::Field {
+            service: service.into(),
+            field,
+            got: v.to_string(),
+            expected: "0 or 1".into(),
+        });
+    }
+    Ok(())
+}
+
+fn finite3(service: &str, field: &'static str, v: [f64; 3]) -> Result<(), WireError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(WireError::Field {
+            service: service.into(),
+            field,
+            got: format!("{v:?}"),
+            expected: "finite coordinates".into(),
+        })
+    }
+}
+
+/// BS → a role: a command the receiver knows.
+pub fn control(service: &str, c: &Control, run: RunId) -> Result<Command, WireError> {
+    c.stamp.check(service, run, Sender::Bs)?;
+    Command::try_from(c.command).map_err(WireError::code(service))
+}
+
+/// BS → launcher: progress of this run, of a known kind.
+pub fn progress(
+    service: &str,
+    p: &super::bs_to_launcher::Progress,
+    run: RunId,
+) -> Result<crate::codes::ProgressWhat, WireError> {
+    p.stamp.check(service, run, Sender::Bs)?;
+    crate::codes::ProgressWhat::try_from(p.what).map_err(WireError::code(service))
+}
+
+/// A role → BS: a status from `sender` of this run (of any protocol version: a hello of
+/// another version is answered with a refusal that names it) saying a known status. Its
+/// kind is the BS's to judge: a wrong or unknown kind in a hello is answered with a
+/// refusal (reason: agent kind), not dropped.
+pub fn status(
+    service: &str,
+    st: &Status,
+    run: RunId,
+    sender: Sender,
+) -> Result<StatusWhat, WireError> {
+    st.stamp.check_origin(service, run, sender)?;
+    StatusWhat::try_from(st.what).map_err(WireError::code(service))
+}
+
+/// World → agent: `obs_len` finite values.
+pub fn observation(
+    service: &str,
+    o: &Observation,
+    payload: &[f32],
+    run: RunId,
+    obs_len: usize,
+) -> Result<(), WireError> {
+    o.stamp.check(service, run, Sender::World)?;
+    flag(service, "last", o.last)?;
+    check_payload(service, payload, obs_len)
+}
+
+/// Agent k → world: the action for `(episode, slot)`, below `actions`.
+pub fn action(
+    service: &str,
+    a: &Action,
+    run: RunId,
+    agent: usize,
+    (episode, slot): (u64, u32),
+    actions: u64,
+) -> Result<(), WireError> {
+    a.stamp.check(service, run, Sender::Agent(agent as u32))?;
+    expect_field(service, "episode", a.episode, episode)?;
+    expect_field(service, "slot", a.slot, slot)?;
+    if a.action >= actions {
+        return Err(WireError::Field {
+            service: service.into(),
+            field: "action",
+            got: a.action.to_string(),
+            expected: format!("below {actions}"),
+        });
+    }
+    Ok(())
+}
+
+fn reports_len(service: &str, payload: &[Report], expected: usize) -> Result<(), WireError> {
+    if payload.len() != expected {
+        return Err(WireError::PayloadLength {
+            service: service.into(),
+            got: payload.len(),
+            expected,
+        });
+    }
+    Ok(())
+}
+
+/// One report of a slot: from an agent below `agents`, finite, with a positive
+/// ranging deviation.
+fn report(service: &str, v: &Report, agents: usize) -> Result<(), WireError> {
+    if v.agent as usize >= agents {
+        return Err(WireError::Field {
+            service: service.into(),
+            field: "report's agent",
+            got: v.agent.to_string(),
+            expected: format!("an index below {agents}"),
+        });
+    }
+    if !v.range_m.is_finite() {
+        return Err(WireError::Field {
+            service: service.into(),
+            field: "report's range_m",
+            got: v.range_m.to_string(),
+            expected: "a finite range (m)".into(),
+        });
+    }
+    finite3(service, "report's position", v.position)?;
+    if !(v.sigma_m.is_finite() && v.sigma_m > 0.0) {
+        return Err(WireError::Field {
+            service: service.into(),
+            field: "report's sigma",
+            got: v.sigma_m.to_string(),
+            expected: "a positive ranging deviation (m)".into(),
+        });
+    }
+    Ok(())
+}
+
+/// World → BS: the begin (slot 0, no reports) or slot `slot` of `episode`, with at most
+/// `agents` reports of finite values from agents `0..agents`.
+pub fn reports(
+    service: &str,
+    r: &SlotReports,
+    payload: &[Report],
+    run: RunId,
+    (episode, slot): (u64, u32),
+    agents: usize,
+) -> Result<ReportsWhat, WireError> {
+    r.stamp.check(service, run, Sender::World)?;
+    expect_field(service, "episode", r.episode, episode)?;
+    flag(service, "done", r.done)?;
+    finite3(service, "active", r.active)?;
+    let what = ReportsWhat::try_from(r.what).map_err(WireError::code(service))?;
+    match what {
+        ReportsWhat::Begin => {
+            expect_field(service, "slot", r.slot, 0)?;
+            reports_len(service, payload, 0)?;
+        }
+        ReportsWhat::Slot => {
+            expect_field(service, "slot", r.slot, slot)?;
+            finite3(service, "truth", r.truth)?;
+            if r.delivered as usize > agents {
+                return Err(WireError::Field {
+                    service: service.into(),
+                    field: "delivered",
+                    got: r.delivered.to_string(),
+                    expected: format!("at most {agents}"),
+                });
+            }
+            reports_len(service, payload, r.delivered as usize)?;
+            for v in payload {
+                report(service, v, agents)?;
+            }
+            let p = r.predicted_mse_m2;
+            if !(p.is_finite() && (p >= 0.0 || p == -1.0)) {
+                return Err(WireError::Field {
+                    service: service.into(),
+                    field: "predicted_mse_m2",
+                    got: p.to_string(),
+                    expected: "a finite MSE ≥ 0, or −1 for none".into(),
+                });
+            }
+            for (field, d) in [
+                ("active_to_target_m", r.active_to_target_m),
+                ("passive_to_target_m", r.passive_to_target_m),
+                ("passive_to_bs_m", r.passive_to_bs_m),
+            ] {
+                if !(d.is_finite() && d >= 0.0) {
+                    return Err(WireError::Field {
+                        service: service.into(),
+                        field,
+                        got: d.to_string(),
+                        expected: "a finite distance ≥ 0".into(),
+                    });
+                }
+            }
+        }
+    }
+    Ok(what)
+}
+
+/// BS → agents: the estimate after `slot` of `episode`.
+pub fn estimate(
+    service: &str,
+    e: &Estimate,
+    run: RunId,
+    (episode, slot): (u64, u32),
+) -> Result<(), WireError> {
+    e.stamp.check(service, run, Sender::Bs)?;
+    expect_field(service, "episode", e.episode, episode)?;
+    expect_field(service, "slot", e.slot, slot)?;
+    finite3(service, "position", e.position)
+}
+
+/// BS → agents: an update over `batch` episode codes, `1..=max_batch`.
+pub fn update_request(
+    service: &str,
+    u: &UpdateRequest,
+    payload: &[u64],
+    run: RunId,
+    max_batch: usize,
+) -> Result<(), WireError> {
+    u.stamp.check(service, run, Sender::Bs)?;
+    let b = u.batch as usize;
+    if b == 0 || b > max_batch {
+        return Err(WireError::Field {
+            service: service.into(),
+            field: "batch",
+            got: b.to_string(),
+            expected: format!("1..={max_batch}"),
+        });
+    }
+    if payload.len() != b {
+        return Err(WireError::PayloadLength {
+            service: service.into(),
+            got: payload.len(),
+            expected: b,
+        });
+    }
+    Ok(())
+}
+
+/// What an update's shape must be: its number and `[batch, slots, chi]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UpdateShape {
+    pub update: u64,
+    pub batch: usize,
+    pub slots: usize,
+    pub chi: usize,
+}
+
+fn shape(
+    service: &str,
+    (update, batch, slots, chi): (u64, u32, u32, u32),
+    want: UpdateShape,
+) -> Result<(), WireError> {
+    expect_field(service, "update", update, want.update)?;
+    expect_field(service, "batch", batch as usize, want.batch)?;
+    expect_field(service, "slots", slots as usize, want.slots)?;
+    expect_field(service, "chi", chi as usize, want.chi)
+}
+
+/// Agent k → BS: its forward tensors. Lengths are checked here; whether every value
+/// is finite is returned, since a non-finite one skips the update instead of failing
+/// the run.
+pub fn tensors(
+    service: &str,
+    x: &Tensors,
+    payload: &[f32],
+    run: RunId,
+    agent: usize,
+    want: UpdateShape,
+) -> Result<bool, WireError> {
+    x.stamp.check(service, run, Sender::Agent(agent as u32))?;
+    shape(service, (x.update, x.batch, x.slots, x.chi), want)?;
+    let n = tensors_len(want.batch, want.slots, want.chi);
+    if payload.len() != n {
+        return Err(WireError::PayloadLength {
+            service: service.into(),
+            got: payload.len(),
+            expected: n,
+        });
+    }
+    Ok(payload.iter().all(|v| v.is_finite()))
+}
+
+/// `armarl swap` → launcher: from the tool, the two paths' lengths adding up to the
+/// payload, each UTF-8. Returns the checkpoint and config paths (None where empty).
+pub fn swap_request<'p>(
+    service: &str,
+    h: &super::swap::SwapRequest,
+    payload: &'p [u8],
+    run: RunId,
+) -> Result<(Option<&'p str>, Option<&'p str>), WireError> {
+    h.stamp.check(service, run, Sender::Tool)?;
+    let (a, b) = (h.checkpoint_len as usize, h.config_len as usize);
+    expect_field(
+        service,
+        "payload length",
+        payload.len(),
+        a.saturating_add(b),
+    )?;
+    let text = |bytes: &'p [u8], field: &'static str| -> Result<Option<&'p str>, WireError> {
+        if bytes.is_empty() {
+            return Ok(None);
+        }
+        std::str::from_utf8(bytes)
+            .map(Some)
+            .map_err(|_| WireError::Field {
+                service: service.into(),
+                field,
+                got: format!("{} bytes that are not UTF-8", bytes.len()),
+                expected: "a UTF-8 path".into(),
+            })
+    };
+    Ok((
+        text(&payload[..a], "checkpoint")?,
+        text(&payload[a..], "config")?,
+    ))
+}
+
+/// BS → agent: the gradients of the update (none when it was skipped), finite.
+pub fn gradients(
+    service: &str,
+    g: &Gradients,
+    payload: &[f32],
+    run: RunId,
+    want: UpdateShape,
+) -> Result<(), WireError> {
+    g.stamp.check(service, run, Sender::Bs)?;
+    shape(service, (g.update, g.batch, g.slots, g.chi), want)?;
+    flag(service, "sync_targets", g.sync_targets)?;
+    flag(service, "skipped", g.skipped)?;
+    let n = if g.skipped == 1 {
+        0
+    } else {
+        gradients_len(want.batch, want.slots, want.chi)
+    };
+    check_payload(service, payload, n)
+}
