@@ -8,9 +8,9 @@ use armarl_protocol::config::{SHAPING_CAP_M2, Shaping as ShapingKind};
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
-use armarl_agents::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
 use armarl_sim_world::StepError;
 use armarl_sim_world::planner::{Planner, PlannerOptions};
+use armarl_sim_world::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
 use armarl_sim_world::world::WorldConfigError;
 
 use crate::positioning::{PositionEstimator, RangeReport};

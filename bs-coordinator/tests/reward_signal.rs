@@ -4,11 +4,11 @@
 //! default reward rests on:
 //! `cargo test --release -p armarl-bs-coordinator --test reward_signal -- --nocapture`.
 
-use armarl_agents::policy::{HeuristicPolicy, StraightPolicy};
 use armarl_bs_coordinator::episode::{final_ids, play};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Reward, Shaping};
 use armarl_sim_world::WorldParams;
+use armarl_sim_world::policy::{HeuristicPolicy, StraightPolicy};
 
 /// Per-slot rewards of one policy over the final evaluation episodes, and each slot's
 /// discounted return to the episode's end (what a Q value estimates).

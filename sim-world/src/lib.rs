@@ -11,7 +11,10 @@
 //! - [`geometry`]: the bistatic Jacobian and the predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` of a slot.
 //! - [`observe`]: each agent's normalised local observation.
 //! - [`planner`]: the oracle planner (the reachable floor of the world) and the `straight`
-//!   reference policy.
+//!   reference policy's choice.
+//! - [`policy`]: the reference policies that act on an agent's own observation: uniformly
+//!   random, straight flight with the best ports, the formation heuristic. An agent process
+//!   plays them, and the BS's in-memory episode driver plays them for the reference numbers.
 //! - [`world`]: one episode, slot by slot.
 //! - [`role`]: the `world` process: episodes in lockstep with the agents and the BS.
 
@@ -21,6 +24,7 @@ pub mod link;
 pub mod motion;
 pub mod observe;
 pub mod planner;
+pub mod policy;
 pub mod role;
 pub mod sensing;
 pub mod streams;

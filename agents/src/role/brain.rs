@@ -9,7 +9,7 @@ use armarl_protocol::RunConfig;
 use super::{AgentKind, AgentRoleError, AgentRoleOptions, checkpoint_path};
 use crate::agent::{Agent, AgentConfig};
 use crate::network::NetKind;
-use crate::policy::{HeuristicPolicy, StraightPolicy};
+use armarl_sim_world::policy::{HeuristicPolicy, StraightPolicy};
 
 pub(super) enum Brain {
     Learner(Box<Agent<f32>>),

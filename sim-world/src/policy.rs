@@ -1,12 +1,12 @@
 //! Policies that need no learning: the uniformly random reference, and the classical
 //! heuristic every learned scheme must beat.
 
+use crate::Vec3;
+use crate::link::LinkModel;
+use crate::motion::{Action, ActionSpace};
+use crate::observe::ObservationLayout;
+use crate::streams::stream;
 use armarl_protocol::RunConfig;
-use armarl_sim_world::Vec3;
-use armarl_sim_world::link::LinkModel;
-use armarl_sim_world::motion::{Action, ActionSpace};
-use armarl_sim_world::observe::ObservationLayout;
-use armarl_sim_world::streams::stream;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -133,7 +133,7 @@ impl HeuristicPolicy {
 
 /// The `straight` reference: every UAV keeps its heading, flies level and (a passive UAV)
 /// takes its own strongest port of the slot — what a scheme gets without learning to move.
-/// The same choice as `armarl_sim_world::planner::straight_actions`, made from the agent's
+/// The same choice as `crate::planner::straight_actions`, made from the agent's
 /// own observation.
 #[derive(Debug, Clone)]
 pub struct StraightPolicy {
@@ -201,15 +201,15 @@ mod tests {
 
     #[test]
     fn heuristic_flies_toward_its_formation_place_and_takes_its_best_port() {
+        use crate::{World, WorldParams};
         use armarl_protocol::ids::EpisodeId;
-        use armarl_sim_world::{World, WorldParams};
         let c = RunConfig::default_preset();
         let world = World::new(WorldParams::new(&c).unwrap(), 1, EpisodeId::train(0));
         let obs = world.observations();
         let estimate = Vec3::from(c.geometry.target_start);
-        for k in 0..5 {
+        for (k, o) in obs.iter().enumerate() {
             let mut h = HeuristicPolicy::new(&c, k);
-            let a = h.act(&obs[k], estimate);
+            let a = h.act(o, estimate);
             let space = &world.params().actions;
             let decoded = space.decode(k, a).unwrap();
             let me = world.state().uavs[k];
