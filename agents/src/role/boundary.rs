@@ -33,19 +33,9 @@ impl<S: Transport> Session<'_, S> {
         save(&self.brain, &path, self.index)?;
         drain(self.ports)?;
         self.active = true;
-        let (steps, epsilon) = self.brain.progress();
-        self.ports.membership.send_status(
-            Status {
-                what: StatusWhat::Active.code(),
-                kind: self.options.kind.code(),
-                epoch,
-                steps,
-                epsilon,
-                ..Status::default()
-            },
-            self.run,
-        )?;
-        tracing::info!(agent = self.index, epoch, steps, "took over");
+        let st = self.status(StatusWhat::Active, epoch);
+        self.ports.membership.send_status(st, self.run)?;
+        tracing::info!(agent = self.index, epoch, steps = st.steps, "took over");
         Ok(())
     }
 
@@ -59,21 +49,26 @@ impl<S: Transport> Session<'_, S> {
                 self.index,
             )?;
         }
-        let (steps, epsilon) = self.brain.progress();
-        self.ports.membership.send_status(
-            Status {
-                what: StatusWhat::Saved.code(),
-                kind: self.options.kind.code(),
-                epoch,
-                steps,
-                epsilon,
-                forward_s: self.forward_s,
-                backward_s: self.backward_s,
-                ..Status::default()
-            },
-            self.run,
-        )?;
+        let st = Status {
+            forward_s: self.forward_s,
+            backward_s: self.backward_s,
+            ..self.status(StatusWhat::Saved, epoch)
+        };
+        self.ports.membership.send_status(st, self.run)?;
         (self.forward_s, self.backward_s) = (0.0, 0.0);
         Ok(())
+    }
+
+    /// A status of this agent at the boundary of `epoch`, with its training steps and ε.
+    fn status(&self, what: StatusWhat, epoch: u64) -> Status {
+        let (steps, epsilon) = self.brain.progress();
+        Status {
+            what: what.code(),
+            kind: self.options.kind.code(),
+            epoch,
+            steps,
+            epsilon,
+            ..Status::default()
+        }
     }
 }
