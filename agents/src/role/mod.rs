@@ -24,9 +24,8 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Kind, StatusWhat};
 use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
-use armarl_protocol::join::{JoinError, Membership};
+use armarl_protocol::join::JoinError;
 use armarl_protocol::transport::{Transport, TransportError, Waiter, Watch, Wire, attach};
-use armarl_protocol::wire::agent_to_bs::tensors_len;
 use armarl_protocol::wire::membership::Status;
 use armarl_protocol::wire::{Sender, Stamp, WireError, names};
 use armarl_sim_world::Vec3;
@@ -251,38 +250,11 @@ pub fn run<S: Transport>(
     // A killed BS is noticed within a second, also without a launcher.
     wire.watch(Watch::Named(vec![names::BS_NODE.into()]));
     let run = wire.run();
-    let role = names::agent_role(index);
     let (brain, config) = Brain::new(c, options)?;
     let (b_max, t, h) = (c.learning.batch_episodes, config.slots, config.hidden);
-    let ports = Ports {
-        membership: Membership::open(wire, &role, Sender::Agent(index as u32), options.instance)?,
-        obs: wire.inbox(&names::obs(run, index))?,
-        action: wire.outbox(&names::action(run, index), 0, &role, "world")?,
-        update: wire.inbox(&names::update(run, count))?,
-        tensors: wire.outbox(
-            &names::tensors(run, index),
-            tensors_len(b_max, t, h),
-            &role,
-            "bs",
-        )?,
-        grads: wire.inbox(&names::grads(run, index))?,
-        // The heuristic steers by the BS's estimate; a learner sees it with
-        // `learning.observe_estimate`.
-        estimate: (options.kind == AgentKind::Heuristic
-            || (options.kind.learns() && c.learning.observe_estimate))
-            .then(|| wire.inbox(&names::estimate(run, count)))
-            .transpose()?,
-    };
+    let ports = Ports::open(c, wire, options, t, h)?;
     let waitset = wire.waitset()?;
-    let mut listeners = vec![
-        ports.membership.control.listener(),
-        ports.obs.listener(),
-        ports.update.listener(),
-        ports.grads.listener(),
-    ];
-    if let Some(e) = &ports.estimate {
-        listeners.push(e.listener());
-    }
+    let listeners = ports.listeners();
     let _guards = attach(&waitset, &listeners)?;
     let actions = ActionSpace::new(&c.motion, c.fas.ports).count(index) as u64;
     let chi = if options.kind.learns() { h as u32 } else { 0 };

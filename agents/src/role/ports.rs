@@ -1,18 +1,23 @@
 //! The agent's services, and reading the next message: a command from the BS, an
 //! observation from the world or an update request, each checked once as it is read.
 
+use armarl_protocol::RunConfig;
 use armarl_protocol::codes::Command;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::Membership;
-use armarl_protocol::transport::{Inbox, Outbox, Sample, Transport, TransportError};
-use armarl_protocol::wire::agent_to_bs::Tensors;
+use armarl_protocol::transport::{
+    Inbox, Listener, Outbox, Sample, Transport, TransportError, Wire,
+};
+use armarl_protocol::wire::Sender;
+use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::membership::Control;
+use armarl_protocol::wire::names;
 use armarl_protocol::wire::validate;
 use armarl_protocol::wire::world_to_agent::Observation;
 
-use super::AgentRoleError;
+use super::{AgentKind, AgentRoleError, AgentRoleOptions};
 
 pub(super) struct Ports<S: Transport> {
     pub(super) membership: Membership<S>,
@@ -22,6 +27,57 @@ pub(super) struct Ports<S: Transport> {
     pub(super) tensors: Outbox<S, f32, Tensors>,
     pub(super) grads: Inbox<S, f32, Gradients>,
     pub(super) estimate: Option<Inbox<S, u8, Estimate>>,
+}
+
+impl<S: Transport> Ports<S> {
+    /// Opens agent `options.index`'s services of the run on `wire`, for updates of up to
+    /// `learning.batch_episodes` episodes of `slots` slots with χ of `hidden` values.
+    pub(super) fn open(
+        c: &RunConfig,
+        wire: &Wire<S>,
+        options: &AgentRoleOptions,
+        slots: usize,
+        hidden: usize,
+    ) -> Result<Self, AgentRoleError> {
+        let (run, index, count) = (wire.run(), options.index, c.uav_count());
+        let role = names::agent_role(index);
+        Ok(Self {
+            membership: Membership::open(
+                wire,
+                &role,
+                Sender::Agent(index as u32),
+                options.instance,
+            )?,
+            obs: wire.inbox(&names::obs(run, index))?,
+            action: wire.outbox(&names::action(run, index), 0, &role, "world")?,
+            update: wire.inbox(&names::update(run, count))?,
+            tensors: wire.outbox(
+                &names::tensors(run, index),
+                tensors_len(c.learning.batch_episodes, slots, hidden),
+                &role,
+                "bs",
+            )?,
+            grads: wire.inbox(&names::grads(run, index))?,
+            // The heuristic steers by the BS's estimate; a learner sees it with
+            // `learning.observe_estimate`.
+            estimate: (options.kind == AgentKind::Heuristic
+                || (options.kind.learns() && c.learning.observe_estimate))
+                .then(|| wire.inbox(&names::estimate(run, count)))
+                .transpose()?,
+        })
+    }
+
+    /// The listeners a wait of the agent wakes on.
+    pub(super) fn listeners(&self) -> Vec<&Listener<S>> {
+        let mut listeners = vec![
+            self.membership.control.listener(),
+            self.obs.listener(),
+            self.update.listener(),
+            self.grads.listener(),
+        ];
+        listeners.extend(self.estimate.as_ref().map(|e| e.listener()));
+        listeners
+    }
 }
 
 /// The next message, checked; bulk payloads stay in the shared memory they arrived in.

@@ -4,15 +4,18 @@
 use std::time::Instant;
 
 use armarl_protocol::ids::EpisodeId;
-use armarl_protocol::transport::Transport;
-use armarl_protocol::wire::agent_to_bs::TensorParts;
+use armarl_protocol::transport::{Sample, Transport};
+use armarl_protocol::wire::agent_to_bs::{TensorParts, Tensors};
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
 use armarl_protocol::wire::episode_code;
 use armarl_protocol::wire::validate::{self, UpdateShape};
 
 use super::schedule::Clock;
 use super::{BsRoleError, Ctx};
-use crate::learner::{AgentBatch, BsLearner};
+use crate::learner::{AgentBatch, BsLearner, BsUpdate};
+
+/// One agent's tensors of an update, in the shared memory they arrived in.
+type TensorSample<S> = Sample<S, [f32], Tensors>;
 
 impl<S: Transport> Ctx<'_, S> {
     /// One update: the batch out, every agent's tensors in, the BS's step, the gradients out.
@@ -26,7 +29,7 @@ impl<S: Transport> Ctx<'_, S> {
         clock: &mut Clock,
     ) -> Result<Option<f64>, BsRoleError> {
         let (t, h) = (self.c.motion.episode_slots, self.c.learning.hidden);
-        let (ports, run) = (self.ports, self.run);
+        let ports = self.ports;
         let b = ids.len();
         let codes: Vec<u64> = ids.iter().map(|&id| episode_code(id)).collect();
         ports.update.send(
@@ -45,10 +48,39 @@ impl<S: Transport> Ctx<'_, S> {
             slots: t,
             chi: h,
         };
+        let (samples, finite) = self.tensors(want)?;
+        clock.wait_agents += t0.elapsed();
+        let t1 = Instant::now();
+        // Each payload was checked to hold exactly its parts (validate::tensors).
+        let batches: Vec<AgentBatch<'_, f32>> = samples
+            .iter()
+            .filter_map(|s| TensorParts::split(s.payload(), b, t, h))
+            .collect();
+        let upd = match learner.update(ids, &batches) {
+            Ok(u) => Some(u),
+            Err(e) if e.is_non_finite() => {
+                if finite {
+                    tracing::warn!(update = update_no, "{e}; the update is skipped");
+                }
+                None
+            }
+            Err(e) => return Err(e.into()),
+        };
+        drop(batches);
+        drop(samples);
+        clock.bs_compute += t1.elapsed();
+        self.send_gradients(want, upd.as_ref())?;
+        Ok(upd.map(|u| u.output.loss))
+    }
+
+    /// Waits for every agent's tensors of the update `want`, each checked; says whether
+    /// all their values are finite.
+    fn tensors(&mut self, want: UpdateShape) -> Result<(Vec<TensorSample<S>>, bool), BsRoleError> {
+        let (ports, run) = (self.ports, self.run);
         let mut samples: Vec<Option<_>> = ports.agents.iter().map(|_| None).collect();
         let mut finite = true;
         self.wait(
-            || format!("the agents' tensors of update {update_no}"),
+            || format!("the agents' tensors of update {}", want.update),
             |_| {
                 for (i, a) in ports.agents.iter().enumerate() {
                     if samples[i].is_some() {
@@ -65,7 +97,7 @@ impl<S: Transport> Ctx<'_, S> {
                         )?;
                         if !ok {
                             tracing::warn!(
-                                update = update_no,
+                                update = want.update,
                                 "{}: a value is not finite; the update is skipped",
                                 a.tensors.name()
                             );
@@ -77,37 +109,26 @@ impl<S: Transport> Ctx<'_, S> {
                 Ok(samples.iter().all(Option::is_some).then_some(()))
             },
         )?;
-        clock.wait_agents += t0.elapsed();
-        let t1 = Instant::now();
-        // Each payload was checked to hold exactly its parts (validate::tensors).
-        let batches: Vec<AgentBatch<'_, f32>> = samples
-            .iter()
-            .flatten()
-            .filter_map(|s| TensorParts::split(s.payload(), b, t, h))
-            .collect();
-        let upd = match learner.update(ids, &batches) {
-            Ok(u) => Some(u),
-            Err(e) if e.is_non_finite() => {
-                if finite {
-                    tracing::warn!(update = update_no, "{e}; the update is skipped");
-                }
-                None
-            }
-            Err(e) => return Err(e.into()),
-        };
-        drop(batches);
-        drop(samples);
-        clock.bs_compute += t1.elapsed();
+        Ok((samples.into_iter().flatten().collect(), finite))
+    }
+
+    /// Sends each agent its gradients of the update `want`, or (`upd` None) that the round
+    /// is skipped.
+    fn send_gradients(
+        &self,
+        want: UpdateShape,
+        upd: Option<&BsUpdate<f32>>,
+    ) -> Result<(), BsRoleError> {
         let header = Gradients {
             stamp: self.stamp,
-            update: update_no,
-            batch: b as u32,
-            slots: t as u32,
-            chi: h as u32,
+            update: want.update,
+            batch: want.batch as u32,
+            slots: want.slots as u32,
+            chi: want.chi as u32,
             ..Gradients::default()
         };
-        for (i, a) in ports.agents.iter().enumerate() {
-            match &upd {
+        for (i, a) in self.ports.agents.iter().enumerate() {
+            match upd {
                 Some(u) => a.grads.send(
                     Gradients {
                         sync_targets: u32::from(u.sync_targets),
@@ -124,6 +145,6 @@ impl<S: Transport> Ctx<'_, S> {
                 )?,
             }
         }
-        Ok(upd.map(|u| u.output.loss))
+        Ok(())
     }
 }
