@@ -47,65 +47,11 @@ pub enum Command {
         preset: Option<PresetArg>,
     },
     /// Train a scheme on a cluster: a world, one process per UAV and a BS, over iceoryx2.
-    Train {
-        /// Run config (TOML); without it, the default preset.
-        #[arg(long, value_name = "FILE")]
-        config: Option<PathBuf>,
-        /// The scheme: ar | vd | iql | no_transformer | no_rnn | no_fas, or a reference policy: heuristic | straight | oracle | oracle_independent.
-        #[arg(long, value_name = "A")]
-        algo: Option<String>,
-        /// Number of epochs (overrides `epochs.count`).
-        #[arg(long, value_name = "E")]
-        epochs: Option<usize>,
-        /// Training seed (overrides `seeds.seed`).
-        #[arg(long, value_name = "S")]
-        seed: Option<u64>,
-        /// Run folder; default `runs/<algo>-seed<S>-<time>`. A folder that already holds a
-        /// run is refused (see --resume) unless --force is given.
-        #[arg(long, value_name = "DIR")]
-        out: Option<PathBuf>,
-        /// Start a new run in an --out folder that already holds one, replacing its results.
-        #[arg(long, conflicts_with = "resume")]
-        force: bool,
-        /// Run every role as a thread of this process (iceoryx2's local services).
-        #[arg(long)]
-        in_process: bool,
-        /// One line per epoch instead of a progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Continue the run in this folder from its last finished epoch (its launcher
-        /// died or was interrupted); the folder's config is used.
-        #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["config", "algo", "epochs", "seed", "out"])]
-        resume: Option<PathBuf>,
-        /// Fault injection for tests: `K:U` puts a NaN in agent K's tensors of update U.
-        #[arg(long, value_name = "K:U", hide = true)]
-        poison: Option<String>,
-        /// Fault injection for tests: `K:U` makes agent K panic when asked for update U.
-        #[arg(long, value_name = "K:U", hide = true)]
-        panic: Option<String>,
-    },
+    Train(TrainArgs),
     /// Regenerate one of the paper's figures: every run of `experiments/NAME.toml` as a
     /// training cluster (skipping runs whose results are already in `results/`), then the
     /// seeds aggregated with 95% intervals, the figure (PNG, SVG) and the paper's claims.
-    Experiment {
-        /// The experiment: `experiments/NAME.toml`, or a spec file's path.
-        name: String,
-        /// Number of seeds (from the spec's first_seed; overrides the spec's count).
-        #[arg(long, value_name = "K")]
-        seeds: Option<u64>,
-        /// Epochs per run (overrides the config's; another config, so other runs).
-        #[arg(long, value_name = "E")]
-        epochs: Option<usize>,
-        /// Clusters run at once.
-        #[arg(long, value_name = "J", default_value_t = 1)]
-        jobs: usize,
-        /// Where results are kept, one folder per experiment.
-        #[arg(long, value_name = "DIR", default_value = "results")]
-        results: PathBuf,
-        /// Where runs train before their small results are kept.
-        #[arg(long, value_name = "DIR", default_value = "runs/experiments")]
-        work: PathBuf,
-    },
+    Experiment(ExperimentArgs),
     /// Replace one agent of a running multi-process run at its next epoch boundary: the new
     /// process joins and takes over the UAV's memory; the old one is stopped after.
     Swap {
@@ -141,6 +87,68 @@ pub enum Command {
     /// (Started by `armarl train`.) The BS role.
     #[command(hide = true)]
     Bs(RoleArgs),
+}
+
+/// `armarl train`'s options.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Run config (TOML); without it, the default preset.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// The scheme: ar | vd | iql | no_transformer | no_rnn | no_fas, or a reference policy: heuristic | straight | oracle | oracle_independent.
+    #[arg(long, value_name = "A")]
+    pub algo: Option<String>,
+    /// Number of epochs (overrides `epochs.count`).
+    #[arg(long, value_name = "E")]
+    pub epochs: Option<usize>,
+    /// Training seed (overrides `seeds.seed`).
+    #[arg(long, value_name = "S")]
+    pub seed: Option<u64>,
+    /// Run folder; default `runs/<algo>-seed<S>-<time>`. A folder that already holds a
+    /// run is refused (see --resume) unless --force is given.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Start a new run in an --out folder that already holds one, replacing its results.
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
+    /// Run every role as a thread of this process (iceoryx2's local services).
+    #[arg(long)]
+    pub in_process: bool,
+    /// One line per epoch instead of a progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Continue the run in this folder from its last finished epoch (its launcher
+    /// died or was interrupted); the folder's config is used.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["config", "algo", "epochs", "seed", "out"])]
+    pub resume: Option<PathBuf>,
+    /// Fault injection for tests: `K:U` puts a NaN in agent K's tensors of update U.
+    #[arg(long, value_name = "K:U", hide = true)]
+    pub poison: Option<String>,
+    /// Fault injection for tests: `K:U` makes agent K panic when asked for update U.
+    #[arg(long, value_name = "K:U", hide = true)]
+    pub panic: Option<String>,
+}
+
+/// `armarl experiment`'s options.
+#[derive(Debug, clap::Args)]
+pub struct ExperimentArgs {
+    /// The experiment: `experiments/NAME.toml`, or a spec file's path.
+    pub name: String,
+    /// Number of seeds (from the spec's first_seed; overrides the spec's count).
+    #[arg(long, value_name = "K")]
+    pub seeds: Option<u64>,
+    /// Epochs per run (overrides the config's; another config, so other runs).
+    #[arg(long, value_name = "E")]
+    pub epochs: Option<usize>,
+    /// Clusters run at once.
+    #[arg(long, value_name = "J", default_value_t = 1)]
+    pub jobs: usize,
+    /// Where results are kept, one folder per experiment.
+    #[arg(long, value_name = "DIR", default_value = "results")]
+    pub results: PathBuf,
+    /// Where runs train before their small results are kept.
+    #[arg(long, value_name = "DIR", default_value = "runs/experiments")]
+    pub work: PathBuf,
 }
 
 /// What every role process is started with.
@@ -215,134 +223,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
             };
             print!("{}", config.to_toml_display());
         }
-        Command::Train {
-            config,
-            algo,
-            epochs,
-            seed,
-            out,
-            in_process,
-            quiet,
-            resume,
-            force,
-            poison,
-            panic,
-        } => {
-            let (c, out) = match &resume {
-                Some(dir) => {
-                    let path = armarl_protocol::run_dir::RunDir::new(dir).config();
-                    let c = RunConfig::load(&path).with_context(|| {
-                        format!(
-                            "loading {} (is {} a run folder?)",
-                            path.display(),
-                            dir.display()
-                        )
-                    })?;
-                    (c, dir.clone())
-                }
-                None => {
-                    let mut c = load_config(config.as_ref())?;
-                    if let Some(a) = algo {
-                        c.learning.algo = parse_algo(&a)?;
-                    }
-                    if let Some(e) = epochs {
-                        c.epochs.count = e;
-                    }
-                    if let Some(s) = seed {
-                        c.seeds.seed = s;
-                    }
-                    let out = out.unwrap_or_else(|| default_run_dir(&c));
-                    (c, out)
-                }
-            };
-            if let Err(v) = c.validate() {
-                let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
-                anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
-            }
-            let poison = poison
-                .as_deref()
-                .map(|s| parse_fault("--poison", s))
-                .transpose()?;
-            let panic = panic
-                .as_deref()
-                .map(|s| parse_fault("--panic", s))
-                .transpose()?;
-            let outcome_episodes = c.epochs.final_episodes;
-            let outcome = crate::train::train(crate::train::TrainOptions {
-                in_process,
-                quiet,
-                resume: resume.is_some(),
-                force,
-                poison,
-                panic,
-                ..crate::train::TrainOptions::new(c, out)
-            })?;
-            println!(
-                "final evaluation ({} episodes): mean error {:.3} m, MSE {:.2} m², score {:.3}; the random policy on the same episodes: {:.3} m ({:.3}×)",
-                outcome_episodes,
-                outcome.final_error_m,
-                outcome.final_mse_m2,
-                outcome.score,
-                outcome.random_error_m,
-                outcome.final_error_m / outcome.random_error_m
-            );
-            println!("{}", outcome.table.trim_end());
-            if outcome.restarts > 0 {
-                let times = if outcome.restarts == 1 {
-                    "once"
-                } else {
-                    "times"
-                };
-                let n = if outcome.restarts == 1 {
-                    String::new()
-                } else {
-                    format!("{} ", outcome.restarts)
-                };
-                println!(
-                    "the cluster was started again {n}{times} after a process died (events.log)"
-                );
-            }
-            println!(
-                "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, checkpoints/, logs/",
-                outcome.run_dir.display()
-            );
-        }
-        Command::Experiment {
-            name,
-            seeds,
-            epochs,
-            jobs,
-            results,
-            work,
-        } => {
-            let spec_path = if name.ends_with(".toml") || name.contains('/') {
-                PathBuf::from(&name)
-            } else {
-                PathBuf::from("experiments").join(format!("{name}.toml"))
-            };
-            let outcome = crate::experiment::run(&crate::experiment::ExperimentOptions {
-                spec_path,
-                results,
-                work,
-                seeds,
-                epochs,
-                jobs,
-            })?;
-            println!(
-                "{}: {} runs trained, {} reused; aggregate.csv/final.csv, claims.md and the figure are in {}",
-                name,
-                outcome.ran,
-                outcome.reused,
-                outcome.dir.display()
-            );
-            if !outcome.failed.is_empty() {
-                anyhow::bail!(
-                    "{} runs failed (the others are kept; run the command again to retry them):\n{}",
-                    outcome.failed.len(),
-                    outcome.failed.join("\n")
-                );
-            }
-        }
+        Command::Train(args) => train(args)?,
+        Command::Experiment(args) => experiment(args)?,
         Command::Swap {
             run_dir,
             agent,
@@ -381,6 +263,140 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
         }
     }
     Ok(Exit::Success)
+}
+
+/// `armarl train`: one run, or the resumption of one.
+fn train(args: TrainArgs) -> anyhow::Result<()> {
+    let TrainArgs {
+        config,
+        algo,
+        epochs,
+        seed,
+        out,
+        in_process,
+        quiet,
+        resume,
+        force,
+        poison,
+        panic,
+    } = args;
+    let (c, out) = match &resume {
+        Some(dir) => {
+            let path = armarl_protocol::run_dir::RunDir::new(dir).config();
+            let c = RunConfig::load(&path).with_context(|| {
+                format!(
+                    "loading {} (is {} a run folder?)",
+                    path.display(),
+                    dir.display()
+                )
+            })?;
+            (c, dir.clone())
+        }
+        None => {
+            let mut c = load_config(config.as_ref())?;
+            if let Some(a) = algo {
+                c.learning.algo = parse_algo(&a)?;
+            }
+            if let Some(e) = epochs {
+                c.epochs.count = e;
+            }
+            if let Some(s) = seed {
+                c.seeds.seed = s;
+            }
+            let out = out.unwrap_or_else(|| default_run_dir(&c));
+            (c, out)
+        }
+    };
+    if let Err(v) = c.validate() {
+        let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
+        anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
+    }
+    let poison = poison
+        .as_deref()
+        .map(|s| parse_fault("--poison", s))
+        .transpose()?;
+    let panic = panic
+        .as_deref()
+        .map(|s| parse_fault("--panic", s))
+        .transpose()?;
+    let outcome_episodes = c.epochs.final_episodes;
+    let outcome = crate::train::train(crate::train::TrainOptions {
+        in_process,
+        quiet,
+        resume: resume.is_some(),
+        force,
+        poison,
+        panic,
+        ..crate::train::TrainOptions::new(c, out)
+    })?;
+    println!(
+        "final evaluation ({} episodes): mean error {:.3} m, MSE {:.2} m², score {:.3}; the random policy on the same episodes: {:.3} m ({:.3}×)",
+        outcome_episodes,
+        outcome.final_error_m,
+        outcome.final_mse_m2,
+        outcome.score,
+        outcome.random_error_m,
+        outcome.final_error_m / outcome.random_error_m
+    );
+    println!("{}", outcome.table.trim_end());
+    if outcome.restarts > 0 {
+        let times = if outcome.restarts == 1 {
+            "once"
+        } else {
+            "times"
+        };
+        let n = if outcome.restarts == 1 {
+            String::new()
+        } else {
+            format!("{} ", outcome.restarts)
+        };
+        println!("the cluster was started again {n}{times} after a process died (events.log)");
+    }
+    println!(
+        "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, checkpoints/, logs/",
+        outcome.run_dir.display()
+    );
+    Ok(())
+}
+
+/// `armarl experiment`: a figure's every run, then its aggregate, figure and claims.
+fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
+    let ExperimentArgs {
+        name,
+        seeds,
+        epochs,
+        jobs,
+        results,
+        work,
+    } = args;
+    let spec_path = if name.ends_with(".toml") || name.contains('/') {
+        PathBuf::from(&name)
+    } else {
+        PathBuf::from("experiments").join(format!("{name}.toml"))
+    };
+    let outcome = crate::experiment::run(&crate::experiment::ExperimentOptions {
+        spec_path,
+        results,
+        work,
+        seeds,
+        epochs,
+        jobs,
+    })?;
+    println!(
+        "{}: {} runs trained, {} reused; aggregate.csv/final.csv, claims.md and the figure are in {}",
+        name,
+        outcome.ran,
+        outcome.reused,
+        outcome.dir.display()
+    );
+    if !outcome.failed.is_empty() {
+        anyhow::bail!(
+            "{} runs failed (the others are kept; run the command again to retry them):\n{}",
+            outcome.failed.len(),
+            outcome.failed.join("\n")
+        );
+    }
+    Ok(())
 }
 
 /// A fault-injection flag's `AGENT:UPDATE`.
