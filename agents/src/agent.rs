@@ -10,11 +10,11 @@ use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Real};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Algo, MovementMode, QHead};
+use armarl_protocol::contract::actions::{Action, ActionSpace};
+use armarl_protocol::contract::observation::ObservationLayout;
+use armarl_protocol::contract::streams::stream;
 use armarl_protocol::ids::EpisodeId;
 use armarl_protocol::wire::{episode_code, episode_from_code};
-use armarl_sim_world::motion::{Action, ActionSpace};
-use armarl_sim_world::observe::ObservationLayout;
-use armarl_sim_world::streams::stream;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 

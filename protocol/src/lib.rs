@@ -14,6 +14,7 @@
 
 pub mod codes;
 pub mod config;
+pub mod contract;
 pub mod disposition;
 pub mod episodes;
 pub mod ids;

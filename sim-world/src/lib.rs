@@ -2,14 +2,17 @@
 //!
 //! Modules:
 //! - [`units`]: constants and dB conversions.
-//! - [`streams`]: the seeded, portable random streams of an episode.
-//! - [`motion`]: controlled-UAV motion and the discrete action set.
+//! - [`streams`]: the seeded, portable random streams of an episode (the contract's,
+//!   re-exported from `armarl_protocol::contract`).
+//! - [`motion`]: controlled-UAV motion: how an action of the contract's action set moves a
+//!   UAV.
 //! - [`trajectory`]: the target's trajectory shapes, speed and random turns.
 //! - [`sensing`]: the sensing SNR and both ranging-error models.
 //! - [`link`]: the report link: path loss, shadowing, paths, fading, FAS ports, SINR, latency.
 //! - [`constraints`]: the distance, box and deadline constraints.
 //! - [`geometry`]: the bistatic Jacobian and the predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` of a slot.
-//! - [`observe`]: each agent's normalised local observation.
+//! - [`observe`]: each agent's normalised local observation, written in the contract's
+//!   layout.
 //! - [`planner`]: the oracle planner (the reachable floor of the world) and the `straight`
 //!   reference policy's choice.
 //! - [`policy`]: the reference policies that act on an agent's own observation: uniformly
@@ -27,7 +30,7 @@ pub mod planner;
 pub mod policy;
 pub mod role;
 pub mod sensing;
-pub mod streams;
+pub use armarl_protocol::contract::streams;
 pub mod trajectory;
 pub mod units;
 pub mod world;

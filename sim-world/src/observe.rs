@@ -1,132 +1,45 @@
-//! Each agent's local observation (§III, "States"), normalised.
-//!
-//! Layout, in order:
-//! - every UAV: position `(q − box_min)/(box_max − box_min)` (3), heading as `cos ψ, sin ψ`
-//!   (2, no wrap-around jump), climb `θ/(π/2)` (1);
-//! - passive UAVs then: `cos φ_i` of the I angles of departure (I), the previous slot's
-//!   ranging estimate `m̂_{k,t−1} / 1000 m` (1), whether the previous report arrived (1),
-//!   and the channel knowledge of `fas.csi`:
-//!   - `ports`: every port's gain relative to the mean over its ports,
-//!     `(|g(n)|²_dB − mean_dB)/6` (N), then the mean level `(mean_dB + 100)/10` (1); gains are
-//!     floored at −200 dB. The relative form puts the port choice's contrast on one scale
-//!     whatever the UAV's distance and shadowing;
-//!   - `paths`: every path's fading `√I·ε_i` as re, im (2I) and `(L^B − 100)/10` (1);
-//!   - `aod`: nothing more.
-//! - with `learning.observe_estimate`, every UAV then ends with the BS's latest estimate of
-//!   the target relative to itself, `(û − q)/(box_max − box_min)` (3). The world cannot know
-//!   û and writes zeros there; the agent fills them in from the BS's `Estimate` broadcast
-//!   with [`ObservationLayout::write_estimate`] before acting.
+//! Each agent's local observation, as the world writes it: the layout is the world↔agent
+//! contract (`armarl_protocol::contract::observation`, re-exported here); this module
+//! writes the features from the world's state and channels and reads an agent's own
+//! kinematics back.
 
-use armarl_protocol::RunConfig;
 use armarl_protocol::config::Csi;
+pub use armarl_protocol::contract::observation::*;
 
 use crate::link::SlotChannel;
 use crate::motion::{UavState, Vec3};
 use crate::units::to_db;
 
-/// Offset (dB) and scale (dB) of the gain and loss features.
-pub const GAIN_REF_DB: f64 = 100.0;
-pub const GAIN_SCALE_DB: f64 = 10.0;
-/// Scale (dB) of a port's gain relative to the mean over ports (about one Rayleigh spread).
-pub const PORT_CONTRAST_DB: f64 = 6.0;
-/// Floor of a port gain in dB, so that a zero gain stays finite.
-pub const GAIN_FLOOR_DB: f64 = -200.0;
-/// Scale of the ranging estimate feature (m).
-pub const RANGE_SCALE_M: f64 = 1000.0;
-
-/// Sizes of the observations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ObservationLayout {
-    pub csi: Csi,
-    pub paths: usize,
-    pub ports: usize,
-    /// Whether every observation ends with the BS's estimate relative to the UAV
-    /// (`learning.observe_estimate`).
-    pub estimate: bool,
+/// The world's side of the observation layout.
+pub trait Features {
+    /// Writes the kinematic features; returns how many were written.
+    fn write_kinematics(
+        &self,
+        uav: &UavState,
+        box_min: Vec3,
+        box_size: Vec3,
+        out: &mut [f32],
+    ) -> usize;
+    /// The UAV state written by [`Features::write_kinematics`] (what an agent knows of
+    /// itself).
+    fn read_kinematics(&self, obs: &[f32], box_min: Vec3, box_size: Vec3) -> UavState;
+    /// A passive UAV's strongest port as its observation shows it: the largest relative
+    /// gain (`ports`), or the gains recomputed from the per-path fading (`paths`); `None`
+    /// when the observation carries no channel gains (`aod`).
+    fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize>;
+    /// Writes a passive UAV's features after its kinematics.
+    fn write_passive(
+        &self,
+        channel: &SlotChannel,
+        last_estimate_m: f64,
+        last_delivered: bool,
+        out: &mut [f32],
+    );
 }
 
-impl ObservationLayout {
-    const KINEMATICS: usize = 6;
-    /// Values of the relative estimate at the end of an observation.
-    pub const ESTIMATE: usize = 3;
-
-    /// The layout of a run's observations.
-    pub fn new(c: &RunConfig) -> Self {
-        Self {
-            csi: c.fas.csi,
-            paths: c.report.paths,
-            ports: c.fas.ports,
-            estimate: c.learning.observe_estimate,
-        }
-    }
-
-    fn estimate_len(&self) -> usize {
-        if self.estimate { Self::ESTIMATE } else { 0 }
-    }
-
-    pub fn active_len(&self) -> usize {
-        Self::KINEMATICS + self.estimate_len()
-    }
-
-    pub fn passive_len(&self) -> usize {
-        Self::KINEMATICS + self.paths + 2 + self.csi_len() + self.estimate_len()
-    }
-
-    pub fn csi_len(&self) -> usize {
-        match self.csi {
-            Csi::Ports => self.ports + 1,
-            Csi::Paths => 2 * self.paths + 1,
-            Csi::Aod => 0,
-        }
-    }
-
-    /// Observation length of agent k.
-    pub fn len(&self, agent: usize) -> usize {
-        if agent == 0 {
-            self.active_len()
-        } else {
-            self.passive_len()
-        }
-    }
-
-    /// Where agent k's relative estimate starts in its observation, if it has one.
-    pub fn estimate_offset(&self, agent: usize) -> Option<usize> {
-        self.estimate.then(|| self.len(agent) - Self::ESTIMATE)
-    }
-
-    /// Writes the zeros the world puts where agent k's relative estimate goes (the world
-    /// cannot know the BS's estimate); nothing without `observe_estimate`.
-    pub fn clear_estimate(&self, agent: usize, out: &mut [f32]) {
-        if let Some(at) = self.estimate_offset(agent) {
-            out[at..at + Self::ESTIMATE].fill(0.0);
-        }
-    }
-
-    /// What an agent does before acting with `observe_estimate`: writes the BS's estimate
-    /// `estimate` relative to the UAV, `(û − q)/box_size`, into the last 3 values of its
-    /// observation `obs`, with the UAV's own position `q` as the observation shows it
-    /// (`(û − box_min)/box_size` minus the normalised position). Nothing else is touched.
-    ///
-    /// # Panics
-    /// Without `observe_estimate`, or when `obs` is not an observation of this layout.
-    pub fn write_estimate(&self, obs: &mut [f32], estimate: Vec3, box_min: Vec3, box_size: Vec3) {
-        assert!(self.estimate, "the layout has no estimate to write");
-        assert!(
-            obs.len() == self.active_len() || obs.len() == self.passive_len(),
-            "an observation of {} values is not of this layout ({} or {})",
-            obs.len(),
-            self.active_len(),
-            self.passive_len()
-        );
-        let u = (estimate - box_min).component_div(&box_size);
-        let at = obs.len() - Self::ESTIMATE;
-        for a in 0..Self::ESTIMATE {
-            obs[at + a] = (u[a] - f64::from(obs[a])) as f32;
-        }
-    }
-
+impl Features for ObservationLayout {
     /// Writes the kinematic features; returns how many were written.
-    pub fn write_kinematics(
+    fn write_kinematics(
         &self,
         uav: &UavState,
         box_min: Vec3,
@@ -140,11 +53,11 @@ impl ObservationLayout {
         out[3] = uav.heading.cos() as f32;
         out[4] = uav.heading.sin() as f32;
         out[5] = (uav.climb / std::f64::consts::FRAC_PI_2) as f32;
-        Self::KINEMATICS
+        ObservationLayout::KINEMATICS
     }
 
     /// The UAV state written by [`Self::write_kinematics`] (what an agent knows of itself).
-    pub fn read_kinematics(&self, obs: &[f32], box_min: Vec3, box_size: Vec3) -> UavState {
+    fn read_kinematics(&self, obs: &[f32], box_min: Vec3, box_size: Vec3) -> UavState {
         let p = Vec3::new(f64::from(obs[0]), f64::from(obs[1]), f64::from(obs[2]));
         UavState {
             position: box_min + p.component_mul(&box_size),
@@ -153,17 +66,11 @@ impl ObservationLayout {
         }
     }
 
-    /// Where a passive UAV's per-port relative gains start in its observation (`ports`
-    /// mode only; the other modes carry no per-port feature).
-    pub fn port_gains_offset(&self) -> Option<usize> {
-        (self.csi == Csi::Ports).then_some(Self::KINEMATICS + self.paths + 2)
-    }
-
     /// A passive UAV's strongest port as its observation shows it: the largest relative gain
     /// (`ports`), or the gains recomputed from the per-path fading (`paths`); `None` when the
     /// observation carries no channel gains (`aod`).
-    pub fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize> {
-        let start = Self::KINEMATICS + self.paths + 2;
+    fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize> {
+        let start = ObservationLayout::KINEMATICS + self.paths + 2;
         debug_assert!(self.csi != Csi::Ports || self.port_gains_offset() == Some(start));
         match self.csi {
             Csi::Ports => Some(crate::argmax(&obs[start..start + self.ports])),
@@ -171,7 +78,7 @@ impl ObservationLayout {
                 let scale = 1.0 / (self.paths as f64).sqrt();
                 let mut ch = SlotChannel::new(self.paths, self.ports);
                 for i in 0..self.paths {
-                    ch.cos_aod[i] = f64::from(obs[Self::KINEMATICS + i]);
+                    ch.cos_aod[i] = f64::from(obs[ObservationLayout::KINEMATICS + i]);
                     let (re, im) = (obs[start + 2 * i], obs[start + 2 * i + 1]);
                     ch.fading[i] =
                         crate::link::C64::new(scale * f64::from(re), scale * f64::from(im));
@@ -184,14 +91,14 @@ impl ObservationLayout {
     }
 
     /// Writes a passive UAV's features after its kinematics.
-    pub fn write_passive(
+    fn write_passive(
         &self,
         channel: &SlotChannel,
         last_estimate_m: f64,
         last_delivered: bool,
         out: &mut [f32],
     ) {
-        let mut i = Self::KINEMATICS;
+        let mut i = ObservationLayout::KINEMATICS;
         for &c in &channel.cos_aod {
             out[i] = c as f32;
             i += 1;

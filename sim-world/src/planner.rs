@@ -95,7 +95,7 @@ use crate::Vec3;
 use crate::constraints::ConstraintSet;
 use crate::geometry::{jacobian_row, trace_of_inverse};
 use crate::link::C64;
-use crate::motion::{Action, UavState, nearest};
+use crate::motion::{Action, Moves, UavState, nearest};
 use crate::streams::{StreamPurpose, stream};
 use crate::world::{SlotOutcome, World, WorldParams};
 use nalgebra::Matrix3;

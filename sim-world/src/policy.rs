@@ -3,8 +3,8 @@
 
 use crate::Vec3;
 use crate::link::LinkModel;
-use crate::motion::{Action, ActionSpace};
-use crate::observe::ObservationLayout;
+use crate::motion::{Action, ActionSpace, Moves};
+use crate::observe::{Features, ObservationLayout};
 use crate::streams::stream;
 use armarl_protocol::RunConfig;
 use rand::Rng;

@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::constraints::{ConstraintSet, Violations};
 use crate::link::{LinkModel, SlotChannel, shadowing_correlation};
-use crate::motion::{ActionError, ActionSpace, UavState, Vec3};
-use crate::observe::ObservationLayout;
+use crate::motion::{ActionError, ActionSpace, Moves, UavState, Vec3};
+use crate::observe::{Features, ObservationLayout};
 use crate::sensing::SensingModel;
 use crate::streams::EpisodeStreams;
 use crate::trajectory::{TargetMotion, TargetState};

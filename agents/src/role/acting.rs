@@ -1,13 +1,13 @@
 //! Acting in lockstep with the world: each observation (checked against the episode and
 //! slot expected) is answered with one action; a learner keeps the episode in its memory.
 
+use armarl_protocol::contract::Vec3;
 use armarl_protocol::ids::EpisodeKind;
 use armarl_protocol::transport::Transport;
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::validate;
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::{episode_from_code, expect_field};
-use armarl_sim_world::Vec3;
 
 use super::brain::Brain;
 use super::{AgentRoleError, Session};

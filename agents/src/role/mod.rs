@@ -22,15 +22,15 @@ use armarl_nn::checkpoint::{Checkpoint, CheckpointError, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Kind, StatusWhat};
+use armarl_protocol::contract::Vec3;
+use armarl_protocol::contract::actions::ActionSpace;
+use armarl_protocol::contract::observation::ObservationLayout;
 use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::JoinError;
 use armarl_protocol::transport::{Transport, TransportError, Waiter, Watch, Wire, attach};
 use armarl_protocol::wire::membership::Status;
 use armarl_protocol::wire::{Sender, Stamp, WireError, names};
-use armarl_sim_world::Vec3;
-use armarl_sim_world::motion::ActionSpace;
-use armarl_sim_world::observe::ObservationLayout;
 
 use crate::agent::AgentError;
 use acting::Running;

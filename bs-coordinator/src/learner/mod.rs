@@ -17,9 +17,9 @@ use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Param, Real};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
+use armarl_protocol::contract::streams::stream;
 use armarl_protocol::ids::EpisodeId;
 use armarl_protocol::wire::{episode_code, episode_from_code};
-use armarl_sim_world::streams::stream;
 use rand_chacha::ChaCha8Rng;
 
 use coordinator::{Coordinator, CoordinatorCache, CoordinatorConfig};

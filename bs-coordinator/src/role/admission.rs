@@ -8,13 +8,13 @@ use std::collections::VecDeque;
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::codes::{Command, Kind, ProgressWhat, Refusal, StatusWhat};
 use armarl_protocol::config::Algo;
+use armarl_protocol::contract::actions::ActionSpace;
+use armarl_protocol::contract::observation::ObservationLayout;
 use armarl_protocol::transport::Transport;
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use armarl_protocol::wire::membership::{Control, Status};
 use armarl_protocol::wire::validate;
 use armarl_protocol::wire::{Sender, expect_field, names};
-use armarl_sim_world::motion::ActionSpace;
-use armarl_sim_world::observe::ObservationLayout;
 
 use super::{BsRoleError, Ctx};
 

@@ -6,7 +6,7 @@
 //! policies run on the same seed meet the same target path and the same channel draws
 //! (common random numbers).
 
-use armarl_protocol::ids::{EpisodeId, EpisodeKind};
+use crate::ids::{EpisodeId, EpisodeKind};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
