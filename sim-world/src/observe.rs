@@ -38,7 +38,6 @@ pub trait Features {
 }
 
 impl Features for ObservationLayout {
-    /// Writes the kinematic features; returns how many were written.
     fn write_kinematics(
         &self,
         uav: &UavState,
@@ -56,7 +55,6 @@ impl Features for ObservationLayout {
         ObservationLayout::KINEMATICS
     }
 
-    /// The UAV state written by [`Self::write_kinematics`] (what an agent knows of itself).
     fn read_kinematics(&self, obs: &[f32], box_min: Vec3, box_size: Vec3) -> UavState {
         let p = Vec3::new(f64::from(obs[0]), f64::from(obs[1]), f64::from(obs[2]));
         UavState {
@@ -66,9 +64,6 @@ impl Features for ObservationLayout {
         }
     }
 
-    /// A passive UAV's strongest port as its observation shows it: the largest relative gain
-    /// (`ports`), or the gains recomputed from the per-path fading (`paths`); `None` when the
-    /// observation carries no channel gains (`aod`).
     fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize> {
         let start = ObservationLayout::KINEMATICS + self.paths + 2;
         debug_assert!(self.csi != Csi::Ports || self.port_gains_offset() == Some(start));
@@ -90,7 +85,6 @@ impl Features for ObservationLayout {
         }
     }
 
-    /// Writes a passive UAV's features after its kinematics.
     fn write_passive(
         &self,
         channel: &SlotChannel,
