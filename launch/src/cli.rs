@@ -9,8 +9,7 @@ use armarl_protocol::disposition::Disposition;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::model_report::model_report;
-use crate::roles::{AgentSpec, Role, RoleEnd, run_role};
-use armarl_agents::role::AgentKind;
+use crate::roles::{AgentSpec, Role, RoleEnd, parse_kind, run_role};
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{Ipc, Shutdown};
@@ -234,11 +233,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
             timeout,
         } => {
             let kind = kind
-                .map(|k| {
-                    AgentKind::parse(&k).with_context(|| {
-                        format!("--kind {k}: not an agent kind (gru | mlp | heuristic | straight | oracle)")
-                    })
-                })
+                .map(|k| parse_kind(&k).map_err(|e| anyhow::anyhow!("--kind {k}: {e}")))
                 .transpose()?;
             if !(timeout.is_finite() && timeout > 0.0) {
                 anyhow::bail!("--timeout {timeout}: not a positive number of seconds");

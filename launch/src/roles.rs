@@ -55,7 +55,8 @@ pub struct AgentSpec {
     pub panic_update: Option<u64>,
 }
 
-fn parse_kind(s: &str) -> Result<AgentKind, String> {
+/// The agent kind named `s`, or an error listing every kind.
+pub(crate) fn parse_kind(s: &str) -> Result<AgentKind, String> {
     AgentKind::parse(s).ok_or_else(|| {
         let kinds: Vec<&str> = AgentKind::ALL.iter().map(|k| k.name()).collect();
         format!("not an agent kind ({})", kinds.join(" | "))
