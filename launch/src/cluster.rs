@@ -78,7 +78,19 @@ enum Event {
         result: Result<RoleEnd, (String, bool)>,
     },
     ListenerFailed(String),
+    /// A replacement that ended unanswered has had [`REFUSAL_GRACE`] for the BS's refusal
+    /// to arrive; if none did, the tool is told it failed.
+    Unanswered {
+        member: usize,
+        why: String,
+    },
 }
+
+/// How long an answer to `armarl swap` waits, after its replacement ended unanswered, for
+/// the BS's word on it. The BS tells the launcher of a refusal before it tells the
+/// replacement, but the two arrive by different roads (the progress service, the process's
+/// exit), so the exit can be seen first.
+const REFUSAL_GRACE: Duration = Duration::from_secs(3);
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Standing {
@@ -301,6 +313,12 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                         }
                         cluster.write_processes();
                     }
+                    Event::Unanswered { member, why } => {
+                        if let Some(line) = cluster.replacement_failed(member, &why, &answers_tx) {
+                            crate::ui::append_event(dir, line.lines().next().unwrap_or(""));
+                            say(&bar, line);
+                        }
+                    }
                     Event::ListenerFailed(e) => {
                         failure.get_or_insert(("launcher".into(), format!("its listener failed: {e}"), true));
                     }
@@ -309,22 +327,16 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
                         m.ended = true;
                         let name = m.role.name();
                         match (m.standing, result) {
-                            (Standing::Candidate { request, answered }, result) => {
+                            (Standing::Candidate { answered, .. }, result) => {
                                 if !answered {
                                     let why = match result {
                                         Ok(_) => "it exited before taking over".to_string(),
                                         Err((e, _)) => format!("{e}\n{}", cluster.log_tail(member)),
                                     };
-                                    let line = format!("swap: the replacement of {name} failed: {why}");
-                                    crate::ui::append_event(dir, line.lines().next().unwrap_or(""));
-                                    say(&bar, line);
-                                    let _ = answers_tx.send(Answer {
-                                        header: SwapReply {
-                                            request,
-                                            outcome: SwapOutcome::Failed.code(),
-                                            ..SwapReply::default()
-                                        },
-                                        text: why,
+                                    let tx = cluster.tx.clone();
+                                    tokio::spawn(async move {
+                                        tokio::time::sleep(REFUSAL_GRACE).await;
+                                        let _ = tx.send(Event::Unanswered { member, why });
                                     });
                                 }
                             }
@@ -357,6 +369,10 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
         }
     }
     bar.finish_and_clear();
+    for member in 0..cluster.members.len() {
+        // The cluster ended before the grace of these replacements was over.
+        cluster.replacement_failed(member, "the cluster ended first", &answers_tx);
+    }
     shutdown.request();
     let _ = listener.join();
     for t in cluster.threads.drain(..) {
@@ -633,12 +649,60 @@ impl Cluster {
         ))
     }
 
+    /// The running replacement of `agent`.
     fn candidate(&self, agent: u32) -> Option<usize> {
         self.members.iter().position(|m| {
             !m.ended
                 && matches!(m.standing, Standing::Candidate { .. })
                 && matches!(&m.role, Role::Agent(a) if a.index == agent as usize)
         })
+    }
+
+    /// The replacement of `agent` whose tool has not been answered, running or ended.
+    fn unanswered(&self, agent: u32) -> Option<usize> {
+        self.members.iter().position(|m| {
+            matches!(
+                m.standing,
+                Standing::Candidate {
+                    answered: false,
+                    ..
+                }
+            ) && matches!(&m.role, Role::Agent(a) if a.index == agent as usize)
+        })
+    }
+
+    /// Tells the tool that started replacement `member` that it failed, unless the tool was
+    /// answered already; the line to log, if it was told.
+    fn replacement_failed(
+        &mut self,
+        member: usize,
+        why: &str,
+        answers: &std::sync::mpsc::Sender<Answer>,
+    ) -> Option<String> {
+        let m = &mut self.members[member];
+        let Standing::Candidate {
+            request,
+            answered: false,
+        } = m.standing
+        else {
+            return None;
+        };
+        m.standing = Standing::Candidate {
+            request,
+            answered: true,
+        };
+        let _ = answers.send(Answer {
+            header: SwapReply {
+                request,
+                outcome: SwapOutcome::Failed.code(),
+                ..SwapReply::default()
+            },
+            text: why.to_string(),
+        });
+        Some(format!(
+            "swap: the replacement of {} failed: {why}",
+            m.role.name()
+        ))
     }
 
     /// The BS says the replacement of `p.agent` took over.
@@ -708,7 +772,7 @@ impl Cluster {
             ),
         };
         let mut request = 0;
-        if let Some(m) = self.candidate(p.agent) {
+        if let Some(m) = self.unanswered(p.agent) {
             if let Standing::Candidate { request: r, .. } = self.members[m].standing {
                 request = r;
                 self.members[m].standing = Standing::Candidate {

@@ -258,12 +258,13 @@ impl<S: Transport> Ctx<'_, S> {
             1,
         ));
         if let Some((reason, expected, got)) = pending.or_else(|| self.misfit(k, hello)) {
-            control.send(self.refusal(hello, (reason, expected, got)), &[])?;
             tracing::warn!(
                 "refused a replacement of {role}: {reason} {} where {} is expected; {role} goes on",
                 reason.show(got),
                 reason.show(expected)
             );
+            // The launcher hears of the refusal before the replacement does, so that it
+            // answers `armarl swap` with the refusal rather than with the exit that follows.
             self.progress(Progress {
                 what: ProgressWhat::SwapRefused.code(),
                 agent: k as u32,
@@ -272,6 +273,7 @@ impl<S: Transport> Ctx<'_, S> {
                 got,
                 ..Progress::default()
             })?;
+            control.send(self.refusal(hello, (reason, expected, got)), &[])?;
             return Ok(());
         }
         control.send(self.addressed(hello, Command::Accept), &[])?;
