@@ -1,0 +1,243 @@
+//! An experiment's results: the seeds aggregated per point (`aggregate.csv` per epoch for
+//! a curve, `final.csv` per series and x, from each run's final evaluation), the figure as
+//! PNG and SVG with 95% intervals and the reference policies (random, straight, heuristic,
+//! oracle) as lines, the score, and the paper's claims measured (`claims.csv`, `claims.md`).
+//! The Theorem-1 floor stays in `final.csv`, off the plot: no policy of this world can
+//! reach it within an episode.
+//!
+//! Here: reading the runs into [`Stats`] and measuring the claims; [`tables`]: the CSV and
+//! Markdown files; [`draw`]: the figure.
+//!
+//! The final and per-epoch evaluations are seeded by `seeds.eval_seed`, not by the run's
+//! seed, so a point's reference policies are the same for every seed: they are evaluated
+//! once per `(series, x)`.
+
+mod draw;
+mod tables;
+
+pub use tables::write_all;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::plot::metrics_column;
+use anyhow::Context;
+use armarl_bs_coordinator::episode::{Reference, eval_ids, final_ids, reference_totals, score};
+use armarl_bs_coordinator::positioning::floor_mse;
+
+use super::spec::{Kind, Point, Spec, show};
+use super::stats::{Summary, group};
+
+/// Each point's `(seed, final value)`s, keyed by `(series, x)`.
+pub type Finals = BTreeMap<(usize, Option<usize>), Vec<(u64, f64)>>;
+
+/// Everything the figure and the tables are drawn from.
+#[derive(Debug, Clone, Default)]
+pub struct Stats {
+    /// `(series, epoch)` → over the seeds (curves).
+    pub per_epoch: BTreeMap<(usize, usize), Summary>,
+    /// `(series, x)` → the seeds' final values.
+    pub finals: Finals,
+    /// `(series, x)` → the reference policies' values and the floor.
+    pub references: BTreeMap<(usize, Option<usize>), References>,
+    /// `(series, x)` → the seeds' scores (0 = straight, 1 = oracle).
+    pub scores: Finals,
+    /// Runs whose results are missing.
+    pub missing: usize,
+}
+
+/// The policies drawn as lines, in [`References::values`] order.
+pub const LINES: [Reference; 4] = [
+    Reference::Random,
+    Reference::Straight,
+    Reference::Heuristic,
+    Reference::Oracle,
+];
+
+/// The reference policies of one point on its final evaluation episodes, in the spec's
+/// metric, and the MSEs the score is measured between.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct References {
+    /// Random, straight, heuristic, oracle ([`LINES`]).
+    pub values: [f64; 4],
+    /// The same policies on the episodes the figure plots: a curve's points are the
+    /// per-epoch evaluations (`epochs.eval_episodes` episodes), a sweep's the final
+    /// evaluation's. The MSE is heavy-tailed (a slot with two reports or fewer can cost
+    /// thousands of m²), so a few episodes seldom hold one: a line drawn from other
+    /// episodes than the curve's would not be level with it.
+    pub lines: [f64; 4],
+    pub straight_mse: f64,
+    pub oracle_mse: f64,
+    /// Theorem 1 at Prop. 1's geometry (tables only).
+    pub floor: f64,
+}
+
+fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
+    let mut values = [f64::NAN; 4];
+    let mut lines = [f64::NAN; 4];
+    let (mut straight_mse, mut oracle_mse) = (f64::NAN, f64::NAN);
+    for ((v, line), r) in values.iter_mut().zip(lines.iter_mut()).zip(LINES) {
+        let t = reference_totals(&p.config, r, final_ids(&p.config))
+            .with_context(|| format!("evaluating the {} policy", r.name()))?;
+        *v = in_metric(spec, t.mse_m2(), t.mean_error_m());
+        *line = match spec.kind {
+            Kind::Sweep => *v,
+            Kind::Curve => {
+                let t = reference_totals(&p.config, r, eval_ids(&p.config))
+                    .with_context(|| format!("evaluating the {} policy", r.name()))?;
+                in_metric(spec, t.mse_m2(), t.mean_error_m())
+            }
+        };
+        match r {
+            Reference::Straight => straight_mse = t.mse_m2(),
+            Reference::Oracle => oracle_mse = t.mse_m2(),
+            _ => {}
+        }
+    }
+    let floor = floor_mse(&p.config).unwrap_or(f64::NAN);
+    Ok(References {
+        values,
+        lines,
+        straight_mse,
+        oracle_mse,
+        // An error in metres: Theorem 1's error, the root of its MSE.
+        floor: if spec.metric == "mse_m2" {
+            floor
+        } else {
+            floor.sqrt()
+        },
+    })
+}
+
+/// A run's final value in the spec's metric and its MSE, from its final evaluation
+/// (`final_eval.csv`); `None` for a run that has none.
+fn final_value(spec: &Spec, run: &Path) -> anyhow::Result<Option<(f64, f64)>> {
+    if !run.join(armarl_protocol::run_dir::FINAL_EVAL).exists() {
+        return Ok(None);
+    }
+    let e = crate::references::read_final_evaluation(run)?;
+    Ok(Some((in_metric(spec, e.mse_m2, e.mean_error_m), e.mse_m2)))
+}
+
+/// A value in the spec's metric from an MSE and a mean error (the spec allows `mse_m2`,
+/// `rmse_m` and `mean_error_m`).
+fn in_metric(spec: &Spec, mse: f64, mean_error: f64) -> f64 {
+    match spec.metric.as_str() {
+        "mse_m2" => mse,
+        "rmse_m" => mse.sqrt(),
+        _ => mean_error,
+    }
+}
+
+/// Reads every finished run of the spec.
+pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<Stats> {
+    let mut stats = Stats::default();
+    let mut curves: Vec<((usize, usize), f64)> = Vec::new();
+    for p in points {
+        let key = (p.series, p.x);
+        if let std::collections::btree_map::Entry::Vacant(e) = stats.references.entry(key) {
+            e.insert(references(spec, p)?);
+        }
+        let run = dir.join(&p.hash);
+        let metrics = run.join(armarl_protocol::run_dir::METRICS);
+        if !metrics.exists() {
+            stats.missing += 1;
+            continue;
+        }
+        let Some((fin, mse)) = final_value(spec, &run)? else {
+            stats.missing += 1;
+            continue;
+        };
+        let values = metrics_column(&metrics, &spec.metric)?;
+        stats.finals.entry(key).or_default().push((p.seed, fin));
+        let r = &stats.references[&key];
+        stats
+            .scores
+            .entry(key)
+            .or_default()
+            .push((p.seed, score(mse, r.straight_mse, r.oracle_mse)));
+        if spec.kind == Kind::Curve {
+            curves.extend(
+                values
+                    .iter()
+                    .enumerate()
+                    .map(|(e, &v)| ((p.series, e + 1), v)),
+            );
+        }
+    }
+    stats.per_epoch = group(curves)
+        .into_iter()
+        .map(|(k, v)| (k, Summary::of(&v)))
+        .collect();
+    Ok(stats)
+}
+
+fn x_value(spec: &Spec, x: Option<usize>) -> String {
+    match (&spec.sweep, x) {
+        (Some(s), Some(i)) => show(&s.values[i]),
+        _ => String::new(),
+    }
+}
+
+fn x_number(spec: &Spec, x: Option<usize>) -> f64 {
+    match (&spec.sweep, x) {
+        (Some(s), Some(i)) => match &s.values[i] {
+            toml::Value::Integer(v) => *v as f64,
+            toml::Value::Float(v) => *v,
+            _ => i as f64,
+        },
+        _ => 0.0,
+    }
+}
+
+/// One measured claim.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    pub what: String,
+    pub at: String,
+    pub paper_percent: f64,
+    /// `100 (a − b) / b` per seed, over the seeds both have.
+    pub ours: Option<Summary>,
+}
+
+impl Measured {
+    pub fn same_direction(&self) -> Option<bool> {
+        self.ours
+            .map(|s| s.mean.signum() == self.paper_percent.signum())
+    }
+
+    /// Whether the 95% interval excludes no difference.
+    pub fn confident(&self) -> Option<bool> {
+        self.ours
+            .filter(|s| s.n > 1)
+            .map(|s| s.ci_low > 0.0 || s.ci_high < 0.0)
+    }
+}
+
+pub fn claims(spec: &Spec, stats: &Stats) -> Vec<Measured> {
+    spec.claims
+        .iter()
+        .map(|c| {
+            let index = |v: &toml::Value| spec.series.values.iter().position(|s| s == v);
+            let x =
+                c.at.as_ref()
+                    .and_then(|at| spec.sweep.as_ref()?.values.iter().position(|v| v == at));
+            let seeds = |s: Option<usize>| -> BTreeMap<u64, f64> {
+                s.and_then(|s| stats.finals.get(&(s, x)))
+                    .map(|v| v.iter().copied().collect())
+                    .unwrap_or_default()
+            };
+            let (a, b) = (seeds(index(&c.series)), seeds(index(&c.versus)));
+            let diffs: Vec<f64> = a
+                .iter()
+                .filter_map(|(seed, va)| b.get(seed).map(|vb| 100.0 * (va - vb) / vb))
+                .collect();
+            Measured {
+                what: c.what.clone(),
+                at: c.at.as_ref().map(show).unwrap_or_default(),
+                paper_percent: c.paper_percent,
+                ours: (!diffs.is_empty()).then(|| Summary::of(&diffs)),
+            }
+        })
+        .collect()
+}
