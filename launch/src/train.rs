@@ -120,61 +120,13 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
     let c = &options.config;
     let dir = &options.out;
     let files = RunDir::new(dir);
-    let config_path = files.config();
-    if options.resume {
-        if !config_path.exists() {
-            bail!(
-                "{} is not a run folder: it has no config.toml",
-                dir.display()
-            );
-        }
-    } else {
-        let found = run_files(dir);
-        if !found.is_empty() && !options.force {
-            bail!(
-                "{} already holds a run ({}): `armarl train --resume {}` continues it; \
-                 pass --force to start a new run there, replacing its results, or choose \
-                 another --out",
-                dir.display(),
-                found.join(", "),
-                dir.display()
-            );
-        }
-        std::fs::create_dir_all(files.logs())
-            .with_context(|| format!("creating the run folder {}", dir.display()))?;
-    }
+    check_run_dir(&options)?;
     let _lock = RunLock::acquire(dir)?;
     let swept = sweep_dead_runs();
     if !swept.is_empty() {
         tracing::info!(runs = swept.len(), "removed shared memory of dead runs");
     }
-    let run_id_path = files.run_id();
-    let mut resume_epoch = None;
-    if options.resume {
-        if let Some(old) = std::fs::read_to_string(&run_id_path)
-            .ok()
-            .and_then(|s| RunId::parse(s.trim()))
-        {
-            // The dead launcher's roles stop on their parent-death signal.
-            wait_until_gone(old, Duration::from_secs(20))?;
-            remove_shared_memory(old);
-        }
-        resume_epoch = usable_epoch(c, dir)?;
-        crate::ui::append_event(
-            dir,
-            &format!(
-                "resumed after {}",
-                resume_epoch.map_or("no finished epoch".into(), |e| format!("epoch {e}"))
-            ),
-        );
-    } else {
-        std::fs::write(&config_path, c.to_toml_string())
-            .with_context(|| format!("writing {}", config_path.display()))?;
-        // A fresh run: nothing of an earlier one in this folder may be resumed from.
-        let _ = std::fs::remove_file(files.latest());
-        let _ = std::fs::remove_dir_all(files.comm_counts());
-        let _ = std::fs::remove_file(files.events());
-    }
+    let mut resume_epoch = start_or_resume(&options)?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -184,15 +136,15 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         panic: options.panic,
     };
     let mut agents = agent_specs(c, dir, resume_epoch, &[], faults)?;
-    let mut restarts_of: std::collections::BTreeMap<String, u32> = Default::default();
-    let mut restarts = 0u32;
+    let mut restarts = Restarts::default();
     loop {
         let run = RunId::fresh();
+        let run_id_path = files.run_id();
         std::fs::write(&run_id_path, format!("{run}\n"))
             .with_context(|| format!("writing {}", run_id_path.display()))?;
         let end = runtime.block_on(run_cluster(ClusterPlan {
             config: c,
-            config_path: &config_path,
+            config_path: &files.config(),
             dir,
             run,
             in_process: options.in_process,
@@ -213,35 +165,15 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
                 why,
                 restartable,
             } => {
-                let policy = restart_policy(c, &role);
-                let n = restarts_of.get(&role).copied().unwrap_or(0);
-                let backoff = policy.and_then(|p| p.backoff(n));
-                let Some(wait) = backoff.filter(|_| restartable) else {
-                    let reason = if !restartable {
-                        "it failed on its input, so starting it again would fail again".into()
-                    } else {
-                        match policy {
-                            Some(p) if n >= p.max_restarts && p.max_restarts > 0 => {
-                                format!("it was restarted {n} times already (max_restarts)")
-                            }
-                            _ => format!("{role}'s restart policy is never"),
-                        }
-                    };
-                    crate::ui::append_event(
-                        dir,
-                        &format!("{role} failed; not restarted: {reason}"),
-                    );
-                    bail!("the run failed: {why}\n(not restarted: {reason})");
-                };
-                restarts_of.insert(role.clone(), n + 1);
-                restarts += 1;
+                let wait = restarts.admit(c, dir, &role, &why, restartable)?;
                 resume_epoch = usable_epoch(c, dir)?;
                 let from = resume_epoch.map_or("from the start".into(), |e| {
                     format!("after epoch {e}'s checkpoints")
                 });
-                let first_line = why.lines().next().unwrap_or("").to_string();
+                let first_line = why.lines().next().unwrap_or("");
                 let line = format!(
-                    "restart {restarts}: {first_line}; the cluster starts again {from} in {:.1} s",
+                    "restart {}: {first_line}; the cluster starts again {from} in {:.1} s",
+                    restarts.total,
                     wait.as_secs_f64()
                 );
                 eprintln!("{line}");
@@ -251,7 +183,112 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
             }
         }
     }
-    finish(&options, restarts)
+    finish(&options, restarts.total)
+}
+
+/// Refuses an `--out` that holds a run unless the user asked to resume or replace it, and
+/// a `--resume` of a folder that holds none; creates the folder for a new run.
+fn check_run_dir(options: &TrainOptions) -> anyhow::Result<()> {
+    let dir = &options.out;
+    let files = RunDir::new(dir);
+    if options.resume {
+        if !files.config().exists() {
+            bail!(
+                "{} is not a run folder: it has no config.toml",
+                dir.display()
+            );
+        }
+        return Ok(());
+    }
+    let found = run_files(dir);
+    if !found.is_empty() && !options.force {
+        bail!(
+            "{} already holds a run ({}): `armarl train --resume {}` continues it; \
+             pass --force to start a new run there, replacing its results, or choose \
+             another --out",
+            dir.display(),
+            found.join(", "),
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(files.logs())
+        .with_context(|| format!("creating the run folder {}", dir.display()))
+}
+
+/// Resuming: waits for the dead launcher's roles to go, removes their shared memory and
+/// returns the last usable epoch. A new run: writes its config and clears what an earlier
+/// run in the folder left to resume from.
+fn start_or_resume(options: &TrainOptions) -> anyhow::Result<Option<u64>> {
+    let (c, dir) = (&options.config, &options.out);
+    let files = RunDir::new(dir);
+    if !options.resume {
+        let config_path = files.config();
+        std::fs::write(&config_path, c.to_toml_string())
+            .with_context(|| format!("writing {}", config_path.display()))?;
+        // A fresh run: nothing of an earlier one in this folder may be resumed from.
+        let _ = std::fs::remove_file(files.latest());
+        let _ = std::fs::remove_dir_all(files.comm_counts());
+        let _ = std::fs::remove_file(files.events());
+        return Ok(None);
+    }
+    if let Some(old) = std::fs::read_to_string(files.run_id())
+        .ok()
+        .and_then(|s| RunId::parse(s.trim()))
+    {
+        // The dead launcher's roles stop on their parent-death signal.
+        wait_until_gone(old, Duration::from_secs(20))?;
+        remove_shared_memory(old);
+    }
+    let resume_epoch = usable_epoch(c, dir)?;
+    crate::ui::append_event(
+        dir,
+        &format!(
+            "resumed after {}",
+            resume_epoch.map_or("no finished epoch".into(), |e| format!("epoch {e}"))
+        ),
+    );
+    Ok(resume_epoch)
+}
+
+/// The clusters started again so far, per failing role.
+#[derive(Default)]
+struct Restarts {
+    of: std::collections::BTreeMap<String, u32>,
+    total: u32,
+}
+
+impl Restarts {
+    /// How long to wait before starting the cluster again after `role` failed, within its
+    /// restart policy; the run's error when it is not started again.
+    fn admit(
+        &mut self,
+        c: &RunConfig,
+        dir: &Path,
+        role: &str,
+        why: &str,
+        restartable: bool,
+    ) -> anyhow::Result<Duration> {
+        let policy = restart_policy(c, role);
+        let n = self.of.get(role).copied().unwrap_or(0);
+        let backoff = policy.and_then(|p| p.backoff(n));
+        let Some(wait) = backoff.filter(|_| restartable) else {
+            let reason = if !restartable {
+                "it failed on its input, so starting it again would fail again".into()
+            } else {
+                match policy {
+                    Some(p) if n >= p.max_restarts && p.max_restarts > 0 => {
+                        format!("it was restarted {n} times already (max_restarts)")
+                    }
+                    _ => format!("{role}'s restart policy is never"),
+                }
+            };
+            crate::ui::append_event(dir, &format!("{role} failed; not restarted: {reason}"));
+            bail!("the run failed: {why}\n(not restarted: {reason})");
+        };
+        self.of.insert(role.to_string(), n + 1);
+        self.total += 1;
+        Ok(wait)
+    }
 }
 
 /// What in `dir` says it holds a run: its config, metrics or checkpoints.
