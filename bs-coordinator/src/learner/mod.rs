@@ -6,15 +6,19 @@
 //! - [`coordinator`]: the attention-based coordinator that turns χ histories into Ω_t.
 //! - [`mixer`]: the QMIX-style hypernetwork mixer conditioned on a state.
 //! - [`replay`]: rewards by episode id, and batch sampling.
+//! - `mixing`: which of them a scheme combines the agents' values with ([`Mixing`]);
+//! - `td`: the weighted TD loss with its targets.
 
 pub mod coordinator;
 pub mod mixer;
+mod mixing;
 pub mod replay;
+mod td;
 
 use std::path::Path;
 
 use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
-use armarl_nn::{Adam, Module, Param, Real};
+use armarl_nn::{Adam, Module, Real};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
 use armarl_protocol::contract::streams::stream;
@@ -22,9 +26,11 @@ use armarl_protocol::ids::EpisodeId;
 use armarl_protocol::wire::{episode_code, episode_from_code};
 use rand_chacha::ChaCha8Rng;
 
-use coordinator::{Coordinator, CoordinatorCache, CoordinatorConfig};
-use mixer::{Mixer, MixerCache};
+use coordinator::{CoordinatorCache, CoordinatorConfig};
+use mixer::MixerCache;
+pub use mixing::Mixing;
 use replay::Replay;
+use td::weighted_td;
 
 const INIT_DOMAIN: u64 = 0x4253_494E_4954_0001;
 const SAMPLE_DOMAIN: u64 = 0x4253_5341_4D50_0002;
@@ -68,74 +74,6 @@ impl BsConfig {
             batch: l.batch_episodes,
             buffer: l.buffer_episodes,
             seed: c.seeds.seed,
-        }
-    }
-}
-
-/// How the agents' values are combined into `Q_G`.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Mixing<T> {
-    /// `ar` and its agent ablations: the mixer conditioned on the coordinator's Ω_t.
-    Attention {
-        coordinator: Box<Coordinator<T>>,
-        mixer: Mixer<T>,
-    },
-    /// `no_transformer`: the mixer conditioned on the concatenated current χ.
-    Concat { mixer: Mixer<T> },
-    /// `vd`: `Q_G = Σ_k Q_k`.
-    Sum,
-    /// `iql`: no mixing; each agent's own TD loss on the shared reward.
-    Independent,
-}
-
-impl<T: Real> Mixing<T> {
-    pub fn new(c: &BsConfig, rng: &mut ChaCha8Rng) -> Self {
-        match c.algo {
-            Algo::Ar
-            | Algo::NoRnn
-            | Algo::NoFas
-            | Algo::Heuristic
-            | Algo::Straight
-            | Algo::Oracle
-            | Algo::OracleIndependent => Self::Attention {
-                coordinator: Box::new(Coordinator::new("coordinator", &c.shape, rng)),
-                mixer: Mixer::new("mixer", c.shape.agents, c.shape.dim, c.embed, rng),
-            },
-            Algo::NoTransformer => Self::Concat {
-                mixer: Mixer::new(
-                    "mixer",
-                    c.shape.agents,
-                    c.shape.agents * c.shape.chi_dim,
-                    c.embed,
-                    rng,
-                ),
-            },
-            Algo::Vd => Self::Sum,
-            Algo::Iql => Self::Independent,
-        }
-    }
-}
-
-impl<T: Real> Module<T> for Mixing<T> {
-    fn visit(&self, f: &mut dyn FnMut(&Param<T>)) {
-        match self {
-            Self::Attention { coordinator, mixer } => {
-                coordinator.visit(f);
-                mixer.visit(f);
-            }
-            Self::Concat { mixer } => mixer.visit(f),
-            Self::Sum | Self::Independent => {}
-        }
-    }
-
-    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param<T>)) {
-        match self {
-            Self::Attention { coordinator, mixer } => {
-                coordinator.visit_mut(f);
-                mixer.visit_mut(f);
-            }
-            Self::Concat { mixer } => mixer.visit_mut(f),
-            Self::Sum | Self::Independent => {}
         }
     }
 }
@@ -243,57 +181,6 @@ fn interleave<T: Real>(sources: &[&[T]], rows: usize, width: usize) -> Vec<T> {
     out
 }
 
-fn weight<T: Real>(diff: T, delta: T) -> T {
-    if diff < T::zero() { T::one() } else { delta }
-}
-
-/// The weighted TD loss of eq. loss_updated over rows `b·T + t`, averaged over the rows.
-struct Td<T> {
-    loss: f64,
-    /// `∂loss/∂q` per row.
-    grad: Vec<T>,
-    mean_q: f64,
-    mean_target: f64,
-}
-
-/// `mean_n w_n (q_n − y_n)²` with `y = r + γ·q_next_target` within an episode (the last slot
-/// is terminal) and `w = 1` where `q − y < 0`, else `δ`.
-fn weighted_td<T: Real>(
-    q: &[T],
-    q_target: &[T],
-    rewards: &[T],
-    slots: usize,
-    gamma: T,
-    delta: T,
-) -> Td<T> {
-    let rows = q.len();
-    let scale = T::of(2.0 / rows as f64);
-    let mut td = Td {
-        loss: 0.0,
-        grad: vec![T::zero(); rows],
-        mean_q: 0.0,
-        mean_target: 0.0,
-    };
-    for n in 0..rows {
-        let y = if (n % slots) + 1 < slots {
-            rewards[n] + gamma * q_target[n + 1]
-        } else {
-            rewards[n]
-        };
-        let diff = q[n] - y;
-        let w = weight(diff, delta);
-        td.loss += (w * diff * diff).as_f64();
-        td.grad[n] = scale * w * diff;
-        td.mean_q += q[n].as_f64();
-        td.mean_target += y.as_f64();
-    }
-    let n = rows as f64;
-    td.loss /= n;
-    td.mean_q /= n;
-    td.mean_target /= n;
-    td
-}
-
 impl<T: Real> BsLearner<T> {
     pub fn new(config: BsConfig) -> Self {
         let mut rng = stream(config.seed, INIT_DOMAIN, 0, 0);
@@ -362,11 +249,7 @@ impl<T: Real> BsLearner<T> {
         rewards: &[T],
         agents: &[AgentBatch<'_, T>],
     ) -> Result<LossOutput<T>, BsError> {
-        let (k, h, t) = (
-            self.config.shape.agents,
-            self.config.shape.chi_dim,
-            self.config.shape.slots,
-        );
+        let (h, t) = (self.config.shape.chi_dim, self.config.shape.slots);
         let rows = rewards.len();
         self.check(agents, rows)?;
         let batch = rows / t;
@@ -383,40 +266,74 @@ impl<T: Real> BsLearner<T> {
             1,
         );
         self.online.zero_grad();
-
         if let Mixing::Independent = self.online {
-            // Each agent's own TD loss on the shared reward, averaged over agents.
-            let mut out = LossOutput {
-                loss: 0.0,
-                dq: Vec::with_capacity(k),
-                dchi: vec![vec![T::zero(); rows * h]; k],
-                mean_q: 0.0,
-                mean_target: 0.0,
-            };
-            let share = T::of(1.0 / k as f64);
-            for a in 0..k {
-                let qa: Vec<T> = (0..rows).map(|n| q[n * k + a]).collect();
-                let qta: Vec<T> = (0..rows).map(|n| qt[n * k + a]).collect();
-                let td = weighted_td(&qa, &qta, rewards, t, gamma, delta);
-                out.loss += td.loss / k as f64;
-                out.mean_q += td.mean_q / k as f64;
-                out.mean_target += td.mean_target / k as f64;
-                out.dq
-                    .push(td.grad.into_iter().map(|g| g * share).collect());
-            }
-            return Ok(out);
+            return Ok(self.independent_loss(&q, &qt, rewards));
         }
-
         let tokens = interleave(&agents.iter().map(|a| a.chi).collect::<Vec<_>>(), rows, h);
         let tokens_t = interleave(
             &agents.iter().map(|a| a.chi_target).collect::<Vec<_>>(),
             rows,
             h,
         );
-        // Q_G online and target.
+        let (q_g, q_g_t, omega) = self.mix(&q, &qt, &tokens, &tokens_t, batch, rows);
+        let td = weighted_td(&q_g, &q_g_t, rewards, t, gamma, delta);
+        let (dq_flat, dchi_flat) = self.unmix(&q, &tokens, &omega, &td.grad, rows);
+        let (dq, dchi) = self.per_agent(&dq_flat, &dchi_flat, rows);
+        Ok(LossOutput {
+            loss: td.loss,
+            dq,
+            dchi,
+            mean_q: td.mean_q,
+            mean_target: td.mean_target,
+        })
+    }
+
+    /// Independent Q: each agent's own TD loss on the shared reward, averaged over agents.
+    fn independent_loss(&self, q: &[T], qt: &[T], rewards: &[T]) -> LossOutput<T> {
+        let (k, h, t) = (
+            self.config.shape.agents,
+            self.config.shape.chi_dim,
+            self.config.shape.slots,
+        );
+        let rows = rewards.len();
+        let gamma = T::of(self.config.gamma);
+        let delta = T::of(self.config.delta);
+        let mut out = LossOutput {
+            loss: 0.0,
+            dq: Vec::with_capacity(k),
+            dchi: vec![vec![T::zero(); rows * h]; k],
+            mean_q: 0.0,
+            mean_target: 0.0,
+        };
+        let share = T::of(1.0 / k as f64);
+        for a in 0..k {
+            let qa: Vec<T> = (0..rows).map(|n| q[n * k + a]).collect();
+            let qta: Vec<T> = (0..rows).map(|n| qt[n * k + a]).collect();
+            let td = weighted_td(&qa, &qta, rewards, t, gamma, delta);
+            out.loss += td.loss / k as f64;
+            out.mean_q += td.mean_q / k as f64;
+            out.mean_target += td.mean_target / k as f64;
+            out.dq
+                .push(td.grad.into_iter().map(|g| g * share).collect());
+        }
+        out
+    }
+
+    /// `Q_G`, online and target, from the agents' Q values (`q`, `qt`) and tokens
+    /// (`tokens`, `tokens_t`), each row's agents side by side; and the coordinator's
+    /// weights ω (empty unless it attends).
+    fn mix(
+        &mut self,
+        q: &[T],
+        qt: &[T],
+        tokens: &[T],
+        tokens_t: &[T],
+        batch: usize,
+        rows: usize,
+    ) -> (Vec<T>, Vec<T>, Vec<T>) {
+        let k = self.config.shape.agents;
         let caches = &mut self.caches;
-        let mut omega = Vec::new();
-        let (q_g, q_g_t) = match (&self.online, &self.target) {
+        match (&self.online, &self.target) {
             (
                 Mixing::Attention { coordinator, mixer },
                 Mixing::Attention {
@@ -424,17 +341,16 @@ impl<T: Real> BsLearner<T> {
                     mixer: tm,
                 },
             ) => {
-                omega = coordinator.forward(&tokens, batch, &mut caches.coordinator);
-                let q_g = mixer.forward(&q, &omega, rows, &mut caches.mixer);
-                let omega_t = tc.forward(&tokens_t, batch, &mut caches.coordinator_target);
-                (
-                    q_g,
-                    tm.forward(&qt, &omega_t, rows, &mut caches.mixer_target),
-                )
+                let omega = coordinator.forward(tokens, batch, &mut caches.coordinator);
+                let q_g = mixer.forward(q, &omega, rows, &mut caches.mixer);
+                let omega_t = tc.forward(tokens_t, batch, &mut caches.coordinator_target);
+                let q_g_t = tm.forward(qt, &omega_t, rows, &mut caches.mixer_target);
+                (q_g, q_g_t, omega)
             }
             (Mixing::Concat { mixer }, Mixing::Concat { mixer: tm }) => (
-                mixer.forward(&q, &tokens, rows, &mut caches.mixer),
-                tm.forward(&qt, &tokens_t, rows, &mut caches.mixer_target),
+                mixer.forward(q, tokens, rows, &mut caches.mixer),
+                tm.forward(qt, tokens_t, rows, &mut caches.mixer_target),
+                Vec::new(),
             ),
             _ => {
                 let sum = |v: &[T]| -> Vec<T> {
@@ -442,21 +358,30 @@ impl<T: Real> BsLearner<T> {
                         .map(|c| c.iter().fold(T::zero(), |s, &x| s + x))
                         .collect()
                 };
-                (sum(&q), sum(&qt))
+                (sum(q), sum(qt), Vec::new())
             }
-        };
-        let td = weighted_td(&q_g, &q_g_t, rewards, t, gamma, delta);
-        let d_qg = td.grad;
-        // Back to the agents.
-        let (dq_flat, dchi_flat) = match &mut self.online {
+        }
+    }
+
+    /// Back from `dL/dQ_G` to each row's agents: `(dL/dQ, dL/dχ)`, agents side by side.
+    fn unmix(
+        &mut self,
+        q: &[T],
+        tokens: &[T],
+        omega: &[T],
+        d_qg: &[T],
+        rows: usize,
+    ) -> (Vec<T>, Vec<T>) {
+        let (k, h) = (self.config.shape.agents, self.config.shape.chi_dim);
+        match &mut self.online {
             Mixing::Attention { coordinator, mixer } => {
-                let (dq, d_omega) = mixer.backward(&q, &omega, &self.caches.mixer, &d_qg);
+                let (dq, d_omega) = mixer.backward(q, omega, &self.caches.mixer, d_qg);
                 (
                     dq,
-                    coordinator.backward(&tokens, &self.caches.coordinator, &d_omega),
+                    coordinator.backward(tokens, &self.caches.coordinator, &d_omega),
                 )
             }
-            Mixing::Concat { mixer } => mixer.backward(&q, &tokens, &self.caches.mixer, &d_qg),
+            Mixing::Concat { mixer } => mixer.backward(q, tokens, &self.caches.mixer, d_qg),
             _ => {
                 let dq: Vec<T> = d_qg
                     .iter()
@@ -464,7 +389,12 @@ impl<T: Real> BsLearner<T> {
                     .collect();
                 (dq, vec![T::zero(); rows * k * h])
             }
-        };
+        }
+    }
+
+    /// The gradients split by agent: `(dq[a], dchi[a])` for each agent `a`.
+    fn per_agent(&self, dq_flat: &[T], dchi_flat: &[T], rows: usize) -> (Vec<Vec<T>>, Vec<Vec<T>>) {
+        let (k, h) = (self.config.shape.agents, self.config.shape.chi_dim);
         let mut dq = vec![vec![T::zero(); rows]; k];
         let mut dchi = vec![vec![T::zero(); rows * h]; k];
         for n in 0..rows {
@@ -474,13 +404,7 @@ impl<T: Real> BsLearner<T> {
                     .copy_from_slice(&dchi_flat[(n * k + a) * h..(n * k + a + 1) * h]);
             }
         }
-        Ok(LossOutput {
-            loss: td.loss,
-            dq,
-            dchi,
-            mean_q: td.mean_q,
-            mean_target: td.mean_target,
-        })
+        (dq, dchi)
     }
 
     /// One update on episodes `ids`: loss, BS step, and the agents' gradients. A
