@@ -231,9 +231,8 @@ struct Session<'a, S: Transport> {
     box_size: Vec3,
     /// This UAV's number of actions.
     actions: u64,
-    /// Slots per episode, χ's size.
-    slots: usize,
-    hidden: usize,
+    /// The run's config (an update's shape comes from it).
+    config: &'a RunConfig,
 }
 
 /// Runs agent `options.index` until the BS says stop.
@@ -308,8 +307,7 @@ pub fn run<S: Transport>(
         box_min,
         box_size: Vec3::from(c.geometry.box_max) - box_min,
         actions,
-        slots: t,
-        hidden: h,
+        config: c,
     };
     loop {
         let active = session.active;

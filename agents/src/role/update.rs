@@ -4,8 +4,8 @@
 use std::time::Instant;
 
 use armarl_protocol::transport::Transport;
-use armarl_protocol::wire::agent_to_bs::{TensorParts, Tensors};
-use armarl_protocol::wire::bs_to_agent::{UpdateRequest, gradients_len, split_gradients};
+use armarl_protocol::wire::agent_to_bs::TensorParts;
+use armarl_protocol::wire::bs_to_agent::UpdateRequest;
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::{WireError, episode_from_code};
 
@@ -35,7 +35,7 @@ impl<S: Transport> Session<'_, S> {
             );
         }
         let ids: Vec<_> = codes.iter().map(|&c| episode_from_code(c)).collect();
-        let (b, t, h) = (ids.len(), self.slots, self.hidden);
+        let want = UpdateShape::new(self.config, req.update, ids.len());
         let t0 = Instant::now();
         let mut out = agent.update_forward(&ids)?;
         if options.poison_update == Some(req.update) {
@@ -45,14 +45,7 @@ impl<S: Transport> Session<'_, S> {
         self.forward_s += t0.elapsed().as_secs_f64();
         let ports = self.ports;
         ports.tensors.send(
-            Tensors {
-                stamp: self.stamp,
-                update: req.update,
-                batch: b as u32,
-                slots: t as u32,
-                chi: h as u32,
-                _pad: 0,
-            },
+            want.tensors(self.stamp),
             &TensorParts {
                 q_taken: &out.q_taken,
                 chi: &out.chi,
@@ -61,12 +54,6 @@ impl<S: Transport> Session<'_, S> {
             }
             .parts(),
         )?;
-        let want = UpdateShape {
-            update: req.update,
-            batch: b,
-            slots: t,
-            chi: h,
-        };
         let run = self.run;
         let grads = self.waiter.wait(
             || format!("the BS's gradients of update {}", req.update),
@@ -89,11 +76,12 @@ impl<S: Transport> Session<'_, S> {
             return Ok(());
         }
         let payload = grads.payload();
-        let (dq, dchi) =
-            split_gradients(payload, b, t, h).ok_or_else(|| WireError::PayloadLength {
+        let (dq, dchi) = want
+            .split_gradients(payload)
+            .ok_or_else(|| WireError::PayloadLength {
                 service: ports.grads.name().into(),
                 got: payload.len(),
-                expected: gradients_len(b, t, h),
+                expected: want.gradients_len(),
             })?;
         let t1 = Instant::now();
         agent.update_backward(dq, dchi)?;

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use armarl_protocol::ids::EpisodeId;
 use armarl_protocol::transport::{Sample, Transport};
-use armarl_protocol::wire::agent_to_bs::{TensorParts, Tensors};
+use armarl_protocol::wire::agent_to_bs::Tensors;
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
 use armarl_protocol::wire::episode_code;
 use armarl_protocol::wire::validate::{self, UpdateShape};
@@ -28,7 +28,6 @@ impl<S: Transport> Ctx<'_, S> {
         update_no: u64,
         clock: &mut Clock,
     ) -> Result<Option<f64>, BsRoleError> {
-        let (t, h) = (self.c.motion.episode_slots, self.c.learning.hidden);
         let ports = self.ports;
         let b = ids.len();
         let codes: Vec<u64> = ids.iter().map(|&id| episode_code(id)).collect();
@@ -42,19 +41,14 @@ impl<S: Transport> Ctx<'_, S> {
             &[&codes],
         )?;
         let t0 = Instant::now();
-        let want = UpdateShape {
-            update: update_no,
-            batch: b,
-            slots: t,
-            chi: h,
-        };
+        let want = UpdateShape::new(self.c, update_no, b);
         let (samples, finite) = self.tensors(want)?;
         clock.wait_agents += t0.elapsed();
         let t1 = Instant::now();
         // Each payload was checked to hold exactly its parts (validate::tensors).
         let batches: Vec<AgentBatch<'_, f32>> = samples
             .iter()
-            .filter_map(|s| TensorParts::split(s.payload(), b, t, h))
+            .filter_map(|s| want.split_tensors(s.payload()))
             .collect();
         let upd = match learner.update(ids, &batches) {
             Ok(u) => Some(u),
@@ -119,14 +113,7 @@ impl<S: Transport> Ctx<'_, S> {
         want: UpdateShape,
         upd: Option<&BsUpdate<f32>>,
     ) -> Result<(), BsRoleError> {
-        let header = Gradients {
-            stamp: self.stamp,
-            update: want.update,
-            batch: want.batch as u32,
-            slots: want.slots as u32,
-            chi: want.chi as u32,
-            ..Gradients::default()
-        };
+        let header = want.gradients(self.stamp);
         for (i, a) in self.ports.agents.iter().enumerate() {
             match upd {
                 Some(u) => a.grads.send(

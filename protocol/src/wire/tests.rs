@@ -92,6 +92,43 @@ fn a_tensor_or_gradient_payload_splits_into_its_parts_in_the_order_the_sender_pu
 }
 
 #[test]
+fn the_headers_an_update_shape_builds_pass_the_checks_of_that_shape_and_only_of_it() {
+    let c = crate::RunConfig::default_preset();
+    let run = RunId(7);
+    let want = validate::UpdateShape::new(&c, 3, 2);
+    assert_eq!(
+        (want.update, want.batch, want.slots, want.chi),
+        (3, 2, c.motion.episode_slots, c.learning.hidden)
+    );
+    let tensors = vec![0.5f32; agent_to_bs::tensors_len(2, want.slots, want.chi)];
+    let header = want.tensors(Stamp::new(run, Sender::Agent(1)));
+    assert_eq!(
+        validate::tensors("t", &header, &tensors, run, 1, want),
+        Ok(true)
+    );
+    let next = validate::UpdateShape { update: 4, ..want };
+    assert!(validate::tensors("t", &header, &tensors, run, 1, next).is_err());
+    let parts = want.split_tensors(&tensors).unwrap();
+    assert_eq!(parts.parts().concat(), tensors);
+
+    let grads = vec![0.25f32; want.gradients_len()];
+    let header = want.gradients(Stamp::new(run, Sender::Bs));
+    assert_eq!((header.sync_targets, header.skipped), (0, 0));
+    assert!(validate::gradients("g", &header, &grads, run, want).is_ok());
+    let wider = validate::UpdateShape {
+        chi: want.chi + 1,
+        ..want
+    };
+    assert!(validate::gradients("g", &header, &grads, run, wider).is_err());
+    let (dq, dchi) = want.split_gradients(&grads).unwrap();
+    assert_eq!(
+        (dq.len(), dchi.len()),
+        (2 * want.slots, 2 * want.slots * want.chi)
+    );
+    assert_eq!(want.split_gradients(&grads[1..]), None);
+}
+
+#[test]
 fn the_header_layouts_are_pinned_to_the_protocol_version() {
     let built = layouts().join("\n") + "\n";
     assert_eq!(

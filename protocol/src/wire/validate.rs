@@ -1,4 +1,4 @@
-use super::agent_to_bs::{Tensors, tensors_len};
+use super::agent_to_bs::{TensorParts, Tensors, tensors_len};
 use super::agent_to_world::Action;
 use super::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
 use super::membership::{Control, Status};
@@ -250,6 +250,60 @@ pub struct UpdateShape {
     pub batch: usize,
     pub slots: usize,
     pub chi: usize,
+}
+
+impl UpdateShape {
+    /// Update `update` on `batch` episodes of a run on `c`: each episode has
+    /// `motion.episode_slots` slots and χ is the GRU's hidden state (`learning.hidden`).
+    pub fn new(c: &crate::RunConfig, update: u64, batch: usize) -> Self {
+        Self {
+            update,
+            batch,
+            slots: c.motion.episode_slots,
+            chi: c.learning.hidden,
+        }
+    }
+
+    /// The header of an agent's tensors of this update.
+    pub fn tensors(&self, stamp: Stamp) -> Tensors {
+        Tensors {
+            stamp,
+            update: self.update,
+            batch: self.batch as u32,
+            slots: self.slots as u32,
+            chi: self.chi as u32,
+            _pad: 0,
+        }
+    }
+
+    /// The parts of an agent's tensors payload of this shape; None unless it holds exactly
+    /// [`tensors_len`] values.
+    pub fn split_tensors<'a, T>(&self, payload: &'a [T]) -> Option<TensorParts<'a, T>> {
+        TensorParts::split(payload, self.batch, self.slots, self.chi)
+    }
+
+    /// `∂L/∂Q` and `∂L/∂χ` of a gradients payload of this shape; None unless it holds
+    /// exactly [`gradients_len`] values.
+    pub fn split_gradients<'a, T>(&self, payload: &'a [T]) -> Option<(&'a [T], &'a [T])> {
+        super::bs_to_agent::split_gradients(payload, self.batch, self.slots, self.chi)
+    }
+
+    /// The values in a gradients payload of this shape.
+    pub fn gradients_len(&self) -> usize {
+        gradients_len(self.batch, self.slots, self.chi)
+    }
+
+    /// The header of the BS's gradients of this update (a step, no target sync).
+    pub fn gradients(&self, stamp: Stamp) -> Gradients {
+        Gradients {
+            stamp,
+            update: self.update,
+            batch: self.batch as u32,
+            slots: self.slots as u32,
+            chi: self.chi as u32,
+            ..Gradients::default()
+        }
+    }
 }
 
 fn shape(
