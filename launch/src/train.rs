@@ -13,7 +13,7 @@ use armarl_agents::role::{AgentKind, checkpoint_kind, checkpoint_path};
 use armarl_bs_coordinator::role::{checkpoint_path as bs_checkpoint_path, latest_epoch};
 use armarl_nn::checkpoint::{Checkpoint, epoch_dir};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::{Algo, RestartPolicy};
+use armarl_protocol::config::RestartPolicy;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::{self, RunDir};
 
@@ -307,7 +307,8 @@ fn epoch_files(c: &RunConfig, dir: &Path, epoch: u64) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = (0..c.uav_count())
         .map(|k| checkpoint_path(&checkpoints, epoch, k))
         .collect();
-    if c.learning.algo != Algo::Heuristic {
+    // A reference policy has no BS learner to save.
+    if c.learning.algo.learns() {
         files.push(bs_checkpoint_path(&checkpoints, epoch));
     }
     files

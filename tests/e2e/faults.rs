@@ -260,6 +260,59 @@ fn a_killed_launcher_is_resumed_to_identical_metrics() {
 }
 
 #[test]
+fn a_reference_policy_run_whose_launcher_is_killed_resumes_from_its_last_epoch() {
+    // A reference policy has no BS learner, so its epochs have no BS checkpoint; the
+    // resume must find them complete all the same.
+    const REF_EPOCHS: usize = 6;
+    let dir = TempDir::new("faults-reference-resume");
+    let file = dir.write(
+        "straight.toml",
+        &SmallConfig {
+            epochs: REF_EPOCHS,
+            train: 20,
+            eval: 5,
+            ..SmallConfig::default()
+        }
+        .toml(),
+    );
+    let run = |out: &Path| {
+        Command::new(armarl_bin())
+            .args(["train", "--quiet", "--algo", "straight", "--config"])
+            .arg(&file)
+            .arg("--out")
+            .arg(out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("armarl starts")
+    };
+    let whole = dir.path().join("whole");
+    ok(&wait_with_deadline(run(&whole), Duration::from_secs(300)));
+    let out = dir.path().join("killed");
+    let mut child = run(&out);
+    wait_until(
+        "an epoch of the straight policy",
+        Duration::from_secs(120),
+        || rows(&out) >= 1,
+    );
+    child.kill().expect("SIGKILL the launcher");
+    let _ = child.wait();
+    let kept = rows(&out);
+    assert!(kept < REF_EPOCHS, "the run had ended before the kill");
+    let resumed = Command::new(armarl_bin())
+        .args(["train", "--quiet", "--resume"])
+        .arg(&out)
+        .output()
+        .expect("armarl starts");
+    ok(&resumed);
+    assert_eq!(
+        read(&out.join("metrics.csv")),
+        read(&whole.join("metrics.csv"))
+    );
+    assert!(read(&out.join("events.log")).contains("resumed after epoch"));
+}
+
+#[test]
 fn swapping_agent_2_to_mlp_continues_the_run_and_a_misfit_changes_nothing() {
     let reference = reference();
     let dir = TempDir::new("faults-swap");
