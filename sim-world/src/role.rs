@@ -18,7 +18,7 @@ use armarl_protocol::wire::world_to_agent::{NO_ADVICE, Observation};
 use armarl_protocol::wire::world_to_bs::{Report, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, WireError, episode_from_code, names, validate};
 
-use crate::{World, WorldParams};
+use crate::{SlotOutcome, World, WorldParams};
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorldRoleError {
@@ -171,90 +171,121 @@ fn run_episode<S: Transport>(
         },
         &[],
     )?;
-    let k = ports.obs.len();
-    let mut actions = vec![None; k];
     let mut payload = Vec::new();
     while !world.is_done() {
         let slot = world.slot();
-        let last = u32::from(slot + 1 == world.params().episode_slots);
         let plan = planner.as_mut().map(|p| p.plan(world));
-        for (i, out) in ports.obs.iter().enumerate() {
-            obs_buf.resize(world.observation_len(i), 0.0);
-            world.observe(i, obs_buf);
-            out.send(
-                Observation {
-                    stamp,
-                    episode,
-                    slot: slot as u32,
-                    last,
-                    advice: plan.as_ref().map_or(NO_ADVICE, |p| p[i]),
-                },
-                &[obs_buf],
-            )?;
-        }
-        actions.iter_mut().for_each(|a| *a = None);
-        waiter.wait(
-            || format!("the agents' actions for slot {slot}"),
-            || {
-                for (i, inbox) in ports.actions.iter().enumerate() {
-                    if actions[i].is_some() {
-                        continue;
-                    }
-                    if let Some(sample) = inbox.try_recv()? {
-                        let a = *sample.user_header();
-                        let checked = validate::action(
-                            inbox.name(),
-                            &a,
-                            run,
-                            i,
-                            (episode, slot as u32),
-                            world.params().actions.count(i) as u64,
-                        );
-                        match checked {
-                            Ok(()) => actions[i] = Some(a.action),
-                            Err(e) => tracing::warn!("dropped an action: {e}"),
-                        }
-                    }
-                }
-                Ok::<_, TransportError>(actions.iter().all(Option::is_some).then_some(()))
-            },
-        )?;
-        let chosen: Vec<u64> = actions.iter().map(|a| a.unwrap_or_default()).collect();
+        send_observations(ports, world, plan.as_deref(), (stamp, episode), obs_buf)?;
+        let chosen = collect_actions(ports, world, waiter, (run, episode))?;
         let out = world
             .step(&chosen)
             .map_err(|source| WorldRoleError::Step { slot, source })?;
-        payload.clear();
-        let mut delivered = 0;
-        for r in out.delivered() {
-            delivered += 1;
-            payload.push(Report {
-                agent: r.agent as u32,
-                _pad: 0,
-                range_m: r.estimate_m,
-                position: r.position.into(),
-                sigma_m: r.sigma_m,
-            });
-        }
-        ports.reports.send(
-            SlotReports {
+        send_slot(ports, (stamp, episode), slot, &out, &mut payload)?;
+    }
+    tracing::debug!(episode = ?episode_from_code(episode), "episode done");
+    Ok(())
+}
+
+/// Each agent's observation of the current slot, with the oracle's advice when it plans.
+fn send_observations<S: Transport>(
+    ports: &Ports<S>,
+    world: &World,
+    plan: Option<&[u64]>,
+    (stamp, episode): (Stamp, u64),
+    obs_buf: &mut Vec<f32>,
+) -> Result<(), WorldRoleError> {
+    let slot = world.slot();
+    let last = u32::from(slot + 1 == world.params().episode_slots);
+    for (i, out) in ports.obs.iter().enumerate() {
+        obs_buf.resize(world.observation_len(i), 0.0);
+        world.observe(i, obs_buf);
+        out.send(
+            Observation {
                 stamp,
                 episode,
                 slot: slot as u32,
-                what: ReportsWhat::Slot.code(),
-                delivered,
-                missed: out.violations.deadline,
-                violations: out.violations.total(),
-                done: u32::from(out.done),
-                active: out.active_position.into(),
-                truth: out.truth.into(),
-                predicted_mse_m2: out.geometry.predicted_mse_m2.unwrap_or(-1.0),
-                active_to_target_m: out.geometry.active_to_target_m,
-                passive_to_target_m: out.geometry.passive_to_target_m,
-                passive_to_bs_m: out.geometry.passive_to_bs_m,
+                last,
+                advice: plan.map_or(NO_ADVICE, |p| p[i]),
             },
-            &[&payload],
+            &[obs_buf],
         )?;
     }
-    tracing::debug!(episode = ?episode_from_code(episode), "episode done");
+    Ok(())
+}
+
+/// Every agent's action for the current slot, each checked; a bad one is dropped and
+/// waited for again.
+fn collect_actions<S: Transport>(
+    ports: &Ports<S>,
+    world: &World,
+    waiter: &Waiter<'_, S>,
+    (run, episode): (RunId, u64),
+) -> Result<Vec<u64>, WorldRoleError> {
+    let slot = world.slot();
+    let mut actions = vec![None; ports.actions.len()];
+    waiter.wait(
+        || format!("the agents' actions for slot {slot}"),
+        || {
+            for (i, inbox) in ports.actions.iter().enumerate() {
+                if actions[i].is_some() {
+                    continue;
+                }
+                if let Some(sample) = inbox.try_recv()? {
+                    let a = *sample.user_header();
+                    let checked = validate::action(
+                        inbox.name(),
+                        &a,
+                        run,
+                        i,
+                        (episode, slot as u32),
+                        world.params().actions.count(i) as u64,
+                    );
+                    match checked {
+                        Ok(()) => actions[i] = Some(a.action),
+                        Err(e) => tracing::warn!("dropped an action: {e}"),
+                    }
+                }
+            }
+            Ok::<_, TransportError>(actions.iter().all(Option::is_some).then_some(()))
+        },
+    )?;
+    Ok(actions.iter().map(|a| a.unwrap_or_default()).collect())
+}
+
+/// The slot's delivered reports and what the BS learns from the world about it.
+fn send_slot<S: Transport>(
+    ports: &Ports<S>,
+    (stamp, episode): (Stamp, u64),
+    slot: usize,
+    out: &SlotOutcome,
+    payload: &mut Vec<Report>,
+) -> Result<(), WorldRoleError> {
+    payload.clear();
+    payload.extend(out.delivered().map(|r| Report {
+        agent: r.agent as u32,
+        _pad: 0,
+        range_m: r.estimate_m,
+        position: r.position.into(),
+        sigma_m: r.sigma_m,
+    }));
+    ports.reports.send(
+        SlotReports {
+            stamp,
+            episode,
+            slot: slot as u32,
+            what: ReportsWhat::Slot.code(),
+            delivered: payload.len() as u32,
+            missed: out.violations.deadline,
+            violations: out.violations.total(),
+            done: u32::from(out.done),
+            active: out.active_position.into(),
+            truth: out.truth.into(),
+            predicted_mse_m2: out.geometry.predicted_mse_m2.unwrap_or(-1.0),
+            active_to_target_m: out.geometry.active_to_target_m,
+            passive_to_target_m: out.geometry.passive_to_target_m,
+            passive_to_bs_m: out.geometry.passive_to_bs_m,
+        },
+        &[payload],
+    )?;
     Ok(())
 }

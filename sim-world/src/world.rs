@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::constraints::{ConstraintSet, Violations};
 use crate::link::{LinkModel, SlotChannel, shadowing_correlation};
-use crate::motion::{ActionError, ActionSpace, Moves, UavState, Vec3};
+use crate::motion::{Action, ActionError, ActionSpace, Moves, UavState, Vec3};
 use crate::observe::{Features, ObservationLayout};
 use crate::sensing::SensingModel;
 use crate::streams::EpisodeStreams;
@@ -307,9 +307,38 @@ impl World {
 
     /// Plays one slot with one action per controlled UAV (index k = agent k).
     pub fn step(&mut self, actions: &[u64]) -> Result<SlotOutcome, StepError> {
+        let decoded = self.decode(actions)?;
+        let active = self.state.uavs[0].position;
+        let truth = self.state.target.position;
+        let (reports, mut violations) = self.reports(&decoded);
+        self.advance(&decoded);
         let p = &self.params;
         let s = &mut self.state;
-        if s.slot >= p.episode_slots {
+        // The geometry constraints are checked at t+1.
+        let positions: Vec<Vec3> = s.uavs.iter().map(|u| u.position).collect();
+        let geometry = p.constraints.check(&positions, s.target.position);
+        violations.target_distance = geometry.target_distance;
+        violations.separation = geometry.separation;
+        violations.out_of_box = geometry.out_of_box;
+        let geometry = slot_geometry(active, &reports, truth, p.bs);
+        let slot = s.slot;
+        s.slot += 1;
+        draw_slot(p, s);
+        Ok(SlotOutcome {
+            slot,
+            active_position: active,
+            reports,
+            truth,
+            violations,
+            done: s.slot >= p.episode_slots,
+            geometry,
+        })
+    }
+
+    /// Each UAV's action, checked against the slot and the action space.
+    fn decode(&self, actions: &[u64]) -> Result<Vec<Action>, StepError> {
+        let p = &self.params;
+        if self.state.slot >= p.episode_slots {
             return Err(StepError::EpisodeOver {
                 slots: p.episode_slots,
             });
@@ -324,8 +353,14 @@ impl World {
         for (k, &a) in actions.iter().enumerate() {
             decoded.push(p.actions.decode(k, a)?);
         }
+        Ok(decoded)
+    }
 
-        // Reports of slot t on the chosen ports over slot t's channel.
+    /// The reports of this slot on the chosen ports over this slot's channel, and the
+    /// deadlines they miss.
+    fn reports(&mut self, decoded: &[Action]) -> (Vec<Report>, Violations) {
+        let p = &self.params;
+        let s = &mut self.state;
         let active = s.uavs[0].position;
         let truth = s.target.position;
         let d0 = (active - truth).norm();
@@ -361,9 +396,15 @@ impl World {
             s.last_estimate_m[i] = estimate;
             s.last_delivered[i] = delivered;
         }
+        (reports, violations)
+    }
 
-        // Everything moves; the geometry constraints are checked at t+1.
-        for (uav, action) in s.uavs.iter_mut().zip(&decoded) {
+    /// Everything moves: the UAVs by their actions, the target on its path, the shadowing
+    /// by its AR(1) step.
+    fn advance(&mut self, decoded: &[Action]) {
+        let p = &self.params;
+        let s = &mut self.state;
+        for (uav, action) in s.uavs.iter_mut().zip(decoded) {
             *uav = p.actions.apply(uav, *action, p.uav_speed, p.slot_s);
         }
         let u: f64 = s.streams.target.random();
@@ -373,43 +414,22 @@ impl World {
             let w: f64 = StandardNormal.sample(&mut s.streams.shadowing);
             *k = p.shadowing_a * *k + innovation * w;
         }
-        let positions: Vec<Vec3> = s.uavs.iter().map(|u| u.position).collect();
-        let geometry = p.constraints.check(&positions, s.target.position);
-        violations.target_distance = geometry.target_distance;
-        violations.separation = geometry.separation;
-        violations.out_of_box = geometry.out_of_box;
+    }
+}
 
-        let n = reports.len().max(1) as f64;
-        let geometry = SlotGeometry {
-            predicted_mse_m2: crate::geometry::predicted_mse(
-                active,
-                reports.iter().map(|r| (r.position, r.sigma_m)),
-                truth,
-            ),
-            active_to_target_m: d0,
-            passive_to_target_m: reports
-                .iter()
-                .map(|r| (r.position - truth).norm())
-                .sum::<f64>()
-                / n,
-            passive_to_bs_m: reports
-                .iter()
-                .map(|r| (r.position - p.bs).norm())
-                .sum::<f64>()
-                / n,
-        };
-        let slot = s.slot;
-        s.slot += 1;
-        draw_slot(p, s);
-        Ok(SlotOutcome {
-            slot,
-            active_position: active,
-            reports,
+/// The slot's geometry at the positions the reports were made from.
+fn slot_geometry(active: Vec3, reports: &[Report], truth: Vec3, bs: Vec3) -> SlotGeometry {
+    let n = reports.len().max(1) as f64;
+    let mean = |d: &dyn Fn(&Report) -> f64| reports.iter().map(d).sum::<f64>() / n;
+    SlotGeometry {
+        predicted_mse_m2: crate::geometry::predicted_mse(
+            active,
+            reports.iter().map(|r| (r.position, r.sigma_m)),
             truth,
-            violations,
-            done: s.slot >= p.episode_slots,
-            geometry,
-        })
+        ),
+        active_to_target_m: (active - truth).norm(),
+        passive_to_target_m: mean(&|r| (r.position - truth).norm()),
+        passive_to_bs_m: mean(&|r| (r.position - bs).norm()),
     }
 }
 
