@@ -4,6 +4,24 @@
 //!
 //! Generic over the iceoryx2 service type: `ipc::Service` between processes,
 //! `local::Service` between the threads of one process — the roles do not know which.
+//!
+//! Here: the errors, the stop flag, a role's [`Wire`] (its node, the services it opens);
+//! `mailbox`: the [`Outbox`] and [`Inbox`] of one service; `wait`: waiting in a WaitSet
+//! with a deadline; `census`: the run's nodes, alive and dead; `comm`: the send counts.
+
+mod census;
+mod comm;
+mod mailbox;
+mod wait;
+
+pub use census::{Census, census};
+use census::{census_of, run_config};
+pub use comm::{CommLog, CommRow};
+pub use mailbox::{Inbox, Outbox};
+pub use wait::{Waiter, attach, await_subscriber, wait_for};
+
+pub use iceoryx2::service::{ipc::Service as Ipc, local::Service as Local};
+pub use iceoryx2::waitset::WaitSetRunResult;
 
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
@@ -100,105 +118,6 @@ impl Shutdown {
     pub fn requested(&self) -> bool {
         self.0.load(Ordering::SeqCst)
     }
-}
-
-/// Messages and bytes sent on one service.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct CommRow {
-    pub service: String,
-    pub from: String,
-    pub to: String,
-    pub messages: u64,
-    pub header_bytes: u64,
-    pub payload_bytes: u64,
-}
-
-/// Everything one role sent, keyed by service name.
-#[derive(Debug, Clone, Default)]
-pub struct CommLog(Rc<RefCell<BTreeMap<String, CommRow>>>);
-
-impl CommLog {
-    fn add(&self, service: &str, from: &str, to: &str, header: usize, payload: usize) {
-        let mut map = self.0.borrow_mut();
-        // Looked up by reference: the key is allocated once, not on every send.
-        if !map.contains_key(service) {
-            let row = CommRow {
-                service: service.into(),
-                from: from.into(),
-                to: to.into(),
-                ..CommRow::default()
-            };
-            map.insert(service.to_string(), row);
-        }
-        let Some(row) = map.get_mut(service) else {
-            return;
-        };
-        row.messages += 1;
-        row.header_bytes += header as u64;
-        row.payload_bytes += payload as u64;
-    }
-
-    pub fn rows(&self) -> Vec<CommRow> {
-        self.0.borrow().values().cloned().collect()
-    }
-}
-
-/// The iceoryx2 config of a run: every file under the run's prefix.
-fn run_config(run: RunId) -> Result<Config, TransportError> {
-    let mut config = Config::default();
-    config.global.prefix =
-        FileName::new(run.shm_prefix().as_bytes()).map_err(setup_error(run, "the prefix"))?;
-    // Dead nodes are removed only by an explicit census (the BS's watch, the launcher's
-    // sweep), never as a side effect of a node being created or dropped or a service being
-    // opened. Otherwise the first peer to exit after a SIGKILL removes the dead node, and
-    // the peers still watching for it never see it die.
-    config.global.node.cleanup_dead_nodes_on_creation = false;
-    config.global.node.cleanup_dead_nodes_on_destruction = false;
-    config.global.service.cleanup_dead_nodes_on_open = false;
-    Ok(config)
-}
-
-/// The nodes of a run, by name (`?pid` for unnamed ones).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Census {
-    pub alive: Vec<String>,
-    /// Dead nodes found, whose stale resources were removed.
-    pub dead: Vec<String>,
-}
-
-/// Lists the nodes of run `run` and cleans up the dead ones.
-pub fn census<S: Service>(run: RunId) -> Result<Census, TransportError> {
-    census_of::<S>(run, true)
-}
-
-/// Lists the nodes of run `run`; with `clean`, removes the dead ones' stale resources (then
-/// the next census no longer lists them).
-fn census_of<S: Service>(run: RunId, clean: bool) -> Result<Census, TransportError> {
-    let config = run_config(run)?;
-    let mut out = Census::default();
-    let label = |d: &Option<iceoryx2::node::NodeDetails>| match d {
-        Some(d) if !d.name().as_str().is_empty() => {
-            format!("{} (pid {})", d.name().as_str(), d.process_id().value())
-        }
-        Some(d) => format!("pid {}", d.process_id().value()),
-        None => "a node".to_string(),
-    };
-    Node::<S>::list(&config, |state| {
-        match state {
-            NodeState::Alive(v) => out.alive.push(label(v.details())),
-            NodeState::Dead(v) => {
-                let name = label(v.details());
-                if clean {
-                    let _ = v.try_remove_stale_resources();
-                }
-                out.dead.push(name);
-            }
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(setup_error(run, "listing nodes"))?;
-    Ok(out)
 }
 
 /// Which of the run's peers every wait of a [`Wire`] watches for death (a SIGKILL or a
@@ -416,202 +335,6 @@ impl<S: Service> Wire<S> {
     }
 }
 
-/// Sends on one service and notifies its event.
-pub struct Outbox<S: Service, P, H>
-where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
-{
-    name: String,
-    from: String,
-    to: String,
-    factory: PubSubFactory<S, [P], H>,
-    publisher: Publisher<S, [P], H>,
-    notifier: Notifier<S>,
-    comm: CommLog,
-}
-
-impl<S: Service, P, H> Outbox<S, P, H>
-where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
-{
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// Sends `header` with the concatenation of `parts` as payload, written straight into
-    /// the loaned shared memory.
-    pub fn send(&self, header: H, parts: &[&[P]]) -> Result<(), TransportError> {
-        let len: usize = parts.iter().map(|p| p.len()).sum();
-        let mut sample = self
-            .publisher
-            .loan_slice(len)
-            .map_err(|e| service_error(&self.name, e))?;
-        *sample.user_header_mut() = header;
-        let payload = sample.payload_mut();
-        let mut at = 0;
-        for part in parts {
-            payload[at..at + part.len()].copy_from_slice(part);
-            at += part.len();
-        }
-        sample.send().map_err(|e| service_error(&self.name, e))?;
-        self.notifier
-            .notify()
-            .map_err(|e| service_error(&self.name, e))?;
-        self.comm.add(
-            &self.name,
-            &self.from,
-            &self.to,
-            std::mem::size_of::<H>(),
-            len * std::mem::size_of::<P>(),
-        );
-        Ok(())
-    }
-
-    /// Subscribers connected to this service now.
-    pub fn subscribers(&self) -> usize {
-        self.factory.dynamic_config().number_of_subscribers()
-    }
-}
-
-/// Receives from one service; its listener is what a WaitSet waits on.
-pub struct Inbox<S: Service, P, H>
-where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
-{
-    name: String,
-    subscriber: Subscriber<S, [P], H>,
-    listener: Listener<S>,
-}
-
-impl<S: Service, P, H> Inbox<S, P, H>
-where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
-{
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    pub fn listener(&self) -> &Listener<S> {
-        &self.listener
-    }
-
-    /// Connects to the service's current publishers now (mapping their memory), so that a
-    /// message they send is readable even if they exit before it is read.
-    pub fn connect(&self) -> Result<(), TransportError> {
-        use iceoryx2::port::update_connections::UpdateConnections;
-        self.subscriber
-            .update_connections()
-            .map_err(|e| service_error(&self.name, e))
-    }
-
-    /// The oldest unread message, if any.
-    pub fn try_recv(&self) -> Result<Option<Sample<S, [P], H>>, TransportError> {
-        self.subscriber
-            .receive()
-            .map_err(|e| service_error(&self.name, e))
-    }
-}
-
-/// What a role waits with: its waitset and attached listeners, its wire (for the
-/// shutdown flag and the census) and how long a peer may be silent.
-pub struct Waiter<'w, S: Service> {
-    pub waitset: &'w WaitSet<S>,
-    pub listeners: &'w [&'w Listener<S>],
-    pub wire: &'w Wire<S>,
-    pub timeout: Duration,
-}
-
-// By hand: a derive would ask `S: Copy`, but only references are copied.
-impl<S: Service> Clone for Waiter<'_, S> {
-    fn clone(&self) -> Self {
-        *self
-    }
-}
-
-impl<S: Service> Copy for Waiter<'_, S> {}
-
-impl<S: Service> Waiter<'_, S> {
-    /// [`wait_for`] with this waiter's waitset, listeners, wire and timeout.
-    pub fn wait<T, E: From<TransportError>>(
-        &self,
-        what: impl Fn() -> String,
-        poll: impl FnMut() -> Result<Option<T>, E>,
-    ) -> Result<T, E> {
-        wait_for(
-            self.waitset,
-            self.listeners,
-            self.wire,
-            self.timeout,
-            what,
-            poll,
-        )
-    }
-}
-
-/// Waits in `waitset` (with `listeners` attached) until `poll` yields something, the
-/// deadline passes, or a stop is requested. `poll` runs first and after every wake-up; every
-/// listener is drained on each wake-up, so a message sent while `poll` ran wakes the next
-/// wait at once. The stop request and the peers watched are `wire`'s ([`Wire::watch`]).
-/// `poll` fails with the caller's own error type; the wait's own failures (timeout, stop, a
-/// dead watched peer, the WaitSet) become that type too.
-pub fn wait_for<S: Service, T, E: From<TransportError>>(
-    waitset: &WaitSet<S>,
-    listeners: &[&Listener<S>],
-    wire: &Wire<S>,
-    timeout: Duration,
-    what: impl Fn() -> String,
-    mut poll: impl FnMut() -> Result<Option<T>, E>,
-) -> Result<T, E> {
-    let start = Instant::now();
-    let shutdown = wire.shutdown();
-    loop {
-        if let Some(v) = poll()? {
-            return Ok(v);
-        }
-        wire.check_peers()?;
-        if shutdown.requested() {
-            return Err(TransportError::Stopped.into());
-        }
-        let waited = start.elapsed();
-        if waited >= timeout {
-            return Err(TransportError::Timeout {
-                what: what(),
-                waited,
-            }
-            .into());
-        }
-        let slice = (timeout - waited).min(WAIT_SLICE);
-        let result = waitset
-            .wait_and_process_once_with_timeout(
-                |_| {
-                    for l in listeners {
-                        // Drain: the data is in the subscribers, the events only wake us.
-                        let _ = l.try_wait(|_| {});
-                    }
-                    CallbackProgression::Stop
-                },
-                slice,
-            )
-            .map_err(|e| {
-                E::from(service_error(
-                    &format!("waitset, waiting for {}", what()),
-                    e,
-                ))
-            })?;
-        match result {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
-                shutdown.request();
-                return Err(TransportError::Stopped.into());
-            }
-            WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {}
-        }
-    }
-}
-
 /// The iceoryx2 service types a cluster runs over: both can wake a WaitSet.
 pub trait Transport: Service + 'static {
     fn attach_one<'w, 'a>(
@@ -634,44 +357,3 @@ macro_rules! transport {
 }
 transport!(iceoryx2::service::ipc::Service);
 transport!(iceoryx2::service::local::Service);
-
-/// Attaches every listener to the waitset; keep the guards alive while waiting.
-pub fn attach<'w, 'a, S: Transport>(
-    waitset: &'w WaitSet<S>,
-    listeners: &[&'a Listener<S>],
-) -> Result<Vec<WaitSetGuard<'w, 'a, S>>, TransportError> {
-    listeners
-        .iter()
-        .map(|l| S::attach_one(waitset, l).map_err(|e| service_error("waitset, attaching", e)))
-        .collect()
-}
-
-pub use iceoryx2::service::{ipc::Service as Ipc, local::Service as Local};
-pub use iceoryx2::waitset::WaitSetRunResult;
-
-/// Waits (checking every few milliseconds; only while a cluster starts) until `outbox` has a
-/// subscriber, so that a hello is not sent into the void.
-pub fn await_subscriber<S: Service, P, H>(
-    outbox: &Outbox<S, P, H>,
-    shutdown: &Shutdown,
-    timeout: Duration,
-) -> Result<(), TransportError>
-where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
-{
-    let start = Instant::now();
-    while outbox.subscribers() == 0 {
-        if shutdown.requested() {
-            return Err(TransportError::Stopped);
-        }
-        if start.elapsed() >= timeout {
-            return Err(TransportError::Timeout {
-                what: format!("a subscriber on `{}`", outbox.name()),
-                waited: start.elapsed(),
-            });
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    Ok(())
-}

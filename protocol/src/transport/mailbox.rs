@@ -1,0 +1,104 @@
+//! One service seen from one side: an [`Outbox`] publishes and notifies, an [`Inbox`]
+//! receives and checks.
+
+use super::*;
+
+/// Sends on one service and notifies its event.
+pub struct Outbox<S: Service, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    pub(super) name: String,
+    pub(super) from: String,
+    pub(super) to: String,
+    pub(super) factory: PubSubFactory<S, [P], H>,
+    pub(super) publisher: Publisher<S, [P], H>,
+    pub(super) notifier: Notifier<S>,
+    pub(super) comm: CommLog,
+}
+
+impl<S: Service, P, H> Outbox<S, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Sends `header` with the concatenation of `parts` as payload, written straight into
+    /// the loaned shared memory.
+    pub fn send(&self, header: H, parts: &[&[P]]) -> Result<(), TransportError> {
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        let mut sample = self
+            .publisher
+            .loan_slice(len)
+            .map_err(|e| service_error(&self.name, e))?;
+        *sample.user_header_mut() = header;
+        let payload = sample.payload_mut();
+        let mut at = 0;
+        for part in parts {
+            payload[at..at + part.len()].copy_from_slice(part);
+            at += part.len();
+        }
+        sample.send().map_err(|e| service_error(&self.name, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| service_error(&self.name, e))?;
+        self.comm.add(
+            &self.name,
+            &self.from,
+            &self.to,
+            std::mem::size_of::<H>(),
+            len * std::mem::size_of::<P>(),
+        );
+        Ok(())
+    }
+
+    /// Subscribers connected to this service now.
+    pub fn subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// Receives from one service; its listener is what a WaitSet waits on.
+pub struct Inbox<S: Service, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    pub(super) name: String,
+    pub(super) subscriber: Subscriber<S, [P], H>,
+    pub(super) listener: Listener<S>,
+}
+
+impl<S: Service, P, H> Inbox<S, P, H>
+where
+    P: Debug + Copy + Default + ZeroCopySend + 'static,
+    H: Debug + Copy + Default + ZeroCopySend,
+{
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn listener(&self) -> &Listener<S> {
+        &self.listener
+    }
+
+    /// Connects to the service's current publishers now (mapping their memory), so that a
+    /// message they send is readable even if they exit before it is read.
+    pub fn connect(&self) -> Result<(), TransportError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.subscriber
+            .update_connections()
+            .map_err(|e| service_error(&self.name, e))
+    }
+
+    /// The oldest unread message, if any.
+    pub fn try_recv(&self) -> Result<Option<Sample<S, [P], H>>, TransportError> {
+        self.subscriber
+            .receive()
+            .map_err(|e| service_error(&self.name, e))
+    }
+}
