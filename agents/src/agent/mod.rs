@@ -3,138 +3,28 @@
 //! replay the batch through both networks and hand the BS `Q_k`, `χ_k`, the target value
 //! at the online argmax and `χ^-_k`; then backpropagate the BS's `∂L/∂Q_k`, `∂L/∂χ_k`
 //! through time and step its own Adam.
+//!
+//! `config`: what an agent is built from ([`AgentConfig`]); `checkpoint`: saving and
+//! resuming everything it carries from one epoch to the next.
 
-use std::path::Path;
-
-use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Real};
-use armarl_protocol::RunConfig;
-use armarl_protocol::config::{Algo, MovementMode, QHead};
-use armarl_protocol::contract::actions::{Action, ActionSpace};
-use armarl_protocol::contract::observation::ObservationLayout;
 use armarl_protocol::contract::streams::stream;
 use armarl_protocol::ids::EpisodeId;
-use armarl_protocol::wire::{episode_code, episode_from_code};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::memory::{EpisodeMemory, EpisodeRecord};
-use crate::network::{Head, NetKind, QNet, Unroll};
+use crate::network::{QNet, Unroll};
+
+mod checkpoint;
+mod config;
+
+pub use config::{AgentConfig, FixedMovement};
 
 /// Domains of the agents' random streams.
 const INIT_DOMAIN: u64 = 0x4147_4E54_494E_4954;
 const EXPLORE_DOMAIN: u64 = 0x4147_4E54_4558_504C;
 const PORT_DOMAIN: u64 = 0x4147_4E54_504F_5254;
-
-/// Everything an agent needs to know, derived from the run config and its index.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AgentConfig {
-    pub index: usize,
-    pub kind: NetKind,
-    pub obs_dim: usize,
-    /// How the network scores the actions it chooses from.
-    pub head: Head,
-    /// With `no_fas`, a passive agent learns only its movement and its port is drawn
-    /// uniformly from this many ports each slot.
-    pub random_ports: Option<usize>,
-    /// With `learning.movement = "straight"`, the movement every action of this agent
-    /// takes (the network then scores its ports only, or nothing for the active UAV), and
-    /// the port count that strides the wire's joint index.
-    pub fixed_movement: Option<FixedMovement>,
-    /// Where the port gains start in the observation, when the factorised head adds each
-    /// port's own gain to its value (`learning.shared_port_scorer`).
-    pub port_gain: Option<usize>,
-    pub hidden: usize,
-    pub slots: usize,
-    pub lr: f64,
-    pub grad_clip: f64,
-    pub eps_start: f64,
-    pub eps_end: f64,
-    pub eps_anneal_steps: u64,
-    pub buffer_episodes: usize,
-    pub seed: u64,
-}
-
-impl AgentConfig {
-    pub fn from_run(c: &RunConfig, index: usize) -> Self {
-        let layout = ObservationLayout::new(c);
-        let space = ActionSpace::new(&c.motion, c.fas.ports);
-        let no_fas = c.learning.algo == Algo::NoFas && index > 0;
-        let l = &c.learning;
-        let fixed_movement = (l.movement == MovementMode::Straight).then(|| {
-            let (heading_change, climb) = space.closest_to_level();
-            FixedMovement {
-                movement: space.encode(Action {
-                    heading_change,
-                    climb,
-                    port: None,
-                }),
-                ports: if index == 0 { 1 } else { space.ports() as u64 },
-            }
-        });
-        let movements = if fixed_movement.is_some() {
-            1
-        } else {
-            space.movements()
-        };
-        let head = if index == 0 || no_fas {
-            Head::Joint { actions: movements }
-        } else {
-            match l.q_head {
-                QHead::Joint => Head::Joint {
-                    actions: movements * space.ports(),
-                },
-                QHead::Factorised => Head::Factorised {
-                    movements,
-                    ports: space.ports(),
-                },
-            }
-        };
-        Self {
-            index,
-            kind: if l.algo == Algo::NoRnn {
-                NetKind::Mlp
-            } else {
-                NetKind::Gru
-            },
-            obs_dim: layout.len(index),
-            head,
-            random_ports: no_fas.then_some(c.fas.ports),
-            fixed_movement,
-            port_gain: match head {
-                Head::Factorised { .. } if l.shared_port_scorer => layout.port_gains_offset(),
-                _ => None,
-            },
-            hidden: l.hidden,
-            slots: c.motion.episode_slots,
-            lr: l.lr,
-            grad_clip: l.grad_clip,
-            eps_start: l.eps_start,
-            eps_end: l.eps_end,
-            eps_anneal_steps: l.eps_anneal_steps,
-            buffer_episodes: l.buffer_episodes,
-            seed: c.seeds.seed,
-        }
-    }
-
-    /// ε after `steps` training steps: linear from `eps_start` to `eps_end`.
-    pub fn epsilon(&self, steps: u64) -> f64 {
-        if self.eps_anneal_steps == 0 || steps >= self.eps_anneal_steps {
-            return self.eps_end;
-        }
-        let f = steps as f64 / self.eps_anneal_steps as f64;
-        self.eps_start + (self.eps_end - self.eps_start) * f
-    }
-}
-
-/// The movement of a learner whose movement is frozen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct FixedMovement {
-    pub movement: u64,
-    /// The stride of the wire's joint index `m·N + n`: a passive UAV's port count, 1 for
-    /// the active UAV (whose network then has the one action 0).
-    pub ports: u64,
-}
 
 /// What an agent hands the BS for one update; batch-major (`b·T + t`).
 #[derive(Debug, Clone, PartialEq)]
@@ -473,166 +363,7 @@ impl<T: Real> Agent<T> {
     pub fn sync_target(&mut self) {
         self.target.copy_values_from(&self.online);
     }
-
-    /// Saves everything the agent carries from one epoch to the next, atomically: the online
-    /// and target networks, the optimizer state, the episode memory, both random streams'
-    /// positions and the step count. Loading it ([`Self::load`]) continues exactly.
-    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let mut set = TensorSet::new();
-        set.add_module(&self.online);
-        set.add_module_prefixed(&self.target, TARGET_PREFIX);
-        set.add_adam(&self.online, &self.adam, "adam");
-        set.add_metadata("agent_index", &self.config.index.to_string());
-        set.add_metadata("kind", self.config.kind.name());
-        set.add_metadata("steps", &self.steps.to_string());
-        set.add_metadata(
-            "explore_rng_word_pos",
-            &self.explore_rng.get_word_pos().to_string(),
-        );
-        set.add_metadata(
-            "port_rng_word_pos",
-            &self.port_rng.get_word_pos().to_string(),
-        );
-        let (t, d) = (self.config.slots, self.config.obs_dim);
-        let ids: Vec<u64> = self
-            .memory
-            .ids()
-            .iter()
-            .map(|&id| episode_code(id))
-            .collect();
-        let mut obs = Vec::with_capacity(ids.len() * t * d);
-        let mut actions = Vec::with_capacity(ids.len() * t);
-        for id in self.memory.ids() {
-            if let Some(r) = self.memory.get(id) {
-                obs.extend_from_slice(&r.obs);
-                actions.extend_from_slice(&r.actions);
-            }
-        }
-        set.add_plain("memory.episodes", &[ids.len()], &ids);
-        set.add_plain("memory.obs", &[ids.len(), t, d], &obs);
-        set.add_plain("memory.actions", &[ids.len(), t], &actions);
-        set.save(path)
-    }
-
-    /// Loads what [`Self::save`] wrote: networks, optimizer, memory, streams and steps. On
-    /// error nothing changes and the error names the file and what did not fit.
-    pub fn load(&mut self, path: &Path) -> Result<(), CheckpointError> {
-        let ck = Checkpoint::open(path)?;
-        let nets = self.read_networks(&ck)?;
-        let state = self.read_state(&ck)?;
-        self.set_networks(nets);
-        self.set_state(state);
-        Ok(())
-    }
-
-    /// Loads only the networks and optimizer state of a checkpoint (an agent swapped in
-    /// with another one's weights keeps its own memory, streams and steps).
-    pub fn load_networks(&mut self, path: &Path) -> Result<(), CheckpointError> {
-        let ck = Checkpoint::open(path)?;
-        let nets = self.read_networks(&ck)?;
-        self.set_networks(nets);
-        Ok(())
-    }
-
-    /// Loads only the memory, streams and steps of a checkpoint (the UAV's experience,
-    /// whichever network flew it).
-    pub fn load_state(&mut self, path: &Path) -> Result<(), CheckpointError> {
-        let ck = Checkpoint::open(path)?;
-        let state = self.read_state(&ck)?;
-        self.set_state(state);
-        Ok(())
-    }
-
-    fn read_networks(&self, ck: &Checkpoint) -> Result<Networks<T>, CheckpointError> {
-        let kind = ck.metadata("kind");
-        if kind.as_deref() != Some(self.config.kind.name()) {
-            return Err(CheckpointError::Metadata {
-                path: ck.path().to_string(),
-                key: format!("kind (this agent is {})", self.config.kind.name()),
-                found: kind,
-            });
-        }
-        let mut online = self.online.clone();
-        ck.load_module(&mut online)?;
-        let mut target = self.target.clone();
-        ck.load_module_prefixed(&mut target, TARGET_PREFIX)?;
-        let mut adam = self.adam.clone();
-        ck.load_adam(&online, &mut adam, "adam")?;
-        Ok(Networks {
-            online,
-            target,
-            adam,
-        })
-    }
-
-    fn set_networks(&mut self, n: Networks<T>) {
-        self.online = n.online;
-        self.target = n.target;
-        self.adam = n.adam;
-    }
-
-    fn read_state(&self, ck: &Checkpoint) -> Result<State, CheckpointError> {
-        let index: usize = ck.metadata_parsed("agent_index")?;
-        if index != self.config.index {
-            return Err(CheckpointError::Metadata {
-                path: ck.path().to_string(),
-                key: format!("agent_index (this agent is {})", self.config.index),
-                found: Some(index.to_string()),
-            });
-        }
-        let steps = ck.metadata_number("steps")?;
-        let explore: u128 = ck.metadata_parsed("explore_rng_word_pos")?;
-        let port: u128 = ck.metadata_parsed("port_rng_word_pos")?;
-        let (t, d) = (self.config.slots, self.config.obs_dim);
-        let (_, ids) = ck.read_plain("memory.episodes", &|s| s.len() == 1)?;
-        let e = ids.len();
-        let (_, obs) = ck.read_plain("memory.obs", &|s| s == [e, t, d])?;
-        let (_, actions) = ck.read_plain("memory.actions", &|s| s == [e, t])?;
-        let mut memory = EpisodeMemory::new(self.config.buffer_episodes);
-        for (i, &code) in ids.iter().enumerate() {
-            memory.insert(
-                episode_from_code(code),
-                EpisodeRecord {
-                    obs: obs[i * t * d..(i + 1) * t * d].to_vec(),
-                    actions: actions[i * t..(i + 1) * t].to_vec(),
-                },
-            );
-        }
-        let mut explore_rng = self.explore_rng.clone();
-        explore_rng.set_word_pos(explore);
-        let mut port_rng = self.port_rng.clone();
-        port_rng.set_word_pos(port);
-        Ok(State {
-            steps,
-            explore_rng,
-            port_rng,
-            memory,
-        })
-    }
-
-    fn set_state(&mut self, s: State) {
-        self.steps = s.steps;
-        self.explore_rng = s.explore_rng;
-        self.port_rng = s.port_rng;
-        self.memory = s.memory;
-    }
 }
-
-struct Networks<T: Real> {
-    online: QNet<T>,
-    target: QNet<T>,
-    adam: Adam<T>,
-}
-
-struct State {
-    steps: u64,
-    explore_rng: ChaCha8Rng,
-    port_rng: ChaCha8Rng,
-    memory: EpisodeMemory,
-}
-
-/// Checkpoint key prefix of the target network's copy.
-const TARGET_PREFIX: &str = "target.";
 
 fn check_gradient<T: Real>(
     agent: usize,
