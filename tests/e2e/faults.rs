@@ -76,6 +76,15 @@ fn reference() -> &'static str {
     })
 }
 
+/// `armarl train --resume out`, run to its end.
+fn resume(out: &Path) -> Output {
+    Command::new(armarl_bin())
+        .args(["train", "--quiet", "--resume"])
+        .arg(out)
+        .output()
+        .expect("armarl starts")
+}
+
 pub(crate) fn rows(out: &Path) -> usize {
     read_or_empty(&out.join("metrics.csv"))
         .lines()
@@ -227,11 +236,7 @@ fn a_killed_launcher_is_resumed_to_identical_metrics() {
     child.kill().expect("SIGKILL the launcher");
     let _ = child.wait();
     // Its roles stop on their parent-death signal; the resume checks they are gone.
-    let resumed = Command::new(armarl_bin())
-        .args(["train", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .expect("armarl starts");
+    let resumed = resume(&out);
     ok(&resumed);
     assert_eq!(
         read(&out.join("metrics.csv")),
@@ -250,11 +255,7 @@ fn a_killed_launcher_is_resumed_to_identical_metrics() {
     assert!(stale.is_empty(), "{stale:?}");
     assert!(leftovers(&out).is_empty());
     // Resuming a finished run runs nothing more.
-    let again = Command::new(armarl_bin())
-        .args(["train", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let again = resume(&out);
     ok(&again);
     assert_eq!(read(&out.join("metrics.csv")), reference);
 }
@@ -299,11 +300,7 @@ fn a_reference_policy_run_whose_launcher_is_killed_resumes_from_its_last_epoch()
     let _ = child.wait();
     let kept = rows(&out);
     assert!(kept < REF_EPOCHS, "the run had ended before the kill");
-    let resumed = Command::new(armarl_bin())
-        .args(["train", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .expect("armarl starts");
+    let resumed = resume(&out);
     ok(&resumed);
     assert_eq!(
         read(&out.join("metrics.csv")),
@@ -440,11 +437,7 @@ fn a_nan_in_an_agents_tensors_skips_that_update_everywhere_and_is_counted() {
         .join(format!("epoch-{:04}", EPOCHS - 1))
         .join("bs.safetensors");
     std::fs::write(&bs_ck, b"not a checkpoint").unwrap();
-    let resumed = Command::new(armarl_bin())
-        .args(["train", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let resumed = resume(&out);
     ok(&resumed);
     let events = read(&out.join("events.log"));
     assert!(
