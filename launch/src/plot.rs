@@ -125,14 +125,8 @@ impl Figure for ErrorPlot<'_> {
                 .label(format!("{label}: {y:.2} m"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
         }
-        chart
-            .configure_series_labels()
-            // The errors and the references lie well above 0: the space below is free.
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        // The errors and the references lie well above 0: the space below is free.
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight).map_err(err)?;
         area.present().map_err(err)?;
         Ok(())
     }
@@ -214,6 +208,20 @@ impl Figure for Decomposition<'_> {
         area.fill(&WHITE).map_err(err)?;
         let (top, bottom) = area.split_vertically(480);
         let x_end = self.epochs.iter().copied().fold(1.0, f64::max) + 0.5;
+        self.draw_curves(&top, x_end).map_err(err)?;
+        self.draw_shares(&bottom, x_end).map_err(err)?;
+        area.present().map_err(err)?;
+        Ok(())
+    }
+}
+
+impl Decomposition<'_> {
+    /// Each epoch's MSE, by slot class and predicted, on a log axis.
+    fn draw_curves<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        x_end: f64,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let positive = || {
             self.curves
                 .iter()
@@ -222,20 +230,18 @@ impl Figure for Decomposition<'_> {
         };
         let y_max = positive().fold(1.0, f64::max) * 1.5;
         let y_min = positive().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
-        let mut chart = ChartBuilder::on(&top)
+        let mut chart = ChartBuilder::on(area)
             .caption("Where the error comes from", ("sans-serif", 22))
             .margin(15)
             .x_label_area_size(35)
             .y_label_area_size(65)
-            .build_cartesian_2d(0.0..x_end, (y_min..y_max).log_scale())
-            .map_err(err)?;
+            .build_cartesian_2d(0.0..x_end, (y_min..y_max).log_scale())?;
         chart
             .configure_mesh()
             .x_desc("Epoch")
             .y_desc("MSE (m², log)")
             .x_label_formatter(&epoch_label)
-            .draw()
-            .map_err(err)?;
+            .draw()?;
         for (i, (label, values)) in self.curves.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
             let pts: Vec<(f64, f64)> = self
@@ -246,33 +252,30 @@ impl Figure for Decomposition<'_> {
                 .map(|(e, v)| (*e, v.clamp(y_min, y_max)))
                 .collect();
             chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                .map_err(err)?
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
                 .label(*label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(solid_legend(color));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        let mut chart = ChartBuilder::on(&bottom)
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
+    }
+
+    /// Each slot class's share of the epoch's MSE.
+    fn draw_shares<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        x_end: f64,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let mut chart = ChartBuilder::on(area)
             .margin(15)
             .x_label_area_size(35)
             .y_label_area_size(65)
-            .build_cartesian_2d(0.0..x_end, 0.0..1.05)
-            .map_err(err)?;
+            .build_cartesian_2d(0.0..x_end, 0.0..1.05)?;
         chart
             .configure_mesh()
             .x_desc("Epoch")
             .y_desc("Share of the MSE")
             .x_label_formatter(&epoch_label)
-            .draw()
-            .map_err(err)?;
+            .draw()?;
         for (i, (label, values)) in self.shares.iter().enumerate() {
             let color = Palette99::pick(i + 1).to_rgba();
             let pts: Vec<(f64, f64)> = self
@@ -283,23 +286,30 @@ impl Figure for Decomposition<'_> {
                 .map(|(e, v)| (*e, *v))
                 .collect();
             chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                .map_err(err)?
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
                 .label(format!("slots with {label}"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(solid_legend(color));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        area.present().map_err(err)?;
-        Ok(())
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
+}
+
+/// A legend entry for a solid line of `color`, 2 px wide.
+pub(crate) fn solid_legend(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+}
+
+/// The legend box of every figure: framed, over a nearly opaque white, at `position`.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
 }
 
 #[cfg(test)]

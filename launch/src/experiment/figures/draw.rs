@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use super::super::spec::{Kind, Spec};
 use super::super::stats::Summary;
 use super::{Stats, x_number};
-use crate::plot::Figure;
+use crate::plot::{Figure, draw_legend, solid_legend};
 
 pub(super) struct ExperimentFigure<'a> {
     pub(super) spec: &'a Spec,
@@ -185,17 +185,12 @@ impl Figure for ExperimentFigure<'_> {
         for pick in 0..REFERENCE_STYLE.len() {
             draw_reference(&mut chart, spec, &refs, pick, axes).map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            // Sweeps rise to the right; the space under them is empty on the log axis.
-            .position(match spec.kind {
-                Kind::Curve => SeriesLabelPosition::UpperRight,
-                Kind::Sweep => SeriesLabelPosition::LowerRight,
-            })
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        // Sweeps rise to the right; the space under them is empty on the log axis.
+        let legend = match spec.kind {
+            Kind::Curve => SeriesLabelPosition::UpperRight,
+            Kind::Sweep => SeriesLabelPosition::LowerRight,
+        };
+        draw_legend(&mut chart, legend).map_err(err)?;
         area.present().map_err(err)?;
         Ok(())
     }
@@ -231,7 +226,7 @@ fn draw_series<DB: DrawingBackend>(
             color.stroke_width(2),
         ))?
         .label(spec.series_label(s))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        .legend(solid_legend(color));
     if spec.kind == Kind::Sweep {
         chart.draw_series(line.iter().filter(|p| p.2.is_finite()).map(|p| {
             ErrorBar::new_vertical(
