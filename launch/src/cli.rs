@@ -262,71 +262,68 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
 
 /// `armarl train`: one run, or the resumption of one.
 fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let TrainArgs {
-        config,
-        algo,
-        epochs,
-        seed,
-        out,
-        in_process,
-        quiet,
-        resume,
-        force,
-        poison,
-        panic,
-    } = args;
-    let (c, out) = match &resume {
-        Some(dir) => {
-            let path = armarl_protocol::run_dir::RunDir::new(dir).config();
-            let c = RunConfig::load(&path).with_context(|| {
-                format!(
-                    "loading {} (is {} a run folder?)",
-                    path.display(),
-                    dir.display()
-                )
-            })?;
-            (c, dir.clone())
-        }
-        None => {
-            let mut c = load_config(config.as_ref())?;
-            if let Some(a) = algo {
-                c.learning.algo = parse_algo(&a)?;
-            }
-            if let Some(e) = epochs {
-                c.epochs.count = e;
-            }
-            if let Some(s) = seed {
-                c.seeds.seed = s;
-            }
-            let out = out.unwrap_or_else(|| default_run_dir(&c));
-            (c, out)
-        }
-    };
+    let (c, out) = train_config(&args)?;
     if let Err(v) = c.validate() {
         let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
         anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
     }
-    let poison = poison
+    let poison = args
+        .poison
         .as_deref()
         .map(|s| parse_fault("--poison", s))
         .transpose()?;
-    let panic = panic
+    let panic = args
+        .panic
         .as_deref()
         .map(|s| parse_fault("--panic", s))
         .transpose()?;
-    let outcome_episodes = c.epochs.final_episodes;
+    let episodes = c.epochs.final_episodes;
     let outcome = crate::train::train(crate::train::TrainOptions {
-        in_process,
-        quiet,
-        resume: resume.is_some(),
-        force,
+        in_process: args.in_process,
+        quiet: args.quiet,
+        resume: args.resume.is_some(),
+        force: args.force,
         poison,
         panic,
         ..crate::train::TrainOptions::new(c, out)
     })?;
+    print_outcome(&outcome, episodes);
+    Ok(())
+}
+
+/// The config and the run folder of `armarl train`: a resumed run's own, or the file (or
+/// the default) with the command line's overrides.
+fn train_config(args: &TrainArgs) -> anyhow::Result<(RunConfig, PathBuf)> {
+    if let Some(dir) = &args.resume {
+        let path = armarl_protocol::run_dir::RunDir::new(dir).config();
+        let c = RunConfig::load(&path).with_context(|| {
+            format!(
+                "loading {} (is {} a run folder?)",
+                path.display(),
+                dir.display()
+            )
+        })?;
+        return Ok((c, dir.clone()));
+    }
+    let mut c = load_config(args.config.as_ref())?;
+    if let Some(a) = &args.algo {
+        c.learning.algo = parse_algo(a)?;
+    }
+    if let Some(e) = args.epochs {
+        c.epochs.count = e;
+    }
+    if let Some(s) = args.seed {
+        c.seeds.seed = s;
+    }
+    let out = args.out.clone().unwrap_or_else(|| default_run_dir(&c));
+    Ok((c, out))
+}
+
+/// What `armarl train` prints at the end of a run.
+fn print_outcome(outcome: &crate::train::TrainOutcome, episodes: usize) {
     println!(
         "final evaluation ({} episodes): mean error {:.3} m, MSE {:.2} m², score {:.3}; the random policy on the same episodes: {:.3} m ({:.3}×)",
-        outcome_episodes,
+        episodes,
         outcome.final_error_m,
         outcome.final_mse_m2,
         outcome.score,
@@ -351,7 +348,6 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, checkpoints/, logs/",
         outcome.run_dir.display()
     );
-    Ok(())
 }
 
 /// `armarl experiment`: a figure's every run, then its aggregate, figure and claims.
