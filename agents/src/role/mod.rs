@@ -256,27 +256,11 @@ pub fn run<S: Transport>(
     let listeners = ports.listeners();
     let _guards = attach(&waitset, &listeners)?;
     let actions = ActionSpace::new(&c.motion, c.fas.ports).count(index) as u64;
-    let chi = if options.kind.learns() { h as u32 } else { 0 };
-    ports.membership.hello(
-        run,
-        Status {
-            stamp: Stamp::new(run, Sender::Agent(index as u32)).with_version(options.hello_version),
-            what: if options.replace {
-                StatusWhat::Join
-            } else {
-                StatusWhat::Hello
-            }
-            .code(),
-            kind: options.kind.code(),
-            actions,
-            chi,
-            obs_len: config.obs_dim as u32,
-            ..Status::default()
-        },
-        &waitset,
-        wire,
-        Duration::from_secs_f64(c.cluster.hello_timeout_s),
-    )?;
+    let hello = hello(options, run, actions, h, config.obs_dim);
+    let timeout = Duration::from_secs_f64(c.cluster.hello_timeout_s);
+    ports
+        .membership
+        .hello(run, hello, &waitset, wire, timeout)?;
     tracing::info!(
         agent = index,
         kind = options.kind.name(),
@@ -325,6 +309,37 @@ pub fn run<S: Transport>(
             Next::Obs(sample) => session.on_observation(*sample.user_header(), sample.payload())?,
             Next::Update(sample) => session.on_update(*sample.user_header(), sample.payload())?,
         }
+    }
+}
+
+/// An agent's hello (a replacement's join): what the BS checks it against the run by —
+/// its kind, its action count, its χ size (0 for a policy that does not learn) and its
+/// observation length.
+fn hello(
+    options: &AgentRoleOptions,
+    run: RunId,
+    actions: u64,
+    hidden: usize,
+    obs_len: usize,
+) -> Status {
+    Status {
+        stamp: Stamp::new(run, Sender::Agent(options.index as u32))
+            .with_version(options.hello_version),
+        what: if options.replace {
+            StatusWhat::Join
+        } else {
+            StatusWhat::Hello
+        }
+        .code(),
+        kind: options.kind.code(),
+        actions,
+        chi: if options.kind.learns() {
+            hidden as u32
+        } else {
+            0
+        },
+        obs_len: obs_len as u32,
+        ..Status::default()
     }
 }
 
