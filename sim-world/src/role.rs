@@ -66,28 +66,7 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
     let params = WorldParams::new(c)?;
     let run = wire.run();
     let k = params.uav_count();
-    let ports = Ports {
-        membership: Membership::open(wire, names::WORLD_ROLE, Sender::World, 0)?,
-        obs: (0..k)
-            .map(|i| {
-                wire.outbox(
-                    &names::obs(run, i),
-                    params.layout.len(i),
-                    "world",
-                    &names::agent_role(i),
-                )
-            })
-            .collect::<Result<_, _>>()?,
-        actions: (0..k)
-            .map(|i| wire.inbox(&names::action(run, i)))
-            .collect::<Result<_, _>>()?,
-        reports: wire.outbox(
-            &names::reports(run, params.episode_slots),
-            params.passive_count(),
-            "world",
-            "bs",
-        )?,
-    };
+    let ports = Ports::open(wire, &params)?;
     let waitset = wire.waitset()?;
     let mut listeners = vec![ports.membership.control.listener()];
     listeners.extend(ports.actions.iter().map(|a| a.listener()));
@@ -146,6 +125,37 @@ pub fn run<S: Transport>(c: &RunConfig, wire: &Wire<S>) -> Result<(), WorldRoleE
             }
             other => return Err(WorldRoleError::Command(other)),
         }
+    }
+}
+
+impl<S: Transport> Ports<S> {
+    /// The world's services: its membership, an observation outbox and an action inbox per
+    /// agent, the reports to the BS.
+    fn open(wire: &Wire<S>, params: &WorldParams) -> Result<Self, WorldRoleError> {
+        let run = wire.run();
+        let k = params.uav_count();
+        Ok(Self {
+            membership: Membership::open(wire, names::WORLD_ROLE, Sender::World, 0)?,
+            obs: (0..k)
+                .map(|i| {
+                    wire.outbox(
+                        &names::obs(run, i),
+                        params.layout.len(i),
+                        "world",
+                        &names::agent_role(i),
+                    )
+                })
+                .collect::<Result<_, _>>()?,
+            actions: (0..k)
+                .map(|i| wire.inbox(&names::action(run, i)))
+                .collect::<Result<_, _>>()?,
+            reports: wire.outbox(
+                &names::reports(run, params.episode_slots),
+                params.passive_count(),
+                "world",
+                "bs",
+            )?,
+        })
     }
 }
 
