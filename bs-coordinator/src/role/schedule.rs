@@ -71,23 +71,7 @@ impl<S: Transport> Ctx<'_, S> {
             Some(dir) => Some(Files::open(dir, options.resume_epoch)?),
             None => None,
         };
-        let first = match options.resume_epoch {
-            None => 0,
-            Some(done) => {
-                if let (Some(learner), Some(files)) = (learner.as_mut(), files.as_ref()) {
-                    let path = checkpoint_path(&files.checkpoints, done);
-                    let saved = learner.load(&path)?;
-                    if saved != done {
-                        return Err(BsRoleError::Resume {
-                            path: path.display().to_string(),
-                            why: format!("it holds epoch {saved}, not {done}"),
-                        });
-                    }
-                }
-                tracing::info!(after_epoch = done, "resuming");
-                done + 1
-            }
-        };
+        let first = resume(options.resume_epoch, learner.as_mut(), files.as_ref())?;
         let mut counters = Counters {
             train_index: first * c.epochs.train_episodes as u64,
             rounds: learner.as_ref().map_or(0, |l| l.updates + l.skipped),
@@ -123,22 +107,7 @@ impl<S: Transport> Ctx<'_, S> {
             })?;
             summary.epochs.push(metrics);
         }
-        // The final evaluation: the greedy policy on the run's own fixed stream of
-        // episodes. A cluster restarted during it starts again after the last epoch and
-        // plays it anew.
-        let mut final_eval = Totals::default();
-        for id in crate::episode::final_ids(c) {
-            final_eval.add(&self.play(id)?.totals);
-        }
-        if let Some(f) = files.as_ref() {
-            f.final_eval(&final_eval)?;
-        }
-        tracing::info!(
-            episodes = final_eval.episodes,
-            mse_m2 = final_eval.mse_m2(),
-            "final evaluation done"
-        );
-        summary.final_eval = final_eval;
+        summary.final_eval = self.final_evaluation(files.as_ref())?;
         self.progress(Progress {
             what: ProgressWhat::Done.code(),
             epoch: c.epochs.count as u64,
@@ -147,6 +116,25 @@ impl<S: Transport> Ctx<'_, S> {
             ..Progress::default()
         })?;
         Ok(summary)
+    }
+
+    /// The final evaluation: the greedy policy on the run's own fixed stream of episodes,
+    /// written to `final_eval.csv`. A cluster restarted during it starts again after the
+    /// last epoch and plays it anew.
+    fn final_evaluation(&mut self, files: Option<&Files>) -> Result<Totals, BsRoleError> {
+        let mut final_eval = Totals::default();
+        for id in crate::episode::final_ids(self.c) {
+            final_eval.add(&self.play(id)?.totals);
+        }
+        if let Some(f) = files {
+            f.final_eval(&final_eval)?;
+        }
+        tracing::info!(
+            episodes = final_eval.episodes,
+            mse_m2 = final_eval.mse_m2(),
+            "final evaluation done"
+        );
+        Ok(final_eval)
     }
 
     /// One epoch: its training episodes and updates, its evaluation, the checkpoints and
@@ -266,4 +254,28 @@ impl<S: Transport> Ctx<'_, S> {
         )?;
         Ok(saved.into_iter().flatten().collect())
     }
+}
+
+/// The first epoch to play: 0, or the one after `resume_epoch`, whose checkpoint the
+/// learner is restored from (it must hold that epoch).
+fn resume(
+    resume_epoch: Option<u64>,
+    learner: Option<&mut BsLearner<f32>>,
+    files: Option<&Files>,
+) -> Result<u64, BsRoleError> {
+    let Some(done) = resume_epoch else {
+        return Ok(0);
+    };
+    if let (Some(learner), Some(files)) = (learner, files) {
+        let path = checkpoint_path(&files.checkpoints, done);
+        let saved = learner.load(&path)?;
+        if saved != done {
+            return Err(BsRoleError::Resume {
+                path: path.display().to_string(),
+                why: format!("it holds epoch {saved}, not {done}"),
+            });
+        }
+    }
+    tracing::info!(after_epoch = done, "resuming");
+    Ok(done + 1)
 }
