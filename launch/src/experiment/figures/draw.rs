@@ -308,9 +308,9 @@ fn draw_reference<DB: DrawingBackend>(
         let series =
             chart.draw_series(DashedLineSeries::new(pts, dash, gap, color.stroke_width(1)))?;
         if shared {
-            series.label(what).legend(move |(x, y)| {
-                DashedPathElement::new(vec![(x, y), (x + 20, y)], dash, gap, color)
-            });
+            series
+                .label(what)
+                .legend(move |(x, y)| dashed_legend((x, y), dash, gap, color));
         }
         drawn = true;
     }
@@ -318,9 +318,19 @@ fn draw_reference<DB: DrawingBackend>(
         chart
             .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
             .label(format!("{what} (each series' colour)"))
-            .legend(move |(x, y)| {
-                DashedPathElement::new(vec![(x, y), (x + 20, y)], dash, gap, BLACK)
-            });
+            .legend(move |(x, y)| dashed_legend((x, y), dash, gap, BLACK.to_rgba()));
     }
     Ok(())
+}
+
+/// A legend entry for a dashed line: long enough to show a dash, a gap and a dash even of
+/// the longest pattern, so that the entries tell the policies apart as the plot does.
+fn dashed_legend(
+    (x, y): (i32, i32),
+    dash: u32,
+    gap: u32,
+    color: RGBAColor,
+) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, u32> {
+    let length = 2 * dash as i32 + gap as i32;
+    DashedPathElement::new(vec![(x, y), (x + length.max(20), y)], dash, gap, color)
 }
