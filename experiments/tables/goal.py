@@ -8,7 +8,10 @@ judged by.
 
 The two lists are paired by seed (each run's `config.toml` names it). Prints the table (MSE
 mean with its Student-t 95% interval, the seeds' mean median, p95, miss rate and score with
-its interval) and each paired difference of the MSE (learned − other) with its interval.
+its interval), each paired difference of the MSE (learned − other) with its interval, and
+the learner's seeds one by one with the geometry of their final evaluation
+(`final_eval.csv`: the active UAV's and the passive UAVs' mean distance to the target and
+the geometry's predicted MSE), which shows what sets one seed apart from another.
 """
 import csv
 import math
@@ -76,6 +79,18 @@ def main(argv):
         lower = sum(x < 0 for x in d)
         print(f"| AR-MARL − {name} | {m:.2f} [{m - h:.2f}, {m + h:.2f}] | "
               f"{lower} of {len(d)} seeds |")
+    print()
+    print("| seed | MSE (m²) | score | misses | predicted MSE (m²) | active UAV to target (m) "
+          "| passive UAVs to target (m) |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    dirs = {seed_of(d): d for d in argv[:cut]}
+    for s in seeds:
+        with open(f"{dirs[s]}/final_eval.csv") as f:
+            e = {k: float(v) for k, v in next(csv.DictReader(f)).items()}
+        r = learned[s]["ar (run)"]
+        print(f"| {s} | {r['mse_m2']:.1f} | {r['score']:.3f} | "
+              f"{100 * r['deadline_miss_rate']:.2f} % | {e['predicted_mse_m2']:.1f} | "
+              f"{e['active_to_target_m']:.0f} | {e['passive_to_target_m']:.0f} |")
 
 
 if __name__ == "__main__":
