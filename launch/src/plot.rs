@@ -109,7 +109,7 @@ impl Figure for ErrorPlot<'_> {
             .draw_series(LineSeries::new(points.iter().copied(), &BLUE))
             .map_err(err)?
             .label("evaluation")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], BLUE));
         chart
             .draw_series(points.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
             .map_err(err)?;
@@ -123,7 +123,7 @@ impl Figure for ErrorPlot<'_> {
                 ))
                 .map_err(err)?
                 .label(format!("{label}: {y:.2} m"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], color));
         }
         // The errors and the references lie well above 0: the space below is free.
         draw_legend(&mut chart, SeriesLabelPosition::LowerRight).map_err(err)?;
@@ -294,9 +294,13 @@ impl Decomposition<'_> {
     }
 }
 
+/// How long a legend entry's line is: [`LEGEND_LINE`] pixels, so that a dashed one shows
+/// its pattern; the legend keeps room for it ([`draw_legend`]).
+pub(crate) const LEGEND_LINE: i32 = 42;
+
 /// A legend entry for a solid line of `color`, 2 px wide.
 pub(crate) fn solid_legend(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
-    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+    move |(x, y)| PathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], color.stroke_width(2))
 }
 
 /// The legend box of every figure: framed, over a nearly opaque white, at `position`.
@@ -306,6 +310,7 @@ pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::Coor
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     chart
         .configure_series_labels()
+        .legend_area_size(LEGEND_LINE + 10)
         .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)

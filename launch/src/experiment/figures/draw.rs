@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use super::super::spec::{Kind, Spec};
 use super::super::stats::Summary;
 use super::{Stats, x_number};
-use crate::plot::{Figure, draw_legend, solid_legend};
+use crate::plot::{Figure, LEGEND_LINE, draw_legend, solid_legend};
 
 pub(super) struct ExperimentFigure<'a> {
     pub(super) spec: &'a Spec,
@@ -323,7 +323,7 @@ fn draw_reference<DB: DrawingBackend>(
     Ok(())
 }
 
-/// A legend entry for a dashed line: long enough to show a dash, a gap and a dash even of
+/// A legend entry for a dashed line, [`LEGEND_LINE`] long: two dashes and a gap even of
 /// the longest pattern, so that the entries tell the policies apart as the plot does.
 fn dashed_legend(
     (x, y): (i32, i32),
@@ -331,6 +331,5 @@ fn dashed_legend(
     gap: u32,
     color: RGBAColor,
 ) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, u32> {
-    let length = 2 * dash as i32 + gap as i32;
-    DashedPathElement::new(vec![(x, y), (x + length.max(20), y)], dash, gap, color)
+    DashedPathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], dash, gap, color)
 }
