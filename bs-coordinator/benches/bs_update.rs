@@ -6,12 +6,15 @@
 //! the preset, so a benchmark's name says what it ran:
 //! `bs_update_<preset>_<algo>_b<B>_t<T>_th<T_H>_chi<χ>`.
 
-use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner};
+use armarl_bs_coordinator::learner::{BsConfig, BsLearner};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Algo, Preset};
 use armarl_protocol::ids::EpisodeId;
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+
+#[path = "support/inputs.rs"]
+mod inputs;
 
 fn bs_update(c: &mut Criterion) {
     for (preset_name, preset) in [("default", Preset::Default), ("paper", Preset::Paper)] {
@@ -31,30 +34,8 @@ fn bs_update(c: &mut Criterion) {
                 bs.store_episode(*id, (0..t).map(|s| -(s as f32) * 0.01).collect());
             }
             let rows = b * t;
-            let tensors: Vec<[Vec<f32>; 4]> = (0..agents)
-                .map(|k| {
-                    let f = |n: usize, s: f32| {
-                        (0..n)
-                            .map(|i| ((i + k * 13) as f32 * s).sin() * 0.5)
-                            .collect::<Vec<f32>>()
-                    };
-                    [
-                        f(rows, 0.11),
-                        f(rows * chi, 0.07),
-                        f(rows, 0.13),
-                        f(rows * chi, 0.05),
-                    ]
-                })
-                .collect();
-            let batches: Vec<AgentBatch<'_, f32>> = tensors
-                .iter()
-                .map(|t| AgentBatch {
-                    q_taken: &t[0],
-                    chi: &t[1],
-                    q_target: &t[2],
-                    chi_target: &t[3],
-                })
-                .collect();
+            let tensors = inputs::agent_tensors(agents, rows, chi);
+            let batches = inputs::batches(&tensors);
             c.bench_function(&name, |bench| {
                 bench.iter(|| {
                     bs.update(black_box(&ids), black_box(&batches))

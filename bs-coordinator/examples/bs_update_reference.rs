@@ -1,9 +1,9 @@
 //! Writes what the PyTorch comparison of one BS update needs (`experiments/bench/
 //! bs_update_torch.py`): the default preset's fresh `ar` learner (`bs.safetensors`), the
-//! inputs of the `bs_update` benchmark (`inputs.bin`, little-endian f32: the rewards
-//! `[B·T]`, then per agent `Q_k [B·T]`, `χ_k [B·T·H]`, the target value `[B·T]` and
-//! `χ⁻_k [B·T·H]`), and this learner's loss and gradients on them (`reference.json`), so
-//! that the comparison first checks it computes the same update.
+//! inputs of the `bs_update` benchmark (`benches/support/inputs.rs`) as `inputs.bin`
+//! (little-endian f32: the rewards `[B·T]`, then per agent `Q_k [B·T]`, `χ_k [B·T·H]`, the
+//! target value `[B·T]` and `χ⁻_k [B·T·H]`), and this learner's loss and gradients on them
+//! (`reference.json`), so that the comparison first checks it computes the same update.
 //!
 //! With `--time N` it then times N whole updates (the benchmark's `bs.update`: loss,
 //! gradients, clipping, Adam) after 5 unmeasured ones and prints their median in seconds,
@@ -13,10 +13,13 @@
 
 use std::io::Write;
 
-use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner};
+use armarl_bs_coordinator::learner::{BsConfig, BsLearner};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::EpisodeId;
+
+#[path = "../benches/support/inputs.rs"]
+mod inputs;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::path::PathBuf::from(
@@ -38,21 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     bs.save(&dir.join("bs.safetensors"), 0)?;
     // The benchmark's inputs (benches/bs_update.rs).
     let rows = b * t;
-    let tensors: Vec<[Vec<f32>; 4]> = (0..k)
-        .map(|a| {
-            let f = |n: usize, s: f32| -> Vec<f32> {
-                (0..n)
-                    .map(|i| ((i + a * 13) as f32 * s).sin() * 0.5)
-                    .collect()
-            };
-            [
-                f(rows, 0.11),
-                f(rows * h, 0.07),
-                f(rows, 0.13),
-                f(rows * h, 0.05),
-            ]
-        })
-        .collect();
+    let tensors = inputs::agent_tensors(k, rows, h);
     let rewards: Vec<f32> = (0..b).flat_map(|_| episode_rewards.clone()).collect();
     let mut inputs = std::fs::File::create(dir.join("inputs.bin"))?;
     for v in std::iter::once(&rewards).chain(tensors.iter().flatten()) {
@@ -60,15 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             inputs.write_all(&x.to_le_bytes())?;
         }
     }
-    let batches: Vec<AgentBatch<'_, f32>> = tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t[0],
-            chi: &t[1],
-            q_target: &t[2],
-            chi_target: &t[3],
-        })
-        .collect();
+    let batches = inputs::batches(&tensors);
     let out = bs.loss_and_grads(&rewards, &batches)?;
     let reference = serde_json::json!({
         "batch": b,
