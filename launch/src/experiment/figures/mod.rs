@@ -8,9 +8,13 @@
 //! Here: reading the runs into [`Stats`] and measuring the claims; [`tables`]: the CSV and
 //! Markdown files; [`draw`]: the figure.
 //!
-//! The final and per-epoch evaluations are seeded by `seeds.eval_seed`, not by the run's
-//! seed, so a point's reference policies are the same for every seed: they are evaluated
-//! once per `(series, x)`.
+//! A point's reference policies are evaluated once per `(series, x)`, with its first
+//! seed's config. The episodes are the same for every seed (the final and per-epoch
+//! evaluations are seeded by `seeds.eval_seed`), and so are random, straight and the
+//! heuristic; the oracles are not, because the planner's channel samples are drawn from a
+//! stream of the run seed (at the default config the oracle's MSE spans 8.92–9.25 m² over
+//! seeds 11–20). Every seed's score is therefore measured against the first seed's oracle:
+//! a known inexactness, to be mended by evaluating the oracles per seed.
 
 mod draw;
 mod tables;
