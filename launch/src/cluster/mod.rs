@@ -162,7 +162,8 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
         tokio::select! {
             _ = &mut ctrl_c, if !watch.stopping => {
                 watch.interrupted = true;
-                watch.stop(&cluster, "interrupted: stopping every role");
+                crate::ui::say(&watch.bar, "interrupted: stopping every role".into());
+                watch.stop(&cluster);
             }
             event = rx.recv() => {
                 let Some(event) = event else { break };
@@ -264,10 +265,10 @@ impl<'a> Watch<'a> {
         crate::ui::say(&self.bar, line);
     }
 
-    fn stop(&mut self, cluster: &Cluster, why: &str) {
+    /// Asks every member to stop, once.
+    fn stop(&mut self, cluster: &Cluster) {
         if !self.stopping {
             self.stopping = true;
-            crate::ui::say(&self.bar, why.into());
             cluster.stop_all();
         }
     }
@@ -279,10 +280,7 @@ impl<'a> Watch<'a> {
             why,
             restartable,
         });
-        if !self.stopping {
-            self.stopping = true;
-            cluster.stop_all();
-        }
+        self.stop(cluster);
     }
 
     fn progress(

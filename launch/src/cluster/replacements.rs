@@ -132,6 +132,23 @@ impl Cluster {
         why: &str,
         answers: &std::sync::mpsc::Sender<Answer>,
     ) -> Option<String> {
+        let request = self.mark_answered(member)?;
+        let _ = answers.send(Answer {
+            header: SwapReply {
+                request,
+                outcome: SwapOutcome::Failed.code(),
+                ..SwapReply::default()
+            },
+            text: why.to_string(),
+        });
+        Some(format!(
+            "swap: the replacement of {} failed: {why}",
+            self.members[member].role.name()
+        ))
+    }
+
+    /// Marks replacement `member`'s tool as answered; its request, if it was not yet.
+    fn mark_answered(&mut self, member: usize) -> Option<u64> {
         let m = &mut self.members[member];
         let Standing::Candidate {
             request,
@@ -144,18 +161,7 @@ impl Cluster {
             request,
             answered: true,
         };
-        let _ = answers.send(Answer {
-            header: SwapReply {
-                request,
-                outcome: SwapOutcome::Failed.code(),
-                ..SwapReply::default()
-            },
-            text: why.to_string(),
-        });
-        Some(format!(
-            "swap: the replacement of {} failed: {why}",
-            m.role.name()
-        ))
+        Some(request)
     }
 
     /// The BS says the replacement of `p.agent` took over.
@@ -228,16 +234,10 @@ impl Cluster {
                 p.agent, p.agent
             ),
         };
-        let mut request = 0;
-        if let Some(m) = self.unanswered(p.agent) {
-            if let Standing::Candidate { request: r, .. } = self.members[m].standing {
-                request = r;
-                self.members[m].standing = Standing::Candidate {
-                    request: r,
-                    answered: true,
-                };
-            }
-        }
+        let request = self
+            .unanswered(p.agent)
+            .and_then(|m| self.mark_answered(m))
+            .unwrap_or(0);
         let _ = answers.send(Answer {
             header: SwapReply {
                 request,
