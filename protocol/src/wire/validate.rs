@@ -288,6 +288,11 @@ impl UpdateShape {
         super::bs_to_agent::split_gradients(payload, self.batch, self.slots, self.chi)
     }
 
+    /// The values in a tensors payload of this shape.
+    pub fn tensors_len(&self) -> usize {
+        tensors_len(self.batch, self.slots, self.chi)
+    }
+
     /// The values in a gradients payload of this shape.
     pub fn gradients_len(&self) -> usize {
         gradients_len(self.batch, self.slots, self.chi)
@@ -330,7 +335,7 @@ pub fn tensors(
 ) -> Result<bool, WireError> {
     x.stamp.check(service, run, Sender::Agent(agent as u32))?;
     shape(service, (x.update, x.batch, x.slots, x.chi), want)?;
-    let n = tensors_len(want.batch, want.slots, want.chi);
+    let n = want.tensors_len();
     if payload.len() != n {
         return Err(WireError::PayloadLength {
             service: service.into(),
@@ -391,7 +396,7 @@ pub fn gradients(
     let n = if g.skipped == 1 {
         0
     } else {
-        gradients_len(want.batch, want.slots, want.chi)
+        want.gradients_len()
     };
     check_payload(service, payload, n)
 }
