@@ -22,11 +22,8 @@ use armarl_protocol::ids::EpisodeId;
 mod inputs;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dir = std::path::PathBuf::from(
-        std::env::args()
-            .nth(1)
-            .ok_or("usage: bs_update_reference DIR")?,
-    );
+    let args: Vec<String> = std::env::args().collect();
+    let dir = std::path::PathBuf::from(args.get(1).ok_or("usage: bs_update_reference DIR")?);
     std::fs::create_dir_all(&dir)?;
     let mut c = RunConfig::default_preset();
     c.learning.algo = Algo::Ar;
@@ -79,7 +76,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         out.loss,
         out.mean_q
     );
-    let args: Vec<String> = std::env::args().collect();
     if let Some(at) = args.iter().position(|a| a == "--time") {
         let n: usize = args
             .get(at + 1)

@@ -49,7 +49,8 @@ def main(argv):
     if "--" not in argv:
         sys.exit(__doc__)
     cut = argv.index("--")
-    learned = {seed_of(d): references(d) for d in argv[:cut]}
+    dirs = {seed_of(d): d for d in argv[:cut]}
+    learned = {s: references(d) for s, d in dirs.items()}
     frozen = {seed_of(d): references(d) for d in argv[cut + 1:]}
     seeds = sorted(learned)
     if sorted(frozen) != seeds:
@@ -83,7 +84,6 @@ def main(argv):
     print("| seed | MSE (m²) | score | misses | predicted MSE (m²) | active UAV to target (m) "
           "| passive UAVs to target (m) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    dirs = {seed_of(d): d for d in argv[:cut]}
     for s in seeds:
         with open(f"{dirs[s]}/final_eval.csv") as f:
             e = {k: float(v) for k, v in next(csv.DictReader(f)).items()}
