@@ -155,6 +155,49 @@ impl Refusal {
     }
 }
 
+/// Why a hello does not fit: the refused field, the value the BS expects and the value
+/// sent. Every refusal — the BS's log, the refused role's error, the launcher's answer to
+/// `armarl swap` — reads as this type's `Display`, so the wording is written once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Misfit {
+    pub what: Refusal,
+    pub expected: u64,
+    pub got: u64,
+}
+
+impl Misfit {
+    pub fn new(what: Refusal, expected: u64, got: u64) -> Self {
+        Self {
+            what,
+            expected,
+            got,
+        }
+    }
+
+    /// The value sent is the value expected.
+    pub fn fits(&self) -> bool {
+        self.expected == self.got
+    }
+
+    /// A misfit read from a header's `reason`, `expected` and `got` fields; an unknown
+    /// `reason` is refused by name.
+    pub fn from_wire(reason: u32, expected: u64, got: u64) -> Result<Self, UnknownCode> {
+        Ok(Self::new(Refusal::try_from(reason)?, expected, got))
+    }
+}
+
+impl std::fmt::Display for Misfit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} {} where the BS expects {}",
+            self.what,
+            self.what.show(self.got),
+            self.what.show(self.expected)
+        )
+    }
+}
+
 wire_code! {
     /// What a slot-reports message (world → BS) is.
     ReportsWhat, field "reports" {
@@ -246,5 +289,21 @@ mod tests {
         assert_eq!(Refusal::Kind.show(1), "gru");
         assert_eq!(Refusal::Kind.show(99), "unknown kind 99");
         assert_eq!(Refusal::Chi.show(32), "32");
+    }
+
+    #[test]
+    fn a_misfit_names_the_field_the_value_sent_and_the_value_expected() {
+        let kind = Misfit::from_wire(Refusal::Kind.code(), 1, 99).unwrap();
+        assert_eq!(
+            kind.to_string(),
+            "agent kind unknown kind 99 where the BS expects gru"
+        );
+        let actions = Misfit::from_wire(Refusal::Actions.code(), 12, 24).unwrap();
+        assert_eq!(
+            actions.to_string(),
+            "action count 24 where the BS expects 12"
+        );
+        let err = Misfit::from_wire(77, 1, 2).unwrap_err();
+        assert_eq!((err.field, err.code), ("refusal", 77));
     }
 }

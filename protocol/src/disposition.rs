@@ -60,15 +60,17 @@ impl JoinError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::codes::Refusal;
+    use crate::codes::{Misfit, Refusal};
 
     #[test]
     fn a_refusal_is_fatal_a_stop_is_a_stop_and_a_lost_peer_restarts() {
         let refused = JoinError::Refused {
             role: "agent-1".into(),
-            what: Refusal::Actions,
-            got: 9,
-            expected: 27,
+            misfit: Misfit {
+                what: Refusal::Actions,
+                expected: 27,
+                got: 9,
+            },
         };
         assert_eq!(refused.disposition(), Disposition::Fatal);
         assert_eq!(

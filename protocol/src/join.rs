@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use crate::codes::{Command, Refusal, StatusWhat};
+use crate::codes::{Command, Misfit, StatusWhat};
 use crate::ids::RunId;
 use crate::transport::{
     Inbox, Outbox, Transport, TransportError, Wire, await_subscriber, wait_for,
@@ -13,17 +13,8 @@ use crate::wire::{Sender, Stamp, WireError, names, validate};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JoinError {
-    #[error(
-        "the BS refused this {role}: {what} {} where the BS expects {}",
-        what.show(*got),
-        what.show(*expected)
-    )]
-    Refused {
-        role: String,
-        what: Refusal,
-        got: u64,
-        expected: u64,
-    },
+    #[error("the BS refused this {role}: {misfit}")]
+    Refused { role: String, misfit: Misfit },
     #[error("the BS answered the hello with command {0}, neither accept nor refuse")]
     Unexpected(Command),
     #[error(transparent)]
@@ -113,9 +104,8 @@ impl<S: Transport> Membership<S> {
             (Command::Accept, _) => Ok(()),
             (Command::Refuse, c) => Err(JoinError::Refused {
                 role: self.role.clone(),
-                what: Refusal::try_from(c.reason).map_err(WireError::code(self.control.name()))?,
-                got: c.got,
-                expected: c.expected,
+                misfit: Misfit::from_wire(c.reason, c.expected, c.got)
+                    .map_err(WireError::code(self.control.name()))?,
             }),
             (other, _) => Err(JoinError::Unexpected(other)),
         }

@@ -332,7 +332,7 @@ fn swapping_agent_2_to_mlp_continues_the_run_and_a_misfit_changes_nothing() {
     assert!(!refused.status.success());
     let text = stdout(&refused);
     assert!(
-        text.contains("action count 24 where 12 is expected") && text.contains("goes on"),
+        text.contains("action count 24 where the BS expects 12") && text.contains("goes on"),
         "{text}\n{}",
         stderr(&refused)
     );
@@ -342,7 +342,7 @@ fn swapping_agent_2_to_mlp_continues_the_run_and_a_misfit_changes_nothing() {
     assert!(!oracle.status.success());
     let text = stdout(&oracle);
     assert!(
-        text.contains("agent kind oracle where gru is expected") && text.contains("goes on"),
+        text.contains("agent kind oracle where the BS expects gru") && text.contains("goes on"),
         "{text}\n{}",
         stderr(&oracle)
     );

@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 
 use armarl_protocol::PROTOCOL_VERSION;
-use armarl_protocol::codes::{Command, Kind, ProgressWhat, Refusal, StatusWhat};
+use armarl_protocol::codes::{Command, Kind, Misfit, ProgressWhat, Refusal, StatusWhat};
 use armarl_protocol::config::Algo;
 use armarl_protocol::contract::actions::ActionSpace;
 use armarl_protocol::contract::observation::ObservationLayout;
@@ -37,9 +37,6 @@ pub(super) struct Member {
     /// Statuses read (while routing replacements' hellos) but not yet consumed.
     stash: VecDeque<Status>,
 }
-
-/// Why a hello does not fit: the refusal, the value expected and the value sent.
-type Misfit = (Refusal, u64, u64);
 
 impl<S: Transport> Ctx<'_, S> {
     /// Waits for every hello and answers each; fails on the first refusal.
@@ -121,19 +118,10 @@ impl<S: Transport> Ctx<'_, S> {
                 what: hello.what,
             });
         }
-        if let Some((reason, expected, got)) = self.misfit(slot, hello) {
-            control.send(self.refusal(hello, (reason, expected, got)), &[])?;
-            tracing::error!(
-                "refused {role}: {reason} {} where {} is expected",
-                reason.show(got),
-                reason.show(expected)
-            );
-            return Err(BsRoleError::Refused {
-                role,
-                what: reason,
-                got,
-                expected,
-            });
+        if let Some(misfit) = self.misfit(slot, hello) {
+            control.send(self.refusal(hello, misfit), &[])?;
+            tracing::error!("refused {role}: {misfit}");
+            return Err(BsRoleError::Refused { role, misfit });
         }
         control.send(self.addressed(hello, Command::Accept), &[])?;
         tracing::info!("{role} joined ({})", Kind::describe(u64::from(hello.kind)));
@@ -153,11 +141,11 @@ impl<S: Transport> Ctx<'_, S> {
     }
 
     /// The refusal of `hello`, naming why.
-    fn refusal(&self, hello: &Status, (reason, expected, got): Misfit) -> Control {
+    fn refusal(&self, hello: &Status, misfit: Misfit) -> Control {
         Control {
-            reason: reason.code(),
-            expected,
-            got,
+            reason: misfit.what.code(),
+            expected: misfit.expected,
+            got: misfit.got,
             ..self.addressed(hello, Command::Refuse)
         }
     }
@@ -165,7 +153,7 @@ impl<S: Transport> Ctx<'_, S> {
     /// Why the hello of agent `k` (or the world, `k` = agent count) does not fit.
     fn misfit(&self, k: usize, hello: &Status) -> Option<Misfit> {
         let c = self.c;
-        let mut checks: Vec<Misfit> = vec![(
+        let mut checks = vec![Misfit::new(
             Refusal::Version,
             u64::from(PROTOCOL_VERSION),
             u64::from(hello.stamp.version),
@@ -187,23 +175,31 @@ impl<S: Transport> Ctx<'_, S> {
                 (None, Ok(got)) => matches!(got, Kind::Gru | Kind::Mlp),
             };
             if !kind_ok {
-                checks.push((
+                checks.push(Misfit::new(
                     Refusal::Kind,
                     u64::from(expect_kind.unwrap_or(Kind::Gru).code()),
                     u64::from(hello.kind),
                 ));
             }
-            checks.push((Refusal::Actions, space.count(k) as u64, hello.actions));
+            checks.push(Misfit::new(
+                Refusal::Actions,
+                space.count(k) as u64,
+                hello.actions,
+            ));
             if expect_kind.is_none() {
-                checks.push((Refusal::Chi, c.learning.hidden as u64, u64::from(hello.chi)));
+                checks.push(Misfit::new(
+                    Refusal::Chi,
+                    c.learning.hidden as u64,
+                    u64::from(hello.chi),
+                ));
             }
-            checks.push((
+            checks.push(Misfit::new(
                 Refusal::Observation,
                 layout.len(k) as u64,
                 u64::from(hello.obs_len),
             ));
         }
-        checks.into_iter().find(|(_, e, g)| e != g)
+        checks.into_iter().find(|m| !m.fits())
     }
 
     /// Reads every agent's status inbox: a replacement's hello is answered, statuses of
@@ -252,28 +248,21 @@ impl<S: Transport> Ctx<'_, S> {
         let ports = self.ports;
         let control = &ports.agents[k].control;
         let m = &self.members[k];
-        let pending = (hello.instance == m.current || m.candidate.is_some()).then_some((
-            Refusal::Pending,
-            0,
-            1,
-        ));
-        if let Some((reason, expected, got)) = pending.or_else(|| self.misfit(k, hello)) {
-            tracing::warn!(
-                "refused a replacement of {role}: {reason} {} where {} is expected; {role} goes on",
-                reason.show(got),
-                reason.show(expected)
-            );
+        let pending = (hello.instance == m.current || m.candidate.is_some())
+            .then(|| Misfit::new(Refusal::Pending, 0, 1));
+        if let Some(misfit) = pending.or_else(|| self.misfit(k, hello)) {
+            tracing::warn!("refused a replacement of {role}: {misfit}; {role} goes on");
             // The launcher hears of the refusal before the replacement does, so that it
             // answers `armarl swap` with the refusal rather than with the exit that follows.
             self.progress(Progress {
                 what: ProgressWhat::SwapRefused.code(),
                 agent: k as u32,
-                reason: reason.code(),
-                expected,
-                got,
+                reason: misfit.what.code(),
+                expected: misfit.expected,
+                got: misfit.got,
                 ..Progress::default()
             })?;
-            control.send(self.refusal(hello, (reason, expected, got)), &[])?;
+            control.send(self.refusal(hello, misfit), &[])?;
             return Ok(());
         }
         control.send(self.addressed(hello, Command::Accept), &[])?;

@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use armarl_nn::checkpoint::CheckpointError;
 use armarl_protocol::RunConfig;
-use armarl_protocol::codes::{Command, Refusal};
+use armarl_protocol::codes::{Command, Misfit};
 use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{
@@ -41,17 +41,8 @@ pub use files::{EpochMetrics, TIMING_HEADER, checkpoint_path, latest_epoch, metr
 
 #[derive(Debug, thiserror::Error)]
 pub enum BsRoleError {
-    #[error(
-        "the BS refused {role}: {what} {} where the BS expects {}",
-        what.show(*got),
-        what.show(*expected)
-    )]
-    Refused {
-        role: String,
-        what: Refusal,
-        got: u64,
-        expected: u64,
-    },
+    #[error("the BS refused {role}: {misfit}")]
+    Refused { role: String, misfit: Misfit },
     #[error(transparent)]
     Wire(#[from] WireError),
     #[error(transparent)]

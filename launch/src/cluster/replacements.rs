@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use armarl_agents::role::{AgentKind, checkpoint_kind};
-use armarl_protocol::codes::{Kind, Refusal, SwapOutcome};
+use armarl_protocol::codes::{Kind, Misfit, SwapOutcome};
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use armarl_protocol::wire::swap::SwapReply;
 
@@ -221,13 +221,10 @@ impl Cluster {
         p: Progress,
         answers: &std::sync::mpsc::Sender<Answer>,
     ) -> String {
-        let text = match Refusal::try_from(p.reason) {
-            Ok(reason) => format!(
-                "the BS refused the replacement of agent {}: {reason} {} where {} is expected; agent {} goes on unchanged",
-                p.agent,
-                reason.show(p.got),
-                reason.show(p.expected),
-                p.agent
+        let text = match Misfit::from_wire(p.reason, p.expected, p.got) {
+            Ok(misfit) => format!(
+                "the BS refused the replacement of agent {}: {misfit}; agent {} goes on unchanged",
+                p.agent, p.agent
             ),
             Err(e) => format!(
                 "the BS refused the replacement of agent {} ({e}); agent {} goes on unchanged",
