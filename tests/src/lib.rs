@@ -57,7 +57,9 @@ pub fn armarl(args: &[&str]) -> Output {
         .expect("armarl can be started")
 }
 
-/// A fresh temporary folder, removed when dropped.
+/// A fresh temporary folder, removed when dropped — or, when `ARMARL_TEST_KEEP` names a
+/// folder on the same file system, moved there as `NAME` (`NAME.2` … if taken), so that a
+/// failed test's run folders can be read and two checkouts' outputs compared file by file.
 pub struct TempDir(PathBuf);
 
 impl TempDir {
@@ -86,6 +88,32 @@ impl TempDir {
 
 impl Drop for TempDir {
     fn drop(&mut self) {
+        if let Some(keep) = std::env::var_os("ARMARL_TEST_KEEP") {
+            let keep = PathBuf::from(keep);
+            let name = self
+                .0
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.strip_prefix("armarl-test-"))
+                .and_then(|n| n.rsplitn(3, '-').nth(2))
+                .unwrap_or("unnamed")
+                .to_string();
+            let _ = std::fs::create_dir_all(&keep);
+            let free = (1..)
+                .map(|i| {
+                    keep.join(if i == 1 {
+                        name.clone()
+                    } else {
+                        format!("{name}.{i}")
+                    })
+                })
+                .find(|p| !p.exists());
+            if let Some(to) = free
+                && std::fs::rename(&self.0, &to).is_ok()
+            {
+                return;
+            }
+        }
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
