@@ -8,13 +8,13 @@
 //! Here: reading the runs into [`Stats`] and measuring the claims; [`tables`]: the CSV and
 //! Markdown files; [`draw`]: the figure.
 //!
-//! A point's reference policies are evaluated once per `(series, x)`, with its first
-//! seed's config. The episodes are the same for every seed (the final and per-epoch
-//! evaluations are seeded by `seeds.eval_seed`), and so are random, straight and the
-//! heuristic; the oracles are not, because the planner's channel samples are drawn from a
-//! stream of the run seed (at the default config the oracle's MSE spans 8.92–9.25 m² over
-//! seeds 11–20). Every seed's score is therefore measured against the first seed's oracle:
-//! a known inexactness, to be mended by evaluating the oracles per seed.
+//! Random, straight and the heuristic are evaluated once per `(series, x)`, with its first
+//! seed's config: the episodes are the same for every seed (the final and per-epoch
+//! evaluations are seeded by `seeds.eval_seed`), and so are these policies. The oracle is
+//! evaluated per seed, because the planner's channel samples are drawn from a stream of the
+//! run seed (at the default config its MSE spans 8.92–9.25 m² over seeds 11–20): each
+//! seed's score is measured against its own oracle, and the oracle's line and value are the
+//! mean over the point's seeds.
 
 mod draw;
 mod tables;
@@ -59,7 +59,8 @@ pub const LINES: [Reference; 4] = [
 ];
 
 /// The reference policies of one point on its final evaluation episodes, in the spec's
-/// metric, and the MSEs the score is measured between.
+/// metric, and their MSEs. The oracle's figures are the mean over the point's seeds; each
+/// seed's score is measured against its own oracle (see the module's docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct References {
     /// Random, straight, heuristic, oracle ([`LINES`]).
@@ -71,31 +72,56 @@ pub struct References {
     /// episodes than the curve's would not be level with it.
     pub lines: [f64; 4],
     pub straight_mse: f64,
+    /// The mean over the point's seeds.
     pub oracle_mse: f64,
     /// Theorem 1 at Prop. 1's geometry (tables only).
     pub floor: f64,
 }
 
-fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
+/// One reference policy at one point's config: its final value in the spec's metric, its
+/// line (see [`References::lines`]) and its final MSE.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Evaluated {
+    value: f64,
+    line: f64,
+    mse: f64,
+}
+
+fn evaluate(spec: &Spec, p: &Point, r: Reference) -> anyhow::Result<Evaluated> {
+    let on = |ids: Vec<_>| {
+        reference_totals(&p.config, r, ids)
+            .with_context(|| format!("evaluating the {} policy", r.name()))
+    };
+    let t = on(final_ids(&p.config).collect())?;
+    let value = in_metric(spec, t.mse_m2(), t.mean_error_m());
+    let line = match spec.kind {
+        Kind::Sweep => value,
+        Kind::Curve => {
+            let t = on(eval_ids(&p.config).collect())?;
+            in_metric(spec, t.mse_m2(), t.mean_error_m())
+        }
+    };
+    Ok(Evaluated {
+        value,
+        line,
+        mse: t.mse_m2(),
+    })
+}
+
+/// The references of `p`'s `(series, x)` with `p`'s own oracle; [`aggregate`] replaces the
+/// oracle by the mean over the point's seeds.
+fn references(spec: &Spec, p: &Point, oracle: Evaluated) -> anyhow::Result<References> {
     let mut values = [f64::NAN; 4];
     let mut lines = [f64::NAN; 4];
-    let (mut straight_mse, mut oracle_mse) = (f64::NAN, f64::NAN);
+    let mut straight_mse = f64::NAN;
     for ((v, line), r) in values.iter_mut().zip(lines.iter_mut()).zip(LINES) {
-        let t = reference_totals(&p.config, r, final_ids(&p.config))
-            .with_context(|| format!("evaluating the {} policy", r.name()))?;
-        *v = in_metric(spec, t.mse_m2(), t.mean_error_m());
-        *line = match spec.kind {
-            Kind::Sweep => *v,
-            Kind::Curve => {
-                let t = reference_totals(&p.config, r, eval_ids(&p.config))
-                    .with_context(|| format!("evaluating the {} policy", r.name()))?;
-                in_metric(spec, t.mse_m2(), t.mean_error_m())
-            }
+        let e = match r {
+            Reference::Oracle => oracle,
+            _ => evaluate(spec, p, r)?,
         };
-        match r {
-            Reference::Straight => straight_mse = t.mse_m2(),
-            Reference::Oracle => oracle_mse = t.mse_m2(),
-            _ => {}
+        (*v, *line) = (e.value, e.line);
+        if r == Reference::Straight {
+            straight_mse = e.mse;
         }
     }
     let floor = floor_mse(&p.config).unwrap_or(f64::NAN);
@@ -103,7 +129,7 @@ fn references(spec: &Spec, p: &Point) -> anyhow::Result<References> {
         values,
         lines,
         straight_mse,
-        oracle_mse,
+        oracle_mse: oracle.mse,
         // An error in metres: Theorem 1's error, the root of its MSE.
         floor: if spec.metric == "mse_m2" {
             floor
@@ -137,10 +163,13 @@ fn in_metric(spec: &Spec, mse: f64, mean_error: f64) -> f64 {
 pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<Stats> {
     let mut stats = Stats::default();
     let mut curves: Vec<((usize, usize), f64)> = Vec::new();
+    let mut oracles: BTreeMap<(usize, Option<usize>), Vec<Evaluated>> = BTreeMap::new();
     for p in points {
         let key = (p.series, p.x);
+        let oracle = evaluate(spec, p, Reference::Oracle)?;
+        oracles.entry(key).or_default().push(oracle);
         if let std::collections::btree_map::Entry::Vacant(e) = stats.references.entry(key) {
-            e.insert(references(spec, p)?);
+            e.insert(references(spec, p, oracle)?);
         }
         let run = dir.join(&p.hash);
         let metrics = run.join(armarl_protocol::run_dir::METRICS);
@@ -159,7 +188,7 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
             .scores
             .entry(key)
             .or_default()
-            .push((p.seed, score(mse, r.straight_mse, r.oracle_mse)));
+            .push((p.seed, score(mse, r.straight_mse, oracle.mse)));
         if spec.kind == Kind::Curve {
             curves.extend(
                 values
@@ -167,6 +196,18 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
                     .enumerate()
                     .map(|(e, &v)| ((p.series, e + 1), v)),
             );
+        }
+    }
+    let oracle_at = LINES
+        .iter()
+        .position(|&r| r == Reference::Oracle)
+        .expect("the oracle is drawn");
+    for (key, seeds) in oracles {
+        let mean = |f: fn(&Evaluated) -> f64| seeds.iter().map(f).sum::<f64>() / seeds.len() as f64;
+        if let Some(r) = stats.references.get_mut(&key) {
+            r.values[oracle_at] = mean(|e| e.value);
+            r.lines[oracle_at] = mean(|e| e.line);
+            r.oracle_mse = mean(|e| e.mse);
         }
     }
     stats.per_epoch = group(curves)
