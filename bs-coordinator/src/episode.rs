@@ -92,6 +92,8 @@ impl EpisodeScore {
         t.active_to_target_sum_m += g.active_to_target_m;
         t.passive_to_target_sum_m += g.passive_to_target_m;
         t.passive_to_bs_sum_m += g.passive_to_bs_m;
+        t.shannon_sum_bps_hz += g.shannon_bps_hz;
+        t.cellular_sum_bps_hz += g.cellular_bps_hz;
         self.rewards.push(r);
         estimate
     }
@@ -460,6 +462,8 @@ mod tests {
             active_to_target_m: 300.0,
             passive_to_target_m: 200.0,
             passive_to_bs_m: 900.0,
+            shannon_bps_hz: 1.5,
+            cellular_bps_hz: 0.6,
         };
         for n in [4usize, 3, 1] {
             s.slot(&SlotFacts {
@@ -482,6 +486,7 @@ mod tests {
         assert_eq!(d.share_2minus, 1.0 / 3.0);
         assert_eq!(d.predicted_mse_m2, 10.0);
         assert_eq!(d.passive_to_bs_m, 900.0);
+        assert_eq!((d.shannon_bps_hz, d.cellular_bps_hz), (1.5, 0.6));
         // The bucket MSEs, weighted by their shares, add up to the MSE.
         let parts = d.mse_4plus_m2 * d.share_4plus
             + d.mse_3_m2 * d.share_3

@@ -30,6 +30,10 @@ pub struct Totals {
     pub active_to_target_sum_m: f64,
     pub passive_to_target_sum_m: f64,
     pub passive_to_bs_sum_m: f64,
+    /// The passive UAVs' mean spectral efficiency on their report links (bit/s/Hz), summed
+    /// over slots: Shannon's bound and the practical uplink's.
+    pub shannon_sum_bps_hz: f64,
+    pub cellular_sum_bps_hz: f64,
 }
 
 /// The slots' classes by how many reports reached the BS.
@@ -87,6 +91,8 @@ impl Totals {
         self.active_to_target_sum_m += o.active_to_target_sum_m;
         self.passive_to_target_sum_m += o.passive_to_target_sum_m;
         self.passive_to_bs_sum_m += o.passive_to_bs_sum_m;
+        self.shannon_sum_bps_hz += o.shannon_sum_bps_hz;
+        self.cellular_sum_bps_hz += o.cellular_sum_bps_hz;
     }
 
     fn per_slot(&self, sum: f64) -> f64 {
@@ -154,6 +160,14 @@ impl Totals {
     pub fn passive_to_bs_m(&self) -> f64 {
         self.per_slot(self.passive_to_bs_sum_m)
     }
+
+    pub fn shannon_bps_hz(&self) -> f64 {
+        self.per_slot(self.shannon_sum_bps_hz)
+    }
+
+    pub fn cellular_bps_hz(&self) -> f64 {
+        self.per_slot(self.cellular_sum_bps_hz)
+    }
 }
 
 /// Where an evaluation's error comes from: `metrics.csv`'s diagnostic columns, in
@@ -175,10 +189,15 @@ pub struct Diagnostics {
     pub active_to_target_m: f64,
     pub passive_to_target_m: f64,
     pub passive_to_bs_m: f64,
+    /// The passive UAVs' mean spectral efficiency on their report links (bit/s/Hz):
+    /// Shannon's `log2(1 + γ)` and the practical uplink's (3GPP TR 36.942, Annex A.2). NaN
+    /// when read from a file written before they were measured.
+    pub shannon_bps_hz: f64,
+    pub cellular_bps_hz: f64,
 }
 
 impl Diagnostics {
-    pub const HEADER: &'static str = "error_median_m,error_p95_m,mse_4plus_m2,mse_3_m2,mse_2minus_m2,share_4plus,share_3,share_2minus,predicted_mse_m2,active_to_target_m,passive_to_target_m,passive_to_bs_m";
+    pub const HEADER: &'static str = "error_median_m,error_p95_m,mse_4plus_m2,mse_3_m2,mse_2minus_m2,share_4plus,share_3,share_2minus,predicted_mse_m2,active_to_target_m,passive_to_target_m,passive_to_bs_m,shannon_bps_hz,cellular_bps_hz";
 
     pub fn of(t: &Totals) -> Self {
         use DeliveredBucket::*;
@@ -195,6 +214,8 @@ impl Diagnostics {
             active_to_target_m: t.active_to_target_m(),
             passive_to_target_m: t.passive_to_target_m(),
             passive_to_bs_m: t.passive_to_bs_m(),
+            shannon_bps_hz: t.shannon_bps_hz(),
+            cellular_bps_hz: t.cellular_bps_hz(),
         }
     }
 
@@ -213,6 +234,8 @@ impl Diagnostics {
             self.active_to_target_m,
             self.passive_to_target_m,
             self.passive_to_bs_m,
+            self.shannon_bps_hz,
+            self.cellular_bps_hz,
         ]
         .map(|v| v.to_string())
         .join(",")
@@ -288,6 +311,8 @@ impl FinalEvaluation {
                 active_to_target_m: get("active_to_target_m")?,
                 passive_to_target_m: get("passive_to_target_m")?,
                 passive_to_bs_m: get("passive_to_bs_m")?,
+                shannon_bps_hz: get("shannon_bps_hz").unwrap_or(f64::NAN),
+                cellular_bps_hz: get("cellular_bps_hz").unwrap_or(f64::NAN),
             },
         })
     }
@@ -318,5 +343,54 @@ pub fn score(mse: f64, straight_mse: f64, oracle_mse: f64) -> f64 {
         (straight_mse - mse) / span
     } else {
         f64::NAN
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn evaluation() -> FinalEvaluation {
+        let mut t = Totals {
+            episodes: 2,
+            slots: 4,
+            error_sum_m: 8.0,
+            sq_error_sum_m2: 20.0,
+            reports: 16,
+            missed: 2,
+            errors_m: vec![1.0, 2.0, 2.0, 3.0],
+            shannon_sum_bps_hz: 6.0,
+            cellular_sum_bps_hz: 2.0,
+            ..Totals::default()
+        };
+        t.slots_by_delivered = [4, 0, 0];
+        t.sq_error_by_delivered = [20.0, 0.0, 0.0];
+        FinalEvaluation::of(&t)
+    }
+
+    #[test]
+    fn the_final_evaluation_reads_back_what_it_wrote() {
+        let e = evaluation();
+        assert_eq!(e.diagnostics.shannon_bps_hz, 1.5);
+        assert_eq!(e.diagnostics.cellular_bps_hz, 0.5);
+        let back = FinalEvaluation::parse(&e.csv()).expect("its own csv parses");
+        assert_eq!(back.mse_m2, 5.0);
+        assert_eq!(back.diagnostics.shannon_bps_hz, 1.5);
+        assert_eq!(back.diagnostics.cellular_bps_hz, 0.5);
+    }
+
+    #[test]
+    fn a_final_evaluation_written_before_the_link_columns_reads_them_as_nan() {
+        let text = evaluation().csv();
+        let (header, row) = text.trim_end().split_once('\n').unwrap();
+        let keep = |line: &str| -> String {
+            let v: Vec<&str> = line.split(',').collect();
+            v[..v.len() - 2].join(",")
+        };
+        let old = format!("{}\n{}\n", keep(header), keep(row));
+        assert!(!old.contains("shannon"), "{old}");
+        let e = FinalEvaluation::parse(&old).expect("an older file parses");
+        assert_eq!(e.mse_m2, 5.0);
+        assert!(e.diagnostics.shannon_bps_hz.is_nan() && e.diagnostics.cellular_bps_hz.is_nan());
     }
 }

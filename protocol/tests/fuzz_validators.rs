@@ -88,7 +88,7 @@ proptest! {
             .collect();
         let _ = validate::reports("s", &SlotReports {
             stamp: s, episode: a, slot: b, what: c % 4, delivered: d % 16, missed: e, violations: e, done: c % 3, active: pos, truth,
-            predicted_mse_m2: pos[0], active_to_target_m: pos[1], passive_to_target_m: pos[2], passive_to_bs_m: truth[0],
+            predicted_mse_m2: pos[0], active_to_target_m: pos[1], passive_to_target_m: pos[2], passive_to_bs_m: truth[0], shannon_bps_hz: truth[1], cellular_bps_hz: truth[2],
         }, &reports, RUN, expect, agents);
         let _ = validate::estimate("s", &Estimate { stamp: s, episode: a, slot: b, _pad: 0, position: pos }, RUN, expect);
         let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
@@ -199,5 +199,9 @@ proptest! {
         prop_assert!(validate::reports("r", &bad_geometry, &payload, RUN, (episode, slot), agents).is_err());
         let bad_distance = SlotReports { passive_to_bs_m: f64::INFINITY, ..r };
         prop_assert!(validate::reports("r", &bad_distance, &payload, RUN, (episode, slot), agents).is_err());
+        let bad_rate = SlotReports { shannon_bps_hz: -1.0, ..r };
+        prop_assert!(validate::reports("r", &bad_rate, &payload, RUN, (episode, slot), agents).is_err());
+        let bad_rate = SlotReports { cellular_bps_hz: f64::NAN, ..r };
+        prop_assert!(validate::reports("r", &bad_rate, &payload, RUN, (episode, slot), agents).is_err());
     }
 }

@@ -199,6 +199,40 @@ pub fn shadowing_correlation(step_m: f64, corr_m: f64) -> f64 {
     }
 }
 
+/// Spectral efficiency of a link at SINR γ by Shannon's bound, `log2(1 + γ)` (bit/s/Hz):
+/// the rate `B log2(1 + γ)` per hertz that the latency `W` is derived from.
+pub fn shannon_efficiency(sinr: f64) -> f64 {
+    (1.0 + sinr.max(0.0)).log2()
+}
+
+/// A practical link: Shannon's bound attenuated by `alpha`, zero below `min_sinr_db` and
+/// capped at `max_bps_hz` — the "attenuated and truncated Shannon bound" that 3GPP uses to
+/// map an SINR to an LTE link's throughput in system simulations (TR 36.942, Annex A.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttenuatedShannon {
+    pub alpha: f64,
+    pub min_sinr_db: f64,
+    pub max_bps_hz: f64,
+}
+
+/// TR 36.942 Annex A.2's uplink parameters: α = 0.4, SINR_MIN = −10 dB, Thr_MAX =
+/// 2.0 bit/s/Hz.
+pub const CELLULAR_UPLINK: AttenuatedShannon = AttenuatedShannon {
+    alpha: 0.4,
+    min_sinr_db: -10.0,
+    max_bps_hz: 2.0,
+};
+
+impl AttenuatedShannon {
+    /// Spectral efficiency at SINR γ (bit/s/Hz).
+    pub fn efficiency(&self, sinr: f64) -> f64 {
+        if sinr.is_nan() || sinr <= 0.0 || crate::units::to_db(sinr) < self.min_sinr_db {
+            return 0.0;
+        }
+        (self.alpha * shannon_efficiency(sinr)).min(self.max_bps_hz)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -305,6 +339,24 @@ mod tests {
         assert!(m.meets_deadline(m.threshold_sinr));
         assert!(!m.meets_deadline(m.threshold_sinr * 0.999));
         assert!(m.latency(0.0).is_infinite());
+    }
+
+    #[test]
+    fn the_rate_models_follow_shannon_and_the_3gpp_uplink_mapping() {
+        // γ = 1: Shannon gives 1 bit/s/Hz, the uplink mapping 0.4 of it.
+        assert!((shannon_efficiency(1.0) - 1.0).abs() < 1e-15);
+        assert!((CELLULAR_UPLINK.efficiency(1.0) - 0.4).abs() < 1e-15);
+        // Below −10 dB the practical link carries nothing; Shannon still does.
+        let low = crate::units::from_db(-10.5);
+        assert_eq!(CELLULAR_UPLINK.efficiency(low), 0.0);
+        assert!(shannon_efficiency(low) > 0.1);
+        // At 40 dB: 0.4 · log2(10001) = 5.3 is capped at 2 bit/s/Hz.
+        assert_eq!(CELLULAR_UPLINK.efficiency(1e4), 2.0);
+        assert_eq!(CELLULAR_UPLINK.efficiency(0.0), 0.0);
+        // At the deadline threshold Shannon's rate is the deadline rate D/ζ by construction.
+        let m = model();
+        let rate = m.bandwidth_hz * shannon_efficiency(m.threshold_sinr);
+        assert!((rate - m.payload_bits / m.deadline_s).abs() < 1e-6);
     }
 
     #[test]

@@ -294,6 +294,8 @@ fn send_slot<S: Transport>(
             active_to_target_m: out.geometry.active_to_target_m,
             passive_to_target_m: out.geometry.passive_to_target_m,
             passive_to_bs_m: out.geometry.passive_to_bs_m,
+            shannon_bps_hz: out.geometry.shannon_bps_hz,
+            cellular_bps_hz: out.geometry.cellular_bps_hz,
         },
         &[payload],
     )?;

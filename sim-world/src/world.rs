@@ -152,8 +152,9 @@ pub struct SlotOutcome {
     pub geometry: SlotGeometry,
 }
 
-/// What one slot's geometry allowed the BS, whatever its estimator did: the diagnostics of
-/// `metrics.csv`. Computed by the world at the true target position of slot t.
+/// What one slot's geometry (and its report links) allowed the BS, whatever its estimator
+/// did: the diagnostics of `metrics.csv`. Computed by the world at the true target position
+/// of slot t.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct SlotGeometry {
     /// `Tr((WᵀΣ⁻¹W)⁻¹)` over every passive UAV's report with its own σ_k (m²); `None` when
@@ -165,6 +166,12 @@ pub struct SlotGeometry {
     pub passive_to_target_m: f64,
     /// Mean distance of the passive UAVs to the BS (m).
     pub passive_to_bs_m: f64,
+    /// Mean spectral efficiency of the passive UAVs' report links at their SINRs, delivered
+    /// or not (bit/s/Hz): Shannon's `log2(1 + γ)` and the practical uplink's
+    /// ([`crate::link::CELLULAR_UPLINK`]). Times the bandwidth, the rate a UAV's training
+    /// traffic would get on the same link (see `armarl comm-report`).
+    pub shannon_bps_hz: f64,
+    pub cellular_bps_hz: f64,
 }
 
 impl SlotOutcome {
@@ -430,6 +437,8 @@ fn slot_geometry(active: Vec3, reports: &[Report], truth: Vec3, bs: Vec3) -> Slo
         active_to_target_m: (active - truth).norm(),
         passive_to_target_m: mean(&|r| (r.position - truth).norm()),
         passive_to_bs_m: mean(&|r| (r.position - bs).norm()),
+        shannon_bps_hz: mean(&|r| crate::link::shannon_efficiency(r.sinr)),
+        cellular_bps_hz: mean(&|r| crate::link::CELLULAR_UPLINK.efficiency(r.sinr)),
     }
 }
 

@@ -45,6 +45,8 @@ impl<S: Transport> Ctx<'_, S> {
                     active_to_target_m: r.active_to_target_m,
                     passive_to_target_m: r.passive_to_target_m,
                     passive_to_bs_m: r.passive_to_bs_m,
+                    shannon_bps_hz: r.shannon_bps_hz,
+                    cellular_bps_hz: r.cellular_bps_hz,
                 },
             });
             if r.done == 1 {

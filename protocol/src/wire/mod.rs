@@ -427,6 +427,10 @@ pub mod world_to_bs {
         pub active_to_target_m: f64,
         pub passive_to_target_m: f64,
         pub passive_to_bs_m: f64,
+        /// The passive UAVs' mean spectral efficiency on their report links at this slot's
+        /// SINRs (bit/s/Hz): Shannon's bound and the practical uplink's (metrics only).
+        pub shannon_bps_hz: f64,
+        pub cellular_bps_hz: f64,
     }
 }
 

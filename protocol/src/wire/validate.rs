@@ -197,6 +197,19 @@ pub fn reports(
                     });
                 }
             }
+            for (field, e) in [
+                ("shannon_bps_hz", r.shannon_bps_hz),
+                ("cellular_bps_hz", r.cellular_bps_hz),
+            ] {
+                if !(e.is_finite() && e >= 0.0) {
+                    return Err(WireError::Field {
+                        service: service.into(),
+                        field,
+                        got: e.to_string(),
+                        expected: "a finite spectral efficiency ≥ 0".into(),
+                    });
+                }
+            }
         }
     }
     Ok(what)
