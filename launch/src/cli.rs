@@ -51,6 +51,17 @@ pub enum Command {
     /// training cluster (skipping runs whose results are already in `results/`), then the
     /// seeds aggregated with 95% intervals, the figure (PNG, SVG) and the paper's claims.
     Experiment(ExperimentArgs),
+    /// What a finished run's traffic costs per update: bytes per service, agent and
+    /// direction, which services a real deployment has, the air time on the UAV–BS link
+    /// under three rate models against the episode, and where the wall time went. Draws
+    /// `comm_per_update.png` and `.svg` into the run folder.
+    CommReport {
+        /// The run folder of a finished run.
+        run_dir: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Replace one agent of a running multi-process run at its next epoch boundary: the new
     /// process joins and takes over the UAV's memory; the old one is stopped after.
     Swap {
@@ -222,6 +233,16 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
             };
             print!("{}", config.to_toml_display());
         }
+        Command::CommReport { run_dir, json } => {
+            let report = crate::comm::CommReport::of_run(&run_dir)
+                .with_context(|| format!("reporting the traffic of {}", run_dir.display()))?;
+            crate::comm::figure::plot(&run_dir, &report).context("plotting the traffic")?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", report.text());
+            }
+        }
         Command::Train(args) => train(args)?,
         Command::Experiment(args) => experiment(args)?,
         Command::Swap {
@@ -345,7 +366,7 @@ fn print_outcome(outcome: &crate::train::TrainOutcome, episodes: usize) {
         println!("the cluster was started again {n}{times} after a process died (events.log)");
     }
     println!(
-        "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, checkpoints/, logs/",
+        "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, comm_per_update.png/.svg, checkpoints/, logs/",
         outcome.run_dir.display()
     );
 }

@@ -421,6 +421,8 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
         .context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
+    let comm = crate::comm::CommReport::of_run(dir).context("reporting the traffic")?;
+    crate::comm::figure::plot(dir, &comm).context("plotting the traffic")?;
     armarl_nn::checkpoint::write_atomic(&files.references(), table.csv().as_bytes())
         .context("writing references.csv")?;
     let run = *table.run();
@@ -443,7 +445,8 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
              score: {:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
              {}\
              last epoch's evaluation mean error: {:.3} m ({} episodes)\n\
-             clusters restarted after a process died: {restarts}\n",
+             clusters restarted after a process died: {restarts}\n\
+             {}",
             c.epochs.final_episodes,
             run.mean_error_m,
             run.mse_m2,
@@ -453,6 +456,7 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
             outcome.table,
             last_epoch_error_m,
             c.epochs.eval_episodes,
+            comm.text(),
         ),
     )
     .context("writing summary.txt")?;

@@ -13,7 +13,7 @@
 //!   summary.txt          the launcher: what a person reads first
 //!   events.log           restarts, swaps, resumes
 //!   processes            the processes of the cluster now (pid, role, instance)
-//!   error_per_epoch.{png,svg}, error_decomposition.{png,svg}
+//!   error_per_epoch.{png,svg}, error_decomposition.{png,svg}, comm_per_update.{png,svg}
 //!   logs/<role>.log      each role's log; logs/cluster.log the launcher's
 //!   checkpoints/latest   the newest complete epoch; checkpoints/epoch-NNNN/ its files
 //! ```
@@ -38,6 +38,7 @@ pub const LATEST: &str = "latest";
 /// Figure stems (`.png` and `.svg` are written).
 pub const ERROR_PER_EPOCH: &str = "error_per_epoch";
 pub const ERROR_DECOMPOSITION: &str = "error_decomposition";
+pub const COMM_PER_UPDATE: &str = "comm_per_update";
 
 /// What `armarl experiment` keeps of a finished run: its small results, no checkpoints.
 pub const KEPT: [&str; 5] = [CONFIG, METRICS, COMM, SUMMARY, FINAL_EVAL];

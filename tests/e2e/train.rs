@@ -281,7 +281,7 @@ fn two_clusters_at_once_with_different_seeds_do_not_interfere() {
 }
 
 #[test]
-fn comm_counts_equal_the_sizes_the_protocol_defines() {
+fn comm_counts_and_the_comm_report_equal_the_sizes_the_protocol_defines() {
     let dir = TempDir::new("train-comm");
     let (out, run) = train(&dir, "run", &[]);
     ok(&out);
@@ -346,6 +346,91 @@ fn comm_counts_equal_the_sizes_the_protocol_defines() {
     assert_eq!(report, 48);
     assert_eq!(reports[2] % report, 0);
     assert!(reports[2] <= slots * 4 * report);
+    comm_report_per_update(&run, &c, episodes as u64, updates);
+}
+
+/// `armarl comm-report --json` on the tiny run: per update, the protocol's sizes; the air
+/// time is the band's bits over each rate; the figure and `summary.txt` have it.
+fn comm_report_per_update(run: &Path, c: &armarl_protocol::RunConfig, episodes: u64, updates: u64) {
+    let out = Command::new(armarl_bin())
+        .args(["comm-report", "--json"])
+        .arg(run)
+        .output()
+        .unwrap();
+    ok(&out);
+    let r: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("comm-report --json is JSON");
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"));
+    assert_eq!(num(&r["updates"]) as u64, updates);
+    assert_eq!(num(&r["episodes"]) as u64, episodes);
+    let service = |name: &str| -> (f64, f64) {
+        let s = r["services"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["service"] == name)
+            .unwrap_or_else(|| panic!("no {name} in {r}"));
+        (num(&s["header_bytes"]), num(&s["payload_bytes"]))
+    };
+    let size = |n: usize| n as f64;
+    // The update round's services, per update and agent.
+    let tensors = (
+        size(std::mem::size_of::<Tensors>()),
+        size(tensors_len(BATCH, SLOTS, HIDDEN) * 4),
+    );
+    assert_eq!(service("tensors"), tensors);
+    let grads = (
+        size(std::mem::size_of::<Gradients>()),
+        size(gradients_len(BATCH, SLOTS, HIDDEN) * 4),
+    );
+    assert_eq!(service("grads"), grads);
+    let update = (size(std::mem::size_of::<UpdateRequest>()), size(BATCH * 8));
+    assert_eq!(service("update"), update);
+    // The acting services, per episode: one observation and one action per slot, the
+    // observation the mean of the five agents' lengths.
+    let layout = armarl_sim_world::observe::ObservationLayout::new(c);
+    let obs_len = (0..5).map(|k| layout.len(k)).sum::<usize>() as f64 / 5.0;
+    let (oh, op) = service("obs");
+    assert_eq!(oh, size(SLOTS * std::mem::size_of::<Observation>()));
+    assert!((op - SLOTS as f64 * obs_len * 4.0).abs() < 1e-9, "{op}");
+    assert_eq!(
+        service("action"),
+        (size(SLOTS * std::mem::size_of::<Action>()), 0.0)
+    );
+    // A passive UAV's share of the reports' headers: (T + 1) per episode over 4 UAVs.
+    let (rh, _) = service("reports");
+    assert_eq!(
+        rh,
+        size((SLOTS + 1) * std::mem::size_of::<SlotReports>()) / 4.0
+    );
+    // Agent 0, the active UAV, sends no reports: up, its tensors and statuses only.
+    let load = |k: usize, dir: &str| num(&r["per_agent"][k][dir]);
+    let (sh, _) = service("status");
+    assert!((load(0, "up_bytes") - (tensors.0 + tensors.1 + sh)).abs() < 1e-9);
+    assert!(load(1, "up_bytes") > load(0, "up_bytes"));
+    // The deadline rate is D/ζ; each model's air time is the band's bits over its rate.
+    let band = num(&r["band_bytes"]);
+    let rates = r["rates"].as_array().unwrap();
+    assert_eq!(rates.len(), 3);
+    let deadline = c.report.payload_bits / c.report.deadline_s;
+    assert!((num(&rates[0]["rate_bps"]) - deadline).abs() < 1e-9);
+    for m in rates {
+        let rate = num(&m["rate_bps"]);
+        assert!(rate > 0.0, "{m}");
+        assert!(
+            (num(&m["band_s"]) - band * 8.0 / rate).abs() < 1e-9 * band,
+            "{m}"
+        );
+    }
+    // Shannon's bound is above the practical link's and, at SINRs above the deadline's
+    // threshold for most reports, above the deadline rate.
+    assert!(num(&rates[1]["rate_bps"]) > num(&rates[2]["rate_bps"]));
+    assert!(num(&rates[1]["rate_bps"]) > deadline);
+    assert_eq!(num(&r["episode_s"]), SLOTS as f64 * c.motion.slot_s);
+    for ext in ["png", "svg"] {
+        assert!(run.join(format!("comm_per_update.{ext}")).exists());
+    }
+    assert!(read(&run.join("summary.txt")).contains("air time per update"));
 }
 
 #[test]

@@ -10,6 +10,10 @@ use armarl_protocol::transport::CommRow;
 
 use crate::roles::read_comm_parts;
 
+pub mod figure;
+pub mod report;
+pub use report::CommReport;
+
 pub const COMM_HEADER: &str =
     "service,from,to,messages,header_bytes,payload_bytes,total_bytes,link_s";
 
