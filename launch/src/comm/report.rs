@@ -249,92 +249,22 @@ impl CommReport {
         wall: Option<WallShares>,
     ) -> anyhow::Result<Self> {
         let agents = c.uav_count();
-        let passive = agents.saturating_sub(1).max(1);
         let slots = c.motion.episode_slots as u64;
-        let count = |name: &str| {
-            lines
-                .iter()
-                .filter(|l| l.service == name)
-                .map(|l| l.messages)
-                .sum::<u64>()
-        };
-        let updates = count("update");
-        // One begin message and one per slot, every episode.
-        let reports = count("reports");
-        if reports % (slots + 1) != 0 {
-            bail!(
-                "comm.csv's reports service has {reports} messages, not a whole number of episodes of {} messages",
-                slots + 1
-            );
-        }
-        let episodes = reports / (slots + 1);
-        let per = |k: &Kind| match (k.per_slot, updates, episodes) {
-            (true, _, e) if e > 0 => 1.0 / e as f64,
-            (false, u, _) if u > 0 => 1.0 / u as f64,
-            _ => 0.0,
-        };
-        let mut services: Vec<ServiceCost> = Vec::new();
-        let mut lines_of: Vec<u64> = Vec::new();
-        let mut per_agent = vec![
-            AgentLoad {
-                up_bytes: 0.0,
-                down_bytes: 0.0
-            };
-            agents
-        ];
-        let mut band_bytes = 0.0;
-        let mut header_bytes = 0.0;
+        let (updates, episodes) = updates_and_episodes(lines, slots)?;
+        let mut tally = Tally::new(agents);
         for l in lines {
             let k = classify(&l.service);
-            let scale = per(&k);
-            let (h, p) = (
-                l.header_bytes as f64 * scale,
-                l.payload_bytes as f64 * scale,
-            );
-            // Who pays: one agent, each passive UAV its share, or every agent in full.
-            let (receivers, share): (Vec<usize>, f64) = match k.audience {
-                Audience::Agent(a) if a < agents => (vec![a], 1.0),
-                Audience::Passive => ((1..agents).collect(), 1.0 / passive as f64),
-                Audience::Broadcast => ((0..agents).collect(), 1.0),
-                _ => (Vec::new(), 1.0),
+            let per = match (k.per_slot, updates, episodes) {
+                (true, _, e) if e > 0 => 1.0 / e as f64,
+                (false, u, _) if u > 0 => 1.0 / u as f64,
+                _ => 0.0,
             };
-            if k.link {
-                band_bytes += h + p;
-                header_bytes += h;
-                for &a in &receivers {
-                    let load = &mut per_agent[a];
-                    match k.direction {
-                        Direction::Up => load.up_bytes += (h + p) * share,
-                        _ => load.down_bytes += (h + p) * share,
-                    }
-                }
-            }
-            // A service's row: the mean over its agents' lines, a passive UAV's share of
-            // the reports, a broadcast in full.
-            let (h, p) = (h * share, p * share);
-            match services.iter().position(|s| s.service == k.name) {
-                Some(i) => {
-                    services[i].header_bytes += h;
-                    services[i].payload_bytes += p;
-                    lines_of[i] += 1;
-                }
-                None => {
-                    services.push(ServiceCost {
-                        service: k.name.to_string(),
-                        direction: k.direction,
-                        link: k.link,
-                        header_bytes: h,
-                        payload_bytes: p,
-                    });
-                    lines_of.push(1);
-                }
-            }
+            tally.add(
+                &k,
+                l.header_bytes as f64 * per,
+                l.payload_bytes as f64 * per,
+            );
         }
-        for (s, &n) in services.iter_mut().zip(&lines_of) {
-            s.header_bytes /= n as f64;
-            s.payload_bytes /= n as f64;
-        }
-        services.sort_by_key(|s| !s.link);
         let rate_of = |efficiency: f64| {
             (efficiency.is_finite() && efficiency > 0.0)
                 .then_some(c.report.bandwidth_hz * efficiency)
@@ -344,10 +274,12 @@ impl CommReport {
             rate_of(efficiency.0),
             rate_of(efficiency.1),
         ];
-        let busiest = per_agent
+        let busiest = tally
+            .per_agent
             .iter()
             .map(|l| l.up_bytes + l.down_bytes)
             .fold(0.0, f64::max);
+        let band_bytes = tally.band_bytes;
         let rates = RATE_MODELS
             .iter()
             .zip(rates)
@@ -363,14 +295,14 @@ impl CommReport {
             episodes,
             agents,
             episode_s: slots as f64 * c.motion.slot_s,
-            services,
-            per_agent,
-            band_bytes,
             header_share: if band_bytes > 0.0 {
-                header_bytes / band_bytes
+                tally.header_bytes / band_bytes
             } else {
                 0.0
             },
+            services: tally.services(),
+            per_agent: tally.per_agent,
+            band_bytes,
             rates,
             wall,
         })
@@ -383,12 +315,29 @@ impl CommReport {
 
     /// The report as `armarl comm-report` prints it and `summary.txt` keeps it.
     pub fn text(&self) -> String {
-        let mut t = String::new();
-        let _ = writeln!(
-            t,
-            "communication per update ({} updates, {} episodes played; one update follows each training episode)",
+        let mut t = format!(
+            "communication per update ({} updates, {} episodes played; one update follows each training episode)\n",
             self.updates, self.episodes
         );
+        self.services_text(&mut t);
+        self.air_time_text(&mut t);
+        if let Some(w) = &self.wall {
+            let _ = writeln!(
+                t,
+                "wall time ({:.1} s, timing.csv): acting {:.1} %, the BS computing updates {:.1} %, waiting for the agents {:.1} % (their forward halves {:.1} %, the wire and scheduling {:.1} %)",
+                w.elapsed_s,
+                100.0 * w.acting,
+                100.0 * w.bs_compute,
+                100.0 * w.wait_agents,
+                100.0 * w.agents_forward,
+                100.0 * w.wire_and_scheduling
+            );
+        }
+        t
+    }
+
+    /// The services' table, each agent's load and the band's.
+    fn services_text(&self, t: &mut String) {
         let _ = writeln!(
             t,
             "  bytes per update for one agent (a broadcast counts in full for each agent; the reports are shared by the passive UAVs):"
@@ -399,23 +348,23 @@ impl CommReport {
             "service", "direction", "header", "payload", "total"
         );
         for s in &self.services {
+            let direction = match s.direction {
+                Direction::Up => "up",
+                Direction::Down => "down",
+                Direction::Neither => "-",
+            };
+            let link = if s.link {
+                "yes, UAV-BS link"
+            } else {
+                "no, simulation only"
+            };
             let _ = writeln!(
                 t,
-                "  {:<14} {:<9} {:>12.0} {:>12.0} {:>12.0}  {}",
+                "  {:<14} {direction:<9} {:>12.0} {:>12.0} {:>12.0}  {link}",
                 s.service,
-                match s.direction {
-                    Direction::Up => "up",
-                    Direction::Down => "down",
-                    Direction::Neither => "-",
-                },
                 s.header_bytes,
                 s.payload_bytes,
                 s.bytes(),
-                if s.link {
-                    "yes, UAV-BS link"
-                } else {
-                    "no, simulation only"
-                }
             );
         }
         for (k, l) in self.per_agent.iter().enumerate() {
@@ -432,50 +381,142 @@ impl CommReport {
             self.band_bytes / 1e3,
             100.0 * self.header_share
         );
+    }
+
+    /// Each rate model's air time against the episode.
+    fn air_time_text(&self, t: &mut String) {
         let _ = writeln!(
             t,
             "air time per update against the episode's {:.1} s:",
             self.episode_s
         );
         for r in &self.rates {
-            match (r.rate_bps, r.busiest_agent_s, r.band_s) {
-                (Some(rate), Some(agent), Some(band)) => {
-                    let _ = writeln!(
-                        t,
-                        "  {:<40} {:>10.1} kbit/s   busiest agent {:>9.1} s   all agents {:>9.1} s   {}",
-                        r.name,
-                        rate / 1e3,
-                        agent,
-                        band,
-                        if band <= self.episode_s {
-                            "fits".to_string()
-                        } else {
-                            format!("{:.1}× the episode", band / self.episode_s)
-                        }
-                    );
-                }
-                _ => {
-                    let _ = writeln!(
-                        t,
-                        "  {:<40} not measured (final_eval.csv lacks the link's efficiency, or it was 0)",
-                        r.name
-                    );
+            let (Some(rate), Some(agent), Some(band)) = (r.rate_bps, r.busiest_agent_s, r.band_s)
+            else {
+                let _ = writeln!(
+                    t,
+                    "  {:<40} not measured (final_eval.csv lacks the link's efficiency, or it was 0)",
+                    r.name
+                );
+                continue;
+            };
+            let verdict = if band <= self.episode_s {
+                "fits".to_string()
+            } else {
+                format!("{:.1}× the episode", band / self.episode_s)
+            };
+            let _ = writeln!(
+                t,
+                "  {:<40} {:>10.1} kbit/s   busiest agent {agent:>9.1} s   all agents {band:>9.1} s   {verdict}",
+                r.name,
+                rate / 1e3,
+            );
+        }
+    }
+}
+
+/// The number of update rounds (`update` messages) and of episodes played (the `reports`
+/// service sends a begin message and one per slot each episode).
+fn updates_and_episodes(lines: &[CommLine], slots: u64) -> anyhow::Result<(u64, u64)> {
+    let count = |name: &str| {
+        lines
+            .iter()
+            .filter(|l| l.service == name)
+            .map(|l| l.messages)
+            .sum::<u64>()
+    };
+    let reports = count("reports");
+    if reports % (slots + 1) != 0 {
+        bail!(
+            "comm.csv's reports service has {reports} messages, not a whole number of episodes of {} messages",
+            slots + 1
+        );
+    }
+    Ok((count("update"), reports / (slots + 1)))
+}
+
+/// The services' bytes per update as they are added up line by line.
+struct Tally {
+    agents: usize,
+    /// Summed over each service's lines, with how many lines.
+    rows: Vec<(ServiceCost, u64)>,
+    per_agent: Vec<AgentLoad>,
+    band_bytes: f64,
+    header_bytes: f64,
+}
+
+impl Tally {
+    fn new(agents: usize) -> Self {
+        let idle = AgentLoad {
+            up_bytes: 0.0,
+            down_bytes: 0.0,
+        };
+        Self {
+            agents,
+            rows: Vec::new(),
+            per_agent: vec![idle; agents],
+            band_bytes: 0.0,
+            header_bytes: 0.0,
+        }
+    }
+
+    /// One line of `comm.csv`, `h` and `p` its header and payload bytes per update.
+    fn add(&mut self, k: &Kind, h: f64, p: f64) {
+        let agents = self.agents;
+        let passive = agents.saturating_sub(1).max(1);
+        // Who pays: one agent, each passive UAV its share, or every agent in full.
+        let (receivers, share): (Vec<usize>, f64) = match k.audience {
+            Audience::Agent(a) if a < agents => (vec![a], 1.0),
+            Audience::Passive => ((1..agents).collect(), 1.0 / passive as f64),
+            Audience::Broadcast => ((0..agents).collect(), 1.0),
+            _ => (Vec::new(), 1.0),
+        };
+        if k.link {
+            self.band_bytes += h + p;
+            self.header_bytes += h;
+            for &a in &receivers {
+                let load = &mut self.per_agent[a];
+                match k.direction {
+                    Direction::Up => load.up_bytes += (h + p) * share,
+                    _ => load.down_bytes += (h + p) * share,
                 }
             }
         }
-        if let Some(w) = &self.wall {
-            let _ = writeln!(
-                t,
-                "wall time ({:.1} s, timing.csv): acting {:.1} %, the BS computing updates {:.1} %, waiting for the agents {:.1} % (their forward halves {:.1} %, the wire and scheduling {:.1} %)",
-                w.elapsed_s,
-                100.0 * w.acting,
-                100.0 * w.bs_compute,
-                100.0 * w.wait_agents,
-                100.0 * w.agents_forward,
-                100.0 * w.wire_and_scheduling
-            );
+        // A service's row: the mean over its agents' lines, a passive UAV's share of the
+        // reports, a broadcast in full.
+        let (h, p) = (h * share, p * share);
+        match self.rows.iter_mut().find(|(s, _)| s.service == k.name) {
+            Some((s, n)) => {
+                s.header_bytes += h;
+                s.payload_bytes += p;
+                *n += 1;
+            }
+            None => self.rows.push((
+                ServiceCost {
+                    service: k.name.to_string(),
+                    direction: k.direction,
+                    link: k.link,
+                    header_bytes: h,
+                    payload_bytes: p,
+                },
+                1,
+            )),
         }
-        t
+    }
+
+    /// The services' rows, the link's first.
+    fn services(&self) -> Vec<ServiceCost> {
+        let mut v: Vec<ServiceCost> = self
+            .rows
+            .iter()
+            .map(|(s, n)| ServiceCost {
+                header_bytes: s.header_bytes / *n as f64,
+                payload_bytes: s.payload_bytes / *n as f64,
+                ..s.clone()
+            })
+            .collect();
+        v.sort_by_key(|s| !s.link);
+        v
     }
 }
 
