@@ -261,20 +261,7 @@ pub fn read_comm_parts(out: &Path) -> anyhow::Result<Vec<CommRow>> {
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
         for (i, line) in text.lines().enumerate().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            let bad = || anyhow::anyhow!("{} line {}: `{line}`", path.display(), i + 1);
-            if f.len() != 6 {
-                return Err(bad());
-            }
-            let n = |s: &str| s.parse::<u64>().map_err(|_| bad());
-            rows.push(CommRow {
-                service: f[0].into(),
-                from: f[1].into(),
-                to: f[2].into(),
-                messages: n(f[3])?,
-                header_bytes: n(f[4])?,
-                payload_bytes: n(f[5])?,
-            });
+            rows.push(crate::comm::parse_row(&path, i + 1, line, 6)?);
         }
     }
     rows.sort_by(|a, b| a.service.cmp(&b.service));

@@ -32,6 +32,30 @@ pub fn short_service(name: &str) -> &str {
     }
 }
 
+/// Line `number` of a count file at `path` — `service,from,to,messages,header_bytes,
+/// payload_bytes`, then `columns − 6` more that are not read — refused by its number.
+pub fn parse_row(
+    path: &Path,
+    number: usize,
+    line: &str,
+    columns: usize,
+) -> anyhow::Result<CommRow> {
+    let bad = || anyhow::anyhow!("{} line {number}: `{line}`", path.display());
+    let f: Vec<&str> = line.split(',').collect();
+    if f.len() != columns {
+        return Err(bad());
+    }
+    let n = |s: &str| s.parse::<u64>().map_err(|_| bad());
+    Ok(CommRow {
+        service: f[0].into(),
+        from: f[1].into(),
+        to: f[2].into(),
+        messages: n(f[3])?,
+        header_bytes: n(f[4])?,
+        payload_bytes: n(f[5])?,
+    })
+}
+
 pub fn comm_row_csv(r: &CommRow, rate_bps: f64) -> String {
     let total = r.header_bytes + r.payload_bytes;
     format!(

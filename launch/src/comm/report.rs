@@ -16,45 +16,22 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::run_dir::RunDir;
 use serde::Serialize;
 
+use armarl_protocol::transport::CommRow;
+
 use super::{COMM_HEADER, link_rate_bps};
 
-/// One row of `comm.csv`.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct CommLine {
-    pub service: String,
-    pub from: String,
-    pub to: String,
-    pub messages: u64,
-    pub header_bytes: u64,
-    pub payload_bytes: u64,
-}
-
 /// Reads `comm.csv`; a line that is not a row of [`COMM_HEADER`] is refused by number.
-pub fn read_comm_csv(path: &Path) -> anyhow::Result<Vec<CommLine>> {
+pub fn read_comm_csv(path: &Path) -> anyhow::Result<Vec<CommRow>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     if lines.next() != Some(COMM_HEADER) {
         bail!("{} does not begin with `{COMM_HEADER}`", path.display());
     }
+    let columns = COMM_HEADER.split(',').count();
     lines
         .enumerate()
-        .map(|(i, line)| {
-            let bad = || anyhow::anyhow!("{} line {}: `{line}`", path.display(), i + 2);
-            let f: Vec<&str> = line.split(',').collect();
-            if f.len() != 8 {
-                return Err(bad());
-            }
-            let n = |s: &str| s.parse::<u64>().map_err(|_| bad());
-            Ok(CommLine {
-                service: f[0].into(),
-                from: f[1].into(),
-                to: f[2].into(),
-                messages: n(f[3])?,
-                header_bytes: n(f[4])?,
-                payload_bytes: n(f[5])?,
-            })
-        })
+        .map(|(i, line)| super::parse_row(path, i + 2, line, columns))
         .collect()
 }
 
@@ -244,7 +221,7 @@ impl CommReport {
     /// (bit/s/Hz) by Shannon and by the practical uplink (NaN: not measured).
     pub fn new(
         c: &RunConfig,
-        lines: &[CommLine],
+        lines: &[CommRow],
         efficiency: (f64, f64),
         wall: Option<WallShares>,
     ) -> anyhow::Result<Self> {
@@ -417,7 +394,7 @@ impl CommReport {
 
 /// The number of update rounds (`update` messages) and of episodes played (the `reports`
 /// service sends a begin message and one per slot each episode).
-fn updates_and_episodes(lines: &[CommLine], slots: u64) -> anyhow::Result<(u64, u64)> {
+fn updates_and_episodes(lines: &[CommRow], slots: u64) -> anyhow::Result<(u64, u64)> {
     let count = |name: &str| {
         lines
             .iter()
@@ -567,8 +544,8 @@ fn read_wall(path: &Path) -> anyhow::Result<WallShares> {
 mod tests {
     use super::*;
 
-    fn line(service: &str, messages: u64, header: u64, payload: u64) -> CommLine {
-        CommLine {
+    fn line(service: &str, messages: u64, header: u64, payload: u64) -> CommRow {
+        CommRow {
             service: service.into(),
             from: String::new(),
             to: String::new(),
@@ -579,7 +556,7 @@ mod tests {
     }
 
     /// Two episodes of the default config's 25 slots and one update, five agents.
-    fn lines() -> Vec<CommLine> {
+    fn lines() -> Vec<CommRow> {
         let mut v = vec![
             line("reports", 52, 5200, 4000),
             line("estimate", 50, 1000, 0),

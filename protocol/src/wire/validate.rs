@@ -183,30 +183,21 @@ pub fn reports(
                     expected: "a finite MSE ≥ 0, or −1 for none".into(),
                 });
             }
-            for (field, d) in [
-                ("active_to_target_m", r.active_to_target_m),
-                ("passive_to_target_m", r.passive_to_target_m),
-                ("passive_to_bs_m", r.passive_to_bs_m),
+            let (distance, efficiency) =
+                ("a finite distance ≥ 0", "a finite spectral efficiency ≥ 0");
+            for (field, v, expected) in [
+                ("active_to_target_m", r.active_to_target_m, distance),
+                ("passive_to_target_m", r.passive_to_target_m, distance),
+                ("passive_to_bs_m", r.passive_to_bs_m, distance),
+                ("shannon_bps_hz", r.shannon_bps_hz, efficiency),
+                ("cellular_bps_hz", r.cellular_bps_hz, efficiency),
             ] {
-                if !(d.is_finite() && d >= 0.0) {
+                if !(v.is_finite() && v >= 0.0) {
                     return Err(WireError::Field {
                         service: service.into(),
                         field,
-                        got: d.to_string(),
-                        expected: "a finite distance ≥ 0".into(),
-                    });
-                }
-            }
-            for (field, e) in [
-                ("shannon_bps_hz", r.shannon_bps_hz),
-                ("cellular_bps_hz", r.cellular_bps_hz),
-            ] {
-                if !(e.is_finite() && e >= 0.0) {
-                    return Err(WireError::Field {
-                        service: service.into(),
-                        field,
-                        got: e.to_string(),
-                        expected: "a finite spectral efficiency ≥ 0".into(),
+                        got: v.to_string(),
+                        expected: expected.into(),
                     });
                 }
             }
