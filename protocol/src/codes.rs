@@ -132,6 +132,21 @@ wire_code! {
         Observation = 5, "observation length";
         /// A replacement for this agent is already waiting (got 1, expected 0).
         Pending = 6, "pending replacements";
+        /// The wire precision of a learning agent's tensors and gradients.
+        Precision = 7, "wire precision";
+    }
+}
+
+wire_code! {
+    /// How an update's tensors and gradients travel (`wire.precision`): f32 as computed,
+    /// bf16 (half the bytes), or int8 with an f32 scale per block of values (about a
+    /// quarter). The codec is [`crate::wire::precision`].
+    #[derive(serde::Serialize, serde::Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    Precision, field "precision" {
+        F32 = 1, "f32";
+        Bf16 = 2, "bf16";
+        Int8 = 3, "int8";
     }
 }
 
@@ -150,6 +165,10 @@ impl Refusal {
     pub fn show(self, v: u64) -> String {
         match self {
             Refusal::Kind => Kind::describe(v),
+            Refusal::Precision => match u32::try_from(v).ok().map(Precision::try_from) {
+                Some(Ok(p)) => p.name().to_string(),
+                _ => format!("unknown precision {v}"),
+            },
             _ => v.to_string(),
         }
     }
@@ -282,6 +301,7 @@ mod tests {
         round_trip(ReportsWhat::ALL, "reports");
         round_trip(ProgressWhat::ALL, "progress");
         round_trip(SwapOutcome::ALL, "outcome");
+        round_trip(Precision::ALL, "precision");
     }
 
     #[test]

@@ -41,7 +41,8 @@ impl WireError {
             | WireError::PayloadLength { .. }
             | WireError::NotFinite { .. }
             | WireError::Episode { .. }
-            | WireError::Code { .. } => Disposition::Restart,
+            | WireError::Code { .. }
+            | WireError::Encoding { .. } => Disposition::Restart,
         }
     }
 }

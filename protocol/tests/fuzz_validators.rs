@@ -1,6 +1,7 @@
 //! Every message validator against arbitrary headers and payloads: none panics; a message
 //! built to fit is accepted; a message whose stamp is off in any field is refused.
 
+use armarl_protocol::codes::Precision;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
@@ -48,14 +49,15 @@ fn f64s(max: usize) -> impl Strategy<Value = Vec<f64>> {
 }
 
 fn shape() -> impl Strategy<Value = UpdateShape> {
-    (any::<u64>(), 0usize..5, 0usize..5, 0usize..5).prop_map(|(update, batch, slots, chi)| {
-        UpdateShape {
+    (any::<u64>(), 0usize..5, 0usize..5, 0usize..5, 0usize..3).prop_map(
+        |(update, batch, slots, chi, p)| UpdateShape {
             update,
             batch,
             slots,
             chi,
-        }
-    })
+            precision: Precision::ALL[p],
+        },
+    )
 }
 
 fn f64x3() -> impl Strategy<Value = [f64; 3]> {
@@ -92,9 +94,10 @@ proptest! {
         }, &reports, RUN, expect, agents);
         let _ = validate::estimate("s", &Estimate { stamp: s, episode: a, slot: b, _pad: 0, position: pos }, RUN, expect);
         let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
-        let _ = validate::tensors("s", &Tensors { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, _pad: 0 }, &p32, RUN, agents, want);
-        let _ = validate::gradients("s", &Gradients { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, sync_targets: e % 3, skipped: e % 3, _pad: 0 }, &p32, RUN, want);
         let bytes: Vec<u8> = p32.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let mut out = Vec::new();
+        let _ = validate::tensors("s", &Tensors { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, precision: e % 4 }, &bytes, RUN, agents, want, &mut out);
+        let _ = validate::gradients("s", &Gradients { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, sync_targets: e % 3, skipped: e % 3, precision: d % 4 }, &bytes, RUN, want, &mut out);
         let _ = validate::swap_request("s", &SwapRequest { stamp: s, request: a, agent: b, kind: c, checkpoint_len: d % 256, config_len: e % 256 }, &bytes, RUN);
         let _ = validate::swap_request("s", &SwapRequest { stamp: s, request: a, agent: b, kind: c, checkpoint_len: d, config_len: e }, &bytes, RUN);
         let _ = episode_from_code(a);
@@ -125,33 +128,26 @@ proptest! {
         want in shape(), agent in 0usize..5, bad in stamp(), fill in -1e3f32..1e3,
     ) {
         let n = tensors_len(want.batch, want.slots, want.chi);
-        let t = Tensors {
-            stamp: Stamp::new(RUN, Sender::Agent(agent as u32)),
-            update: want.update,
-            batch: want.batch as u32,
-            slots: want.slots as u32,
-            chi: want.chi as u32,
-            _pad: 0,
-        };
-        let payload = vec![fill; n];
-        prop_assert_eq!(validate::tensors("t", &t, &payload, RUN, agent, want), Ok(true));
+        let t = want.tensors(Stamp::new(RUN, Sender::Agent(agent as u32)));
+        let values = vec![fill; n];
+        let mut payload = Vec::new();
+        want.precision.encode(&want.split_tensors(&values).unwrap().parts(), &mut payload);
+        let mut out = Vec::new();
+        prop_assert_eq!(validate::tensors("t", &t, &payload, RUN, agent, want, &mut out), Ok(true));
+        prop_assert_eq!(out.len(), n);
         let off = Tensors { stamp: bad, ..t };
         prop_assert_eq!(
-            validate::tensors("t", &off, &payload, RUN, agent, want).is_ok(),
+            validate::tensors("t", &off, &payload, RUN, agent, want, &mut out).is_ok(),
             bad == t.stamp
         );
-        let g = Gradients {
-            stamp: Stamp::new(RUN, Sender::Bs),
-            update: want.update,
-            batch: want.batch as u32,
-            slots: want.slots as u32,
-            chi: want.chi as u32,
-            ..Gradients::default()
-        };
-        let grads = vec![fill; gradients_len(want.batch, want.slots, want.chi)];
-        prop_assert!(validate::gradients("g", &g, &grads, RUN, want).is_ok());
+        let g = want.gradients(Stamp::new(RUN, Sender::Bs));
+        let values = vec![fill; gradients_len(want.batch, want.slots, want.chi)];
+        let (dq, dchi) = want.split_gradients(&values).unwrap();
+        let mut grads = Vec::new();
+        want.precision.encode(&[dq, dchi], &mut grads);
+        prop_assert!(validate::gradients("g", &g, &grads, RUN, want, &mut out).is_ok());
         prop_assert_eq!(
-            validate::gradients("g", &Gradients { stamp: bad, ..g }, &grads, RUN, want).is_ok(),
+            validate::gradients("g", &Gradients { stamp: bad, ..g }, &grads, RUN, want, &mut out).is_ok(),
             bad == g.stamp
         );
     }

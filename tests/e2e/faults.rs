@@ -327,24 +327,34 @@ fn swapping_agent_2_to_mlp_continues_the_run_and_a_misfit_changes_nothing() {
             .output()
             .expect("armarl swap starts")
     };
+    let refused = |extra: &[&str], why: &str| {
+        let out = swap(extra);
+        assert!(!out.status.success());
+        let text = stdout(&out);
+        assert!(
+            text.contains(why) && text.contains("goes on"),
+            "{text}\n{}",
+            stderr(&out)
+        );
+    };
     // 8 ports: 24 actions where the run's agent 2 has 12. Refused; agent 2 goes on.
-    let refused = swap(&["--kind", "gru", "--config", eight.to_str().unwrap()]);
-    assert!(!refused.status.success());
-    let text = stdout(&refused);
-    assert!(
-        text.contains("action count 24 where the BS expects 12") && text.contains("goes on"),
-        "{text}\n{}",
-        stderr(&refused)
+    refused(
+        &["--kind", "gru", "--config", eight.to_str().unwrap()],
+        "action count 24 where the BS expects 12",
+    );
+    // Tensors at bf16 where the run's travel at f32: refused by precision; agent 2 goes on.
+    let bf16 = dir.path().join("bf16.toml");
+    let text = format!("{}\n[wire]\nprecision = \"bf16\"\n", config(4));
+    std::fs::write(&bf16, text).unwrap();
+    refused(
+        &["--kind", "gru", "--config", bf16.to_str().unwrap()],
+        "wire precision bf16 where the BS expects f32",
     );
     // An oracle plays the world's plan, and only a world whose algo is an oracle plans:
     // refused by kind, and agent 2 goes on.
-    let oracle = swap(&["--kind", "oracle"]);
-    assert!(!oracle.status.success());
-    let text = stdout(&oracle);
-    assert!(
-        text.contains("agent kind oracle where the BS expects gru") && text.contains("goes on"),
-        "{text}\n{}",
-        stderr(&oracle)
+    refused(
+        &["--kind", "oracle"],
+        "agent kind oracle where the BS expects gru",
     );
     // Agent 0's checkpoint does not fit agent 2 (another observation): the new process
     // fails on it, naming the file, and agent 2 goes on.

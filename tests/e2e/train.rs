@@ -349,6 +349,46 @@ fn comm_counts_and_the_comm_report_equal_the_sizes_the_protocol_defines() {
     comm_report_per_update(&run, &c, episodes as u64, updates);
 }
 
+#[test]
+fn the_split_at_bf16_and_int8_sends_the_bytes_of_its_precision_and_learns_on() {
+    use armarl_protocol::codes::Precision;
+    let dir = TempDir::new("train-precision");
+    let (out, f32_run) = train(&dir, "f32", &[]);
+    ok(&out);
+    let updates = (EPOCHS * TRAIN - BATCH + 1) as u64;
+    let metrics = |run: &Path| read(&run.join("metrics.csv"));
+    for (p, name) in [(Precision::Bf16, "bf16"), (Precision::Int8, "int8")] {
+        let toml = format!("{}\n[wire]\nprecision = \"{name}\"\n", tiny(PORTS));
+        let (out, run) = train_with(&dir, name, &toml, &[]);
+        ok(&out);
+        let comm = read(&run.join("comm.csv"));
+        let c = armarl_protocol::RunConfig::from_toml_str(&toml).unwrap();
+        let shape = armarl_protocol::wire::validate::UpdateShape::new(&c, 0, BATCH);
+        assert_eq!(shape.precision, p);
+        for k in 0..5 {
+            let t = comm_counts(&comm, &format!("tensors/{k}"));
+            assert_eq!(t[2], updates * shape.tensors_bytes() as u64, "{name}");
+            let g = comm_counts(&comm, &format!("grads/{k}"));
+            assert_eq!(g[2], updates * shape.gradients_bytes() as u64, "{name}");
+        }
+        // Half the bytes of f32, or about a quarter.
+        let f32_bytes = (4 * tensors_len(BATCH, SLOTS, HIDDEN)) as u64;
+        let ratio = shape.tensors_bytes() as f64 / f32_bytes as f64;
+        let expected = if p == Precision::Bf16 {
+            0.5..0.5001
+        } else {
+            0.25..0.30
+        };
+        assert!(expected.contains(&ratio), "{name}: {ratio}");
+        // The run learns on the rounded values: finite, and not the f32 run's numbers.
+        let m = metrics(&run);
+        assert!(!m.contains("NaN") && !m.contains("inf"), "{m}");
+        assert_ne!(m, metrics(&f32_run), "{name}");
+        // The same episodes and updates.
+        assert_eq!(csv_row(&m, "1")[..2], csv_row(&metrics(&f32_run), "1")[..2]);
+    }
+}
+
 /// `armarl comm-report --json` on the tiny run: per update, the protocol's sizes; the air
 /// time is the band's bits over each rate; the figure and `summary.txt` have it.
 fn comm_report_per_update(run: &Path, c: &armarl_protocol::RunConfig, episodes: u64, updates: u64) {

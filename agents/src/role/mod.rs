@@ -256,7 +256,15 @@ pub fn run<S: Transport>(
     let listeners = ports.listeners();
     let _guards = attach(&waitset, &listeners)?;
     let actions = ActionSpace::new(&c.motion, c.fas.ports).count(index) as u64;
-    let hello = hello(options, run, actions, h, config.obs_dim);
+    let hello = Status {
+        // Only a learner exchanges tensors; the BS checks it travels at the run's precision.
+        precision: if options.kind.learns() {
+            c.wire.precision.code()
+        } else {
+            0
+        },
+        ..hello(options, run, actions, h, config.obs_dim)
+    };
     let timeout = Duration::from_secs_f64(c.cluster.hello_timeout_s);
     ports
         .membership

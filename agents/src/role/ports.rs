@@ -9,12 +9,13 @@ use armarl_protocol::transport::{
     Inbox, Listener, Outbox, Sample, Transport, TransportError, Wire,
 };
 use armarl_protocol::wire::Sender;
-use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
+use armarl_protocol::wire::agent_to_bs::Tensors;
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::membership::Control;
 use armarl_protocol::wire::names;
 use armarl_protocol::wire::validate;
+use armarl_protocol::wire::validate::UpdateShape;
 use armarl_protocol::wire::world_to_agent::Observation;
 
 use super::{AgentKind, AgentRoleError, AgentRoleOptions};
@@ -24,8 +25,9 @@ pub(super) struct Ports<S: Transport> {
     pub(super) obs: Inbox<S, f32, Observation>,
     pub(super) action: Outbox<S, u8, Action>,
     pub(super) update: Inbox<S, u64, UpdateRequest>,
-    pub(super) tensors: Outbox<S, f32, Tensors>,
-    pub(super) grads: Inbox<S, f32, Gradients>,
+    /// Encoded at the run's `wire.precision` (`protocol::wire::precision`).
+    pub(super) tensors: Outbox<S, u8, Tensors>,
+    pub(super) grads: Inbox<S, u8, Gradients>,
     pub(super) estimate: Option<Inbox<S, u8, Estimate>>,
 }
 
@@ -53,7 +55,14 @@ impl<S: Transport> Ports<S> {
             update: wire.inbox(&names::update(run, count))?,
             tensors: wire.outbox(
                 &names::tensors(run, index),
-                tensors_len(c.learning.batch_episodes, slots, hidden),
+                UpdateShape {
+                    update: 0,
+                    batch: c.learning.batch_episodes,
+                    slots,
+                    chi: hidden,
+                    precision: c.wire.precision,
+                }
+                .tensors_bytes(),
                 &role,
                 "bs",
             )?,

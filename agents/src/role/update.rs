@@ -44,28 +44,34 @@ impl<S: Transport> Session<'_, S> {
         }
         self.forward_s += t0.elapsed().as_secs_f64();
         let ports = self.ports;
-        ports.tensors.send(
-            want.tensors(self.stamp),
-            &TensorParts {
-                q_taken: &out.q_taken,
-                chi: &out.chi,
-                q_target: &out.q_target,
-                chi_target: &out.chi_target,
-            }
-            .parts(),
-        )?;
+        let mut bytes = Vec::with_capacity(want.tensors_bytes());
+        let parts = TensorParts {
+            q_taken: &out.q_taken,
+            chi: &out.chi,
+            q_target: &out.q_target,
+            chi_target: &out.chi_target,
+        };
+        want.precision.encode(&parts.parts(), &mut bytes);
+        ports.tensors.send(want.tensors(self.stamp), &[&bytes])?;
         let run = self.run;
-        let grads = self.waiter.wait(
+        let mut payload = Vec::new();
+        let g = self.waiter.wait(
             || format!("the BS's gradients of update {}", req.update),
             || -> Result<_, AgentRoleError> {
                 let Some(s) = ports.grads.try_recv()? else {
                     return Ok(None);
                 };
-                validate::gradients(ports.grads.name(), s.user_header(), s.payload(), run, want)?;
-                Ok(Some(s))
+                validate::gradients(
+                    ports.grads.name(),
+                    s.user_header(),
+                    s.payload(),
+                    run,
+                    want,
+                    &mut payload,
+                )?;
+                Ok(Some(*s.user_header()))
             },
         )?;
-        let g = *grads.user_header();
         if g.skipped == 1 {
             tracing::warn!(
                 agent = index,
@@ -75,14 +81,13 @@ impl<S: Transport> Session<'_, S> {
             agent.discard_update();
             return Ok(());
         }
-        let payload = grads.payload();
-        let (dq, dchi) = want
-            .split_gradients(payload)
-            .ok_or_else(|| WireError::PayloadLength {
-                service: ports.grads.name().into(),
-                got: payload.len(),
-                expected: want.gradients_len(),
-            })?;
+        let (dq, dchi) =
+            want.split_gradients(&payload)
+                .ok_or_else(|| WireError::PayloadLength {
+                    service: ports.grads.name().into(),
+                    got: payload.len(),
+                    expected: want.gradients_len(),
+                })?;
         let t1 = Instant::now();
         agent.update_backward(dq, dchi)?;
         self.backward_s += t1.elapsed().as_secs_f64();

@@ -192,6 +192,11 @@ impl<S: Transport> Ctx<'_, S> {
                     c.learning.hidden as u64,
                     u64::from(hello.chi),
                 ));
+                checks.push(Misfit::new(
+                    Refusal::Precision,
+                    u64::from(c.wire.precision.code()),
+                    u64::from(hello.precision),
+                ));
             }
             checks.push(Misfit::new(
                 Refusal::Observation,

@@ -26,10 +26,11 @@ use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{
     Inbox, Outbox, Transport, TransportError, Waiter, Watch, Wire, attach,
 };
-use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
+use armarl_protocol::wire::agent_to_bs::Tensors;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use armarl_protocol::wire::membership::{Control, Status};
+use armarl_protocol::wire::validate::UpdateShape;
 use armarl_protocol::wire::world_to_bs::{Report, SlotReports};
 use armarl_protocol::wire::{Sender, Stamp, WireError, names};
 use iceoryx2::port::listener::Listener;
@@ -100,8 +101,9 @@ pub struct RunSummary {
 struct AgentPorts<S: Transport> {
     status: Inbox<S, u8, Status>,
     control: Outbox<S, u8, Control>,
-    tensors: Inbox<S, f32, Tensors>,
-    grads: Outbox<S, f32, Gradients>,
+    /// Encoded at the run's `wire.precision` (`protocol::wire::precision`).
+    tensors: Inbox<S, u8, Tensors>,
+    grads: Outbox<S, u8, Gradients>,
 }
 
 struct Ports<S: Transport> {
@@ -192,11 +194,7 @@ pub fn run<S: Transport>(
     wire.watch(Watch::Everyone);
     let run = wire.run();
     let k = c.uav_count();
-    let (b, t, h) = (
-        c.learning.batch_episodes,
-        c.motion.episode_slots,
-        c.learning.hidden,
-    );
+    let (b, t) = (c.learning.batch_episodes, c.motion.episode_slots);
     let ports = Ports {
         // Each role's control publisher exists before its status subscriber: a role that
         // sees the subscriber connects to the publisher before it says hello.
@@ -216,7 +214,7 @@ pub fn run<S: Transport>(
                     tensors: wire.inbox(&names::tensors(run, i))?,
                     grads: wire.outbox(
                         &names::grads(run, i),
-                        tensors_len(b, t, h) / 2,
+                        UpdateShape::new(c, 0, b).gradients_bytes(),
                         "bs",
                         &role,
                     )?,

@@ -4,8 +4,7 @@
 use std::time::Instant;
 
 use armarl_protocol::ids::EpisodeId;
-use armarl_protocol::transport::{Sample, Transport};
-use armarl_protocol::wire::agent_to_bs::Tensors;
+use armarl_protocol::transport::Transport;
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
 use armarl_protocol::wire::episode_code;
 use armarl_protocol::wire::validate::{self, UpdateShape};
@@ -13,9 +12,6 @@ use armarl_protocol::wire::validate::{self, UpdateShape};
 use super::schedule::Clock;
 use super::{BsRoleError, Ctx};
 use crate::learner::{AgentBatch, BsLearner, BsUpdate};
-
-/// One agent's tensors of an update, in the shared memory they arrived in.
-type TensorSample<S> = Sample<S, [f32], Tensors>;
 
 impl<S: Transport> Ctx<'_, S> {
     /// One update: the batch out, every agent's tensors in, the BS's step, the gradients out.
@@ -42,13 +38,13 @@ impl<S: Transport> Ctx<'_, S> {
         )?;
         let t0 = Instant::now();
         let want = UpdateShape::new(self.c, update_no, b);
-        let (samples, finite) = self.tensors(want)?;
+        let (tensors, finite) = self.tensors(want)?;
         clock.wait_agents += t0.elapsed();
         let t1 = Instant::now();
-        // Each payload was checked to hold exactly its parts (validate::tensors).
-        let batches: Vec<AgentBatch<'_, f32>> = samples
+        // Each payload was decoded to exactly its parts (validate::tensors).
+        let batches: Vec<AgentBatch<'_, f32>> = tensors
             .iter()
-            .filter_map(|s| want.split_tensors(s.payload()))
+            .filter_map(|t| want.split_tensors(t))
             .collect();
         let upd = match learner.update(ids, &batches) {
             Ok(u) => Some(u),
@@ -61,17 +57,16 @@ impl<S: Transport> Ctx<'_, S> {
             Err(e) => return Err(e.into()),
         };
         drop(batches);
-        drop(samples);
         clock.bs_compute += t1.elapsed();
         self.send_gradients(want, upd.as_ref())?;
         Ok(upd.map(|u| u.output.loss))
     }
 
-    /// Waits for every agent's tensors of the update `want`, each checked; says whether
-    /// all their values are finite.
-    fn tensors(&mut self, want: UpdateShape) -> Result<(Vec<TensorSample<S>>, bool), BsRoleError> {
+    /// Waits for every agent's tensors of the update `want`, each checked and decoded; says
+    /// whether all their values are finite.
+    fn tensors(&mut self, want: UpdateShape) -> Result<(Vec<Vec<f32>>, bool), BsRoleError> {
         let (ports, run) = (self.ports, self.run);
-        let mut samples: Vec<Option<_>> = ports.agents.iter().map(|_| None).collect();
+        let mut samples: Vec<Option<Vec<f32>>> = ports.agents.iter().map(|_| None).collect();
         let mut finite = true;
         self.wait(
             || format!("the agents' tensors of update {}", want.update),
@@ -81,6 +76,7 @@ impl<S: Transport> Ctx<'_, S> {
                         continue;
                     }
                     if let Some(s) = a.tensors.try_recv()? {
+                        let mut values = Vec::new();
                         let ok = validate::tensors(
                             a.tensors.name(),
                             s.user_header(),
@@ -88,6 +84,7 @@ impl<S: Transport> Ctx<'_, S> {
                             run,
                             i,
                             want,
+                            &mut values,
                         )?;
                         if !ok {
                             tracing::warn!(
@@ -97,7 +94,7 @@ impl<S: Transport> Ctx<'_, S> {
                             );
                         }
                         finite &= ok;
-                        samples[i] = Some(s);
+                        samples[i] = Some(values);
                     }
                 }
                 Ok(samples.iter().all(Option::is_some).then_some(()))
@@ -114,15 +111,20 @@ impl<S: Transport> Ctx<'_, S> {
         upd: Option<&BsUpdate<f32>>,
     ) -> Result<(), BsRoleError> {
         let header = want.gradients(self.stamp);
+        let mut bytes = Vec::with_capacity(want.gradients_bytes());
         for (i, a) in self.ports.agents.iter().enumerate() {
             match upd {
-                Some(u) => a.grads.send(
-                    Gradients {
-                        sync_targets: u32::from(u.sync_targets),
-                        ..header
-                    },
-                    &[&u.output.dq[i], &u.output.dchi[i]],
-                )?,
+                Some(u) => {
+                    want.precision
+                        .encode(&[&u.output.dq[i], &u.output.dchi[i]], &mut bytes);
+                    a.grads.send(
+                        Gradients {
+                            sync_targets: u32::from(u.sync_targets),
+                            ..header
+                        },
+                        &[&bytes],
+                    )?
+                }
                 None => a.grads.send(
                     Gradients {
                         skipped: 1,

@@ -24,9 +24,10 @@ fn complete(dir: &Path) -> bool {
 /// Every finished run under `results/`, by the hash of the config it kept: the runs of
 /// every experiment (`results/NAME/HASH/`) and runs kept by hand one level deeper
 /// (`results/STUDY/RUN/`, e.g. `experiments/goal.sh`'s), so that a run made once with the
-/// same config is never made again. A kept config must read back to exactly its own text:
-/// one written in an older format (a key since added, whose default would fill the gap)
-/// is not today's config, and its run is not reused.
+/// same config is never made again. A kept config must read back to exactly its own text,
+/// or to its hash text (the keys of `config::ADDED_AT_DEFAULT` left out at their defaults,
+/// which keep the older behaviour): one written in an older format that lacks any other
+/// key since added is not today's config, and its run is not reused.
 fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
     let mut found = BTreeMap::new();
     let subdirs = |d: &Path| -> Vec<PathBuf> {
@@ -50,7 +51,7 @@ fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
                 continue;
             };
             if let Ok(config) = RunConfig::from_toml_str(&text)
-                && config.to_toml_string() == text
+                && (config.to_toml_string() == text || config.to_hash_text() == text)
             {
                 found.entry(config_hash(&config)).or_insert(run);
             }

@@ -272,7 +272,7 @@ pub fn points(spec: &Spec, epochs: Option<usize>) -> anyhow::Result<Vec<Point>> 
 
 /// The hash of a resolved config: a run's folder name.
 pub fn config_hash(config: &RunConfig) -> String {
-    format!("{:016x}", fnv1a(&config.to_toml_string()))
+    format!("{:016x}", fnv1a(&config.to_hash_text()))
 }
 
 #[cfg(test)]

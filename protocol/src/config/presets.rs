@@ -147,6 +147,9 @@ impl RunConfig {
                 seed: 1,
                 eval_seed: 1_000_003,
             },
+            wire: Wire {
+                precision: Precision::F32,
+            },
         }
     }
 

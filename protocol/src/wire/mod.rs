@@ -134,6 +134,12 @@ pub enum WireError {
         #[source]
         source: UnknownCode,
     },
+    #[error("{service}: {source}")]
+    Encoding {
+        service: String,
+        #[source]
+        source: precision::PrecisionError,
+    },
 }
 
 impl WireError {
@@ -291,6 +297,7 @@ pub struct Endpoint {
 /// (an episode's worth: the world does not wait for the BS within an episode) and progress
 /// (the launcher only displays it).
 pub mod names;
+pub mod precision;
 
 /// Hellos and acknowledgements (world or agent → BS), and the BS's answers and commands
 /// (BS → world or agent).
@@ -321,7 +328,9 @@ pub mod membership {
         /// Which process of this role speaks: the launcher numbers the processes it starts
         /// for one index, so that an agent and the one replacing it are told apart.
         pub instance: u32,
-        pub _pad: u32,
+        /// A learning agent's `wire.precision` ([`crate::codes::Precision`] code; 0 for
+        /// the world and the agents that exchange no tensors).
+        pub precision: u32,
     }
 
     /// A BS → role message; payload empty.
@@ -462,7 +471,8 @@ pub mod bs_to_agent {
         pub _pad: u32,
     }
 
-    /// To agent k: `∂L/∂Q_k` `[B,T]` then `∂L/∂χ_k` `[B,T,H]` (f32).
+    /// To agent k: `∂L/∂Q_k` `[B,T]` then `∂L/∂χ_k` `[B,T,H]`, each encoded at `precision`
+    /// ([`crate::wire::precision`]).
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("armarl::Gradients")]
@@ -477,7 +487,8 @@ pub mod bs_to_agent {
         /// 1: a tensor, the loss or a gradient of this update was not finite; nobody
         /// steps, the payload is empty.
         pub skipped: u32,
-        pub _pad: u32,
+        /// The payload's [`crate::codes::Precision`] code.
+        pub precision: u32,
     }
 
     pub fn gradients_len(batch: usize, slots: usize, chi: usize) -> usize {
@@ -500,8 +511,8 @@ pub mod bs_to_agent {
 pub mod agent_to_bs {
     use super::*;
 
-    /// Payload (f32): `Q_k` `[B,T]`, `χ_k` `[B,T,H]`, the target value at the online argmax
-    /// `[B,T]`, `χ^-_k` `[B,T,H]`.
+    /// Payload: `Q_k` `[B,T]`, `χ_k` `[B,T,H]`, the target value at the online argmax
+    /// `[B,T]`, `χ^-_k` `[B,T,H]`, each encoded at `precision` ([`crate::wire::precision`]).
     #[repr(C)]
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("armarl::Tensors")]
@@ -511,7 +522,8 @@ pub mod agent_to_bs {
         pub batch: u32,
         pub slots: u32,
         pub chi: u32,
-        pub _pad: u32,
+        /// The payload's [`crate::codes::Precision`] code.
+        pub precision: u32,
     }
 
     pub fn tensors_len(batch: usize, slots: usize, chi: usize) -> usize {

@@ -1,4 +1,5 @@
 use super::*;
+use crate::codes::Precision;
 
 /// `type name size align field@offset …` of a header.
 macro_rules! layout {
@@ -28,7 +29,7 @@ fn layouts() -> Vec<String> {
     vec![
         layout!(Stamp; run_id, version, sender),
         layout!(Status; stamp, what, kind, actions, chi, obs_len, epoch, steps, epsilon,
-            forward_s, backward_s, instance, _pad),
+            forward_s, backward_s, instance, precision),
         layout!(Control; stamp, command, reason, expected, got, episode, epoch, instance,
             _pad),
         layout!(Observation; stamp, episode, slot, last, advice),
@@ -39,8 +40,8 @@ fn layouts() -> Vec<String> {
         layout!(Report; agent, _pad, range_m, position, sigma_m),
         layout!(Estimate; stamp, episode, slot, _pad, position),
         layout!(UpdateRequest; stamp, update, batch, _pad),
-        layout!(Gradients; stamp, update, batch, slots, chi, sync_targets, skipped, _pad),
-        layout!(Tensors; stamp, update, batch, slots, chi, _pad),
+        layout!(Gradients; stamp, update, batch, slots, chi, sync_targets, skipped, precision),
+        layout!(Tensors; stamp, update, batch, slots, chi, precision),
         layout!(Progress; stamp, what, agent, epoch, episodes, updates, mean_error, epsilon,
             skipped, reason, _pad, expected, got),
         layout!(SwapRequest; stamp, request, agent, kind, checkpoint_len, config_len),
@@ -54,7 +55,7 @@ fn layouts() -> Vec<String> {
 /// processes refuse each other at the hello) and pin the new layouts with it.
 const PINNED: (u32, &str) = (5, "\
 armarl::Stamp 16 8 run_id@0 version@8 sender@12
-armarl::Status 88 8 stamp@0 what@16 kind@20 actions@24 chi@32 obs_len@36 epoch@40 steps@48 epsilon@56 forward_s@64 backward_s@72 instance@80 _pad@84
+armarl::Status 88 8 stamp@0 what@16 kind@20 actions@24 chi@32 obs_len@36 epoch@40 steps@48 epsilon@56 forward_s@64 backward_s@72 instance@80 precision@84
 armarl::Control 64 8 stamp@0 command@16 reason@20 expected@24 got@32 episode@40 epoch@48 instance@56 _pad@60
 armarl::Observation 40 8 stamp@0 episode@16 slot@24 last@28 advice@32
 armarl::Action 40 8 stamp@0 episode@16 slot@24 _pad@28 action@32
@@ -62,8 +63,8 @@ armarl::SlotReports 144 8 stamp@0 episode@16 slot@24 what@28 delivered@32 missed
 armarl::Report 48 8 agent@0 _pad@4 range_m@8 position@16 sigma_m@40
 armarl::Estimate 56 8 stamp@0 episode@16 slot@24 _pad@28 position@32
 armarl::UpdateRequest 32 8 stamp@0 update@16 batch@24 _pad@28
-armarl::Gradients 48 8 stamp@0 update@16 batch@24 slots@28 chi@32 sync_targets@36 skipped@40 _pad@44
-armarl::Tensors 40 8 stamp@0 update@16 batch@24 slots@28 chi@32 _pad@36
+armarl::Gradients 48 8 stamp@0 update@16 batch@24 slots@28 chi@32 sync_targets@36 skipped@40 precision@44
+armarl::Tensors 40 8 stamp@0 update@16 batch@24 slots@28 chi@32 precision@36
 armarl::Progress 96 8 stamp@0 what@16 agent@20 epoch@24 episodes@32 updates@40 mean_error@48 epsilon@56 skipped@64 reason@72 _pad@76 expected@80 got@88
 armarl::SwapRequest 40 8 stamp@0 request@16 agent@24 kind@28 checkpoint_len@32 config_len@36
 armarl::SwapReply 64 8 stamp@0 request@16 agent@24 outcome@28 epoch@32 reason@40 _pad@44 expected@48 got@56
@@ -101,25 +102,40 @@ fn the_headers_an_update_shape_builds_pass_the_checks_of_that_shape_and_only_of_
         (3, 2, c.motion.episode_slots, c.learning.hidden)
     );
     let tensors = vec![0.5f32; agent_to_bs::tensors_len(2, want.slots, want.chi)];
-    let header = want.tensors(Stamp::new(run, Sender::Agent(1)));
-    assert_eq!(
-        validate::tensors("t", &header, &tensors, run, 1, want),
-        Ok(true)
-    );
-    let next = validate::UpdateShape { update: 4, ..want };
-    assert!(validate::tensors("t", &header, &tensors, run, 1, next).is_err());
     let parts = want.split_tensors(&tensors).unwrap();
     assert_eq!(parts.parts().concat(), tensors);
+    let mut bytes = Vec::new();
+    want.precision.encode(&parts.parts(), &mut bytes);
+    assert_eq!(bytes.len(), want.tensors_bytes());
+    let header = want.tensors(Stamp::new(run, Sender::Agent(1)));
+    let mut out = Vec::new();
+    assert_eq!(
+        validate::tensors("t", &header, &bytes, run, 1, want, &mut out),
+        Ok(true)
+    );
+    assert_eq!(out, tensors);
+    let next = validate::UpdateShape { update: 4, ..want };
+    assert!(validate::tensors("t", &header, &bytes, run, 1, next, &mut out).is_err());
+    // Tensors at another precision than the run's are refused by name.
+    let bf16 = validate::UpdateShape {
+        precision: Precision::Bf16,
+        ..want
+    };
+    let e = validate::tensors("t", &header, &bytes, run, 1, bf16, &mut out).unwrap_err();
+    assert!(e.to_string().contains("precision = f32 where bf16"), "{e}");
 
     let grads = vec![0.25f32; want.gradients_len()];
+    let (dq, dchi) = want.split_gradients(&grads).unwrap();
+    want.precision.encode(&[dq, dchi], &mut bytes);
     let header = want.gradients(Stamp::new(run, Sender::Bs));
     assert_eq!((header.sync_targets, header.skipped), (0, 0));
-    assert!(validate::gradients("g", &header, &grads, run, want).is_ok());
+    assert!(validate::gradients("g", &header, &bytes, run, want, &mut out).is_ok());
+    assert_eq!(out, grads);
     let wider = validate::UpdateShape {
         chi: want.chi + 1,
         ..want
     };
-    assert!(validate::gradients("g", &header, &grads, run, wider).is_err());
+    assert!(validate::gradients("g", &header, &bytes, run, wider, &mut out).is_err());
     let (dq, dchi) = want.split_gradients(&grads).unwrap();
     assert_eq!(
         (dq.len(), dchi.len()),

@@ -5,6 +5,7 @@ use super::membership::{Control, Status};
 use super::world_to_agent::Observation;
 use super::world_to_bs::{Report, SlotReports};
 use super::*;
+use crate::codes::Precision;
 
 fn flag(service: &str, field: &'static str, v: u32) -> Result<(), WireError> {
     if v > 1 {
@@ -247,13 +248,15 @@ pub fn update_request(
     Ok(())
 }
 
-/// What an update's shape must be: its number and `[batch, slots, chi]`.
+/// What an update's shape must be: its number, `[batch, slots, chi]` and the precision
+/// its tensors and gradients travel at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UpdateShape {
     pub update: u64,
     pub batch: usize,
     pub slots: usize,
     pub chi: usize,
+    pub precision: Precision,
 }
 
 impl UpdateShape {
@@ -265,6 +268,7 @@ impl UpdateShape {
             batch,
             slots: c.motion.episode_slots,
             chi: c.learning.hidden,
+            precision: c.wire.precision,
         }
     }
 
@@ -276,7 +280,7 @@ impl UpdateShape {
             batch: self.batch as u32,
             slots: self.slots as u32,
             chi: self.chi as u32,
-            _pad: 0,
+            precision: self.precision.code(),
         }
     }
 
@@ -302,6 +306,29 @@ impl UpdateShape {
         gradients_len(self.batch, self.slots, self.chi)
     }
 
+    /// The values of each part of a tensors payload, in payload order (`Q_k`, `χ_k`,
+    /// `Q⁻_k`, `χ⁻_k`): the parts are encoded one by one.
+    pub fn tensor_parts(&self) -> [usize; 4] {
+        let (q, x) = (self.batch * self.slots, self.batch * self.slots * self.chi);
+        [q, x, q, x]
+    }
+
+    /// The values of each part of a gradients payload (`∂L/∂Q_k`, `∂L/∂χ_k`).
+    pub fn gradient_parts(&self) -> [usize; 2] {
+        let (q, x) = (self.batch * self.slots, self.batch * self.slots * self.chi);
+        [q, x]
+    }
+
+    /// The bytes of a tensors payload of this shape at its precision.
+    pub fn tensors_bytes(&self) -> usize {
+        self.precision.payload_bytes(&self.tensor_parts())
+    }
+
+    /// The bytes of a gradients payload of this shape at its precision.
+    pub fn gradients_bytes(&self) -> usize {
+        self.precision.payload_bytes(&self.gradient_parts())
+    }
+
     /// The header of the BS's gradients of this update (a step, no target sync).
     pub fn gradients(&self, stamp: Stamp) -> Gradients {
         Gradients {
@@ -310,6 +337,7 @@ impl UpdateShape {
             batch: self.batch as u32,
             slots: self.slots as u32,
             chi: self.chi as u32,
+            precision: self.precision.code(),
             ..Gradients::default()
         }
     }
@@ -326,28 +354,44 @@ fn shape(
     expect_field(service, "chi", chi as usize, want.chi)
 }
 
-/// Agent k → BS: its forward tensors. Lengths are checked here; whether every value
-/// is finite is returned, since a non-finite one skips the update instead of failing
-/// the run.
+/// The precision field of an update's header, which must be the run's.
+fn precision(service: &str, code: u32, want: Precision) -> Result<(), WireError> {
+    let got = Precision::try_from(code).map_err(WireError::code(service))?;
+    expect_field(service, "precision", got, want)
+}
+
+/// Decodes a payload of parts of `lens` values at precision `p` into `out`.
+fn decode(
+    service: &str,
+    p: Precision,
+    payload: &[u8],
+    lens: &[usize],
+    out: &mut Vec<f32>,
+) -> Result<(), WireError> {
+    p.decode(payload, lens, out)
+        .map_err(|source| WireError::Encoding {
+            service: service.into(),
+            source,
+        })
+}
+
+/// Agent k → BS: its forward tensors, decoded into `out` (`want.tensors_len()` values).
+/// The header and the encoding are checked here; whether every value is finite is
+/// returned, since a non-finite one skips the update instead of failing the run.
 pub fn tensors(
     service: &str,
     x: &Tensors,
-    payload: &[f32],
+    payload: &[u8],
     run: RunId,
     agent: usize,
     want: UpdateShape,
+    out: &mut Vec<f32>,
 ) -> Result<bool, WireError> {
     x.stamp.check(service, run, Sender::Agent(agent as u32))?;
     shape(service, (x.update, x.batch, x.slots, x.chi), want)?;
-    let n = want.tensors_len();
-    if payload.len() != n {
-        return Err(WireError::PayloadLength {
-            service: service.into(),
-            got: payload.len(),
-            expected: n,
-        });
-    }
-    Ok(payload.iter().all(|v| v.is_finite()))
+    precision(service, x.precision, want.precision)?;
+    decode(service, want.precision, payload, &want.tensor_parts(), out)?;
+    Ok(out.iter().all(|v| v.is_finite()))
 }
 
 /// `armarl swap` → launcher: from the tool, the two paths' lengths adding up to the
@@ -385,22 +429,31 @@ pub fn swap_request<'p>(
     ))
 }
 
-/// BS → agent: the gradients of the update (none when it was skipped), finite.
+/// BS → agent: the gradients of the update, decoded into `out` and finite (none when it
+/// was skipped: an empty payload, `out` emptied).
 pub fn gradients(
     service: &str,
     g: &Gradients,
-    payload: &[f32],
+    payload: &[u8],
     run: RunId,
     want: UpdateShape,
+    out: &mut Vec<f32>,
 ) -> Result<(), WireError> {
     g.stamp.check(service, run, Sender::Bs)?;
     shape(service, (g.update, g.batch, g.slots, g.chi), want)?;
     flag(service, "sync_targets", g.sync_targets)?;
     flag(service, "skipped", g.skipped)?;
-    let n = if g.skipped == 1 {
-        0
-    } else {
-        want.gradients_len()
-    };
-    check_payload(service, payload, n)
+    precision(service, g.precision, want.precision)?;
+    if g.skipped == 1 {
+        out.clear();
+        return check_payload(service, payload, 0);
+    }
+    decode(
+        service,
+        want.precision,
+        payload,
+        &want.gradient_parts(),
+        out,
+    )?;
+    check_payload(service, out, want.gradients_len())
 }
