@@ -21,7 +21,7 @@ use std::time::Duration;
 use armarl_nn::checkpoint::{Checkpoint, CheckpointError, epoch_dir};
 use armarl_protocol::PROTOCOL_VERSION;
 use armarl_protocol::RunConfig;
-use armarl_protocol::codes::{Command, Kind, StatusWhat};
+use armarl_protocol::codes::{Command, Kind, Precision, StatusWhat};
 use armarl_protocol::contract::Vec3;
 use armarl_protocol::contract::actions::ActionSpace;
 use armarl_protocol::contract::observation::ObservationLayout;
@@ -256,15 +256,7 @@ pub fn run<S: Transport>(
     let listeners = ports.listeners();
     let _guards = attach(&waitset, &listeners)?;
     let actions = ActionSpace::new(&c.motion, c.fas.ports).count(index) as u64;
-    let hello = Status {
-        // Only a learner exchanges tensors; the BS checks it travels at the run's precision.
-        precision: if options.kind.learns() {
-            c.wire.precision.code()
-        } else {
-            0
-        },
-        ..hello(options, run, actions, h, config.obs_dim)
-    };
+    let hello = hello(options, run, actions, h, config.obs_dim, c.wire.precision);
     let timeout = Duration::from_secs_f64(c.cluster.hello_timeout_s);
     ports
         .membership
@@ -329,6 +321,7 @@ fn hello(
     actions: u64,
     hidden: usize,
     obs_len: usize,
+    precision: Precision,
 ) -> Status {
     Status {
         stamp: Stamp::new(run, Sender::Agent(options.index as u32))
@@ -347,6 +340,12 @@ fn hello(
             0
         },
         obs_len: obs_len as u32,
+        // Only a learner exchanges tensors; the BS checks they travel at the run's precision.
+        precision: if options.kind.learns() {
+            precision.code()
+        } else {
+            0
+        },
         ..Status::default()
     }
 }

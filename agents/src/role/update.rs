@@ -3,14 +3,17 @@
 
 use std::time::Instant;
 
-use armarl_protocol::transport::Transport;
+use armarl_protocol::ids::RunId;
+use armarl_protocol::transport::{Transport, Waiter};
 use armarl_protocol::wire::agent_to_bs::TensorParts;
-use armarl_protocol::wire::bs_to_agent::UpdateRequest;
+use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
 use armarl_protocol::wire::validate::{self, UpdateShape};
-use armarl_protocol::wire::{WireError, episode_from_code};
+use armarl_protocol::wire::{Stamp, WireError, episode_from_code};
 
 use super::brain::Brain;
+use super::ports::Ports;
 use super::{AgentRoleError, Session};
+use crate::agent::AgentTensors;
 
 impl<S: Transport> Session<'_, S> {
     /// Runs this agent's half of update `req` over the episodes `codes`.
@@ -43,35 +46,8 @@ impl<S: Transport> Session<'_, S> {
             out.q_taken[0] = f32::NAN;
         }
         self.forward_s += t0.elapsed().as_secs_f64();
-        let ports = self.ports;
-        let mut bytes = Vec::with_capacity(want.tensors_bytes());
-        let parts = TensorParts {
-            q_taken: &out.q_taken,
-            chi: &out.chi,
-            q_target: &out.q_target,
-            chi_target: &out.chi_target,
-        };
-        want.precision.encode(&parts.parts(), &mut bytes);
-        ports.tensors.send(want.tensors(self.stamp), &[&bytes])?;
-        let run = self.run;
-        let mut payload = Vec::new();
-        let g = self.waiter.wait(
-            || format!("the BS's gradients of update {}", req.update),
-            || -> Result<_, AgentRoleError> {
-                let Some(s) = ports.grads.try_recv()? else {
-                    return Ok(None);
-                };
-                validate::gradients(
-                    ports.grads.name(),
-                    s.user_header(),
-                    s.payload(),
-                    run,
-                    want,
-                    &mut payload,
-                )?;
-                Ok(Some(*s.user_header()))
-            },
-        )?;
+        send_tensors(self.ports, self.stamp, want, &out)?;
+        let (g, payload) = receive_gradients(self.ports, &self.waiter, self.run, want)?;
         if g.skipped == 1 {
             tracing::warn!(
                 agent = index,
@@ -84,7 +60,7 @@ impl<S: Transport> Session<'_, S> {
         let (dq, dchi) =
             want.split_gradients(&payload)
                 .ok_or_else(|| WireError::PayloadLength {
-                    service: ports.grads.name().into(),
+                    service: self.ports.grads.name().into(),
                     got: payload.len(),
                     expected: want.gradients_len(),
                 })?;
@@ -96,4 +72,52 @@ impl<S: Transport> Session<'_, S> {
         }
         Ok(())
     }
+}
+
+/// Sends this agent's forward tensors of the update `want`, encoded at its precision.
+fn send_tensors<S: Transport>(
+    ports: &Ports<S>,
+    stamp: Stamp,
+    want: UpdateShape,
+    out: &AgentTensors<f32>,
+) -> Result<(), AgentRoleError> {
+    let parts = TensorParts {
+        q_taken: &out.q_taken,
+        chi: &out.chi,
+        q_target: &out.q_target,
+        chi_target: &out.chi_target,
+    };
+    let mut bytes = Vec::with_capacity(want.tensors_bytes());
+    want.precision.encode(&parts.parts(), &mut bytes);
+    ports.tensors.send(want.tensors(stamp), &[&bytes])?;
+    Ok(())
+}
+
+/// Waits for the BS's gradients of the update `want`: their header and their values,
+/// decoded (none when the round was skipped).
+fn receive_gradients<S: Transport>(
+    ports: &Ports<S>,
+    waiter: &Waiter<'_, S>,
+    run: RunId,
+    want: UpdateShape,
+) -> Result<(Gradients, Vec<f32>), AgentRoleError> {
+    let mut payload = Vec::new();
+    let g = waiter.wait(
+        || format!("the BS's gradients of update {}", want.update),
+        || -> Result<_, AgentRoleError> {
+            let Some(s) = ports.grads.try_recv()? else {
+                return Ok(None);
+            };
+            validate::gradients(
+                ports.grads.name(),
+                s.user_header(),
+                s.payload(),
+                run,
+                want,
+                &mut payload,
+            )?;
+            Ok(Some(*s.user_header()))
+        },
+    )?;
+    Ok((g, payload))
 }

@@ -12,12 +12,14 @@
 use std::path::Path;
 
 mod presets;
+mod text;
 mod validate;
 
 use serde::{Deserialize, Serialize};
 
 pub use crate::codes::Precision;
 
+pub use text::ADDED_AT_DEFAULT;
 pub use validate::{Bound, LIMITS, Limit, Violation};
 
 /// A position in metres, `[x, y, z]`.
@@ -79,12 +81,6 @@ pub struct Wire {
     /// (`protocol::wire::precision`).
     pub precision: Precision,
 }
-
-/// Keys added to the schema after runs were kept, each as the line the canonical text
-/// writes at its default, in its table. At that default a config behaves as one written
-/// before the key existed, so the line is left out of [`RunConfig::to_hash_text`]: kept
-/// runs keep their hashes, and a kept config of the older format is today's config.
-pub const ADDED_AT_DEFAULT: [(&str, &str); 1] = [("wire", "precision = \"f32\"")];
 
 /// Start positions, the BS and the world box (m).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -569,58 +565,6 @@ impl RunConfig {
         Ok(config)
     }
 
-    /// The config as TOML, as written to a run folder.
-    pub fn to_toml_string(&self) -> String {
-        // Serialising plain data of this schema cannot fail.
-        toml::to_string_pretty(self).unwrap_or_default()
-    }
-
-    /// The canonical text without the keys of [`ADDED_AT_DEFAULT`] that are at their
-    /// default (and a table left empty by that): what names an experiment's kept run.
-    pub fn to_hash_text(&self) -> String {
-        let text = self.to_toml_string();
-        let mut out: Vec<&str> = Vec::new();
-        let mut table = "";
-        for line in text.lines() {
-            if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
-                table = name;
-            } else if ADDED_AT_DEFAULT.contains(&(table, line)) {
-                continue;
-            }
-            out.push(line);
-        }
-        // Drop the header of an added key's table that no key follows, with the blank line
-        // before it.
-        let mut kept: Vec<&str> = Vec::new();
-        for (i, line) in out.iter().enumerate() {
-            let added = line
-                .strip_prefix('[')
-                .and_then(|l| l.strip_suffix(']'))
-                .is_some_and(|name| ADDED_AT_DEFAULT.iter().any(|(t, _)| *t == name));
-            let empty = out
-                .get(i + 1)
-                .is_none_or(|n| n.is_empty() || n.starts_with('['));
-            if added && empty {
-                if kept.last().is_some_and(|l| l.is_empty()) {
-                    kept.pop();
-                }
-                continue;
-            }
-            kept.push(line);
-        }
-        let mut t = kept.join("\n");
-        t.push('\n');
-        t
-    }
-
-    /// The config as a person reads it (`armarl config`): every array on its key's line,
-    /// `passive_start = [[237.0, 890.0, 744.0], ...]`. The same keys and values as
-    /// [`Self::to_toml_string`], which stays the canonical text (run folders'
-    /// `config.toml`; its hash names an experiment's kept results).
-    pub fn to_toml_display(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
-    }
-
     /// Number of controlled UAVs (one active plus the passive ones).
     pub fn uav_count(&self) -> usize {
         1 + self.geometry.passive_start.len()
@@ -733,28 +677,6 @@ pub enum ConfigLoadError {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_key_added_at_its_default_leaves_the_hash_text_as_it_was_before_the_key() {
-        let c = RunConfig::default_preset();
-        let text = c.to_toml_string();
-        let before = text
-            .strip_suffix("\n[wire]\nprecision = \"f32\"\n")
-            .expect("the wire table is written last");
-        assert_eq!(c.to_hash_text(), before);
-        // The text of the older format reads back to the same config and hash text.
-        let old = RunConfig::from_toml_str(before).unwrap();
-        assert_eq!(old, c);
-        assert_eq!(old.to_hash_text(), before);
-        // Away from its default the key is part of the hash text.
-        let mut bf16 = c.clone();
-        bf16.wire.precision = Precision::Bf16;
-        assert!(
-            bf16.to_hash_text()
-                .ends_with("[wire]\nprecision = \"bf16\"\n")
-        );
-        assert_ne!(bf16.to_hash_text(), c.to_hash_text());
-    }
 
     #[test]
     fn restart_backoff_doubles_up_to_the_limit_and_never_means_never() {
