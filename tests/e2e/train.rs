@@ -389,6 +389,42 @@ fn the_split_at_bf16_and_int8_sends_the_bytes_of_its_precision_and_learns_on() {
     }
 }
 
+#[test]
+fn an_update_after_every_second_episode_halves_the_rounds_and_a_round_carries_two_episodes() {
+    let dir = TempDir::new("train-update-every");
+    let toml = tiny(PORTS).replace("[learning]\n", "[learning]\nupdate_every = 2\n");
+    assert!(toml.contains("update_every = 2"), "{toml}");
+    let (out, run) = train_with(&dir, "run", &toml, &[]);
+    ok(&out);
+    // Training episodes 4, 6, …, 12 of the run (the replay holds a batch from the 4th).
+    let updates = ((BATCH..=EPOCHS * TRAIN).filter(|i| i % 2 == 0).count()) as u64;
+    let comm = read(&run.join("comm.csv"));
+    assert_eq!(comm_counts(&comm, "update")[0], updates);
+    assert_eq!(comm_counts(&comm, "tensors/1")[0], updates);
+    let metrics = read(&run.join("metrics.csv"));
+    assert_eq!(csv_row(&metrics, "1")[1], updates.to_string(), "{metrics}");
+    let report = Command::new(armarl_bin())
+        .args(["comm-report", "--json"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    ok(&report);
+    let r: serde_json::Value = serde_json::from_slice(&report.stdout).unwrap();
+    assert_eq!(r["episodes_per_update"], 2);
+    // Two episodes' actions per update: one per slot each.
+    let action = r["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == "action")
+        .unwrap();
+    let a = std::mem::size_of::<Action>() as f64;
+    assert_eq!(
+        action["header_bytes"].as_f64(),
+        Some(2.0 * SLOTS as f64 * a)
+    );
+}
+
 /// `armarl comm-report --json` on the tiny run: per update, the protocol's sizes; the air
 /// time is the band's bits over each rate; the figure and `summary.txt` have it.
 fn comm_report_per_update(run: &Path, c: &armarl_protocol::RunConfig, episodes: u64, updates: u64) {

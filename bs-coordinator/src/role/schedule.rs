@@ -160,7 +160,10 @@ impl<S: Transport> Ctx<'_, S> {
             train.add(&score.totals);
             if let Some(learner) = learner.as_deref_mut() {
                 learner.store_episode(id, score.rewards);
-                if let Some(ids) = learner.sample_batch() {
+                // Every `update_every`-th training episode (counted over the run) is
+                // followed by an update round, once the replay holds a batch.
+                let due = counters.train_index % c.learning.update_every as u64 == 0;
+                if let Some(ids) = due.then(|| learner.sample_batch()).flatten() {
                     let t1 = Instant::now();
                     let loss = self.update(learner, &ids, counters.rounds, &mut clock)?;
                     clock.update += t1.elapsed();

@@ -2,11 +2,11 @@
 //! agent, which of it a real deployment would send over the UAV–BS radio link, and how long
 //! that takes under three rate models against the episode it belongs to.
 //!
-//! Per update: every update round follows one training episode, so a service sent per
-//! slot (observations, actions, reports, estimates) counts its bytes per episode played
-//! (training, evaluation and final episodes have the same traffic), and a service of the
-//! update round or of the epochs' boundaries (tensors, gradients, update requests, statuses,
-//! controls) its bytes per update.
+//! Per update: every update round follows `learning.update_every` training episodes (1 by
+//! default), so a service sent per slot (observations, actions, reports, estimates) counts
+//! that many episodes' bytes (training, evaluation and final episodes have the same
+//! traffic), and a service of the update round or of the epochs' boundaries (tensors,
+//! gradients, update requests, statuses, controls) its bytes per update.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -175,6 +175,9 @@ pub struct WallShares {
 pub struct CommReport {
     pub updates: u64,
     pub episodes: u64,
+    /// `learning.update_every`: the training episodes (and their acting traffic) of one
+    /// update.
+    pub episodes_per_update: usize,
     pub agents: usize,
     pub episode_s: f64,
     /// UAV–BS services first, then the simulation's.
@@ -228,11 +231,13 @@ impl CommReport {
         let agents = c.uav_count();
         let slots = c.motion.episode_slots as u64;
         let (updates, episodes) = updates_and_episodes(lines, slots)?;
+        // Each update round follows `update_every` training episodes.
+        let every = c.learning.update_every as f64;
         let mut tally = Tally::new(agents);
         for l in lines {
             let k = classify(&l.service);
             let per = match (k.per_slot, updates, episodes) {
-                (true, _, e) if e > 0 => 1.0 / e as f64,
+                (true, _, e) if e > 0 => every / e as f64,
                 (false, u, _) if u > 0 => 1.0 / u as f64,
                 _ => 0.0,
             };
@@ -270,6 +275,7 @@ impl CommReport {
         Ok(Self {
             updates,
             episodes,
+            episodes_per_update: c.learning.update_every,
             agents,
             episode_s: slots as f64 * c.motion.slot_s,
             header_share: if band_bytes > 0.0 {
@@ -293,8 +299,15 @@ impl CommReport {
     /// The report as `armarl comm-report` prints it and `summary.txt` keeps it.
     pub fn text(&self) -> String {
         let mut t = format!(
-            "communication per update ({} updates, {} episodes played; one update follows each training episode)\n",
-            self.updates, self.episodes
+            "communication per update ({} updates, {} episodes played; an update follows every {} training episode{})\n",
+            self.updates,
+            self.episodes,
+            self.episodes_per_update,
+            if self.episodes_per_update == 1 {
+                ""
+            } else {
+                "s"
+            }
         );
         self.services_text(&mut t);
         self.air_time_text(&mut t);

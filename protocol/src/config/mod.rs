@@ -425,6 +425,9 @@ pub struct Learning {
     pub eps_start: f64,
     pub eps_end: f64,
     pub eps_anneal_steps: u64,
+    /// An update round after every `update_every`-th training episode (1: after each):
+    /// fewer rounds, fewer tensors and gradients on the wire.
+    pub update_every: usize,
 }
 
 /// Whether the learners choose their movement (see [`Learning::movement`]).

@@ -127,6 +127,7 @@ impl RunConfig {
                 eps_end: 0.05,
                 // 600 of the 1200 training episodes.
                 eps_anneal_steps: 15_000,
+                update_every: 1,
             },
             epochs: Epochs {
                 count: 60,

@@ -7,7 +7,10 @@ use super::RunConfig;
 /// writes at its default, in its table. At that default a config behaves as one written
 /// before the key existed, so the line is left out of [`RunConfig::to_hash_text`]: kept
 /// runs keep their hashes, and a kept config of the older format is today's config.
-pub const ADDED_AT_DEFAULT: [(&str, &str); 1] = [("wire", "precision = \"f32\"")];
+pub const ADDED_AT_DEFAULT: [(&str, &str); 2] = [
+    ("wire", "precision = \"f32\""),
+    ("learning", "update_every = 1"),
+];
 
 impl RunConfig {
     /// The config as TOML, as written to a run folder.
@@ -74,7 +77,9 @@ mod tests {
         let text = c.to_toml_string();
         let before = text
             .strip_suffix("\n[wire]\nprecision = \"f32\"\n")
-            .expect("the wire table is written last");
+            .expect("the wire table is written last")
+            .replace("update_every = 1\n", "");
+        let before = before.as_str();
         assert_eq!(c.to_hash_text(), before);
         // The text of the older format reads back to the same config and hash text.
         let old = RunConfig::from_toml_str(before).unwrap();

@@ -209,6 +209,9 @@ pub const LIMITS: &[Limit] = &[
     limit("learning.batch_episodes", Count(1, 4096), |c| {
         c.learning.batch_episodes as f64
     }),
+    limit("learning.update_every", Count(1, 1_000_000), |c| {
+        c.learning.update_every as f64
+    }),
     limit("learning.lr", Positive, |c| c.learning.lr),
     limit("learning.grad_clip", Positive, |c| c.learning.grad_clip),
     limit("learning.target_sync_updates", Count(1, usize::MAX), |c| {
