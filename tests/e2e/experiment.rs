@@ -64,6 +64,32 @@ fn run_spec(dir: &TempDir, file: &str, text: &str) -> std::process::Output {
         .expect("armarl runs")
 }
 
+/// The scores that the kept runs of `(algo, ports)` under `results` print in their
+/// `summary.txt`, against their own seed's references.
+fn run_scores(results: &std::path::Path, algo: &str, ports: &str) -> Vec<f64> {
+    std::fs::read_dir(results)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|run| run.is_dir())
+        .filter(|run| {
+            let config = read(&run.join("config.toml"));
+            config.contains(&format!("algo = \"{algo}\"\n"))
+                && config.contains(&format!("\nports = {ports}\n"))
+        })
+        .map(|run| {
+            let summary = read(&run.join("summary.txt"));
+            let line = summary.lines().find(|l| l.starts_with("score: ")).unwrap();
+            line["score: ".len()..]
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        })
+        .collect()
+}
+
 #[test]
 fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
     let dir = TempDir::new("experiment");
@@ -107,12 +133,12 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
             oracle <= straight && oracle <= heuristic && floor < oracle,
             "{r:?}"
         );
-        // The score puts the mean MSE on the straight (0) to oracle (1) scale.
-        let own = (straight - mean) / (straight - oracle);
-        // (Both from values printed to 4 decimals: a rounding of 5e-5 in an MSE moves the
-        // score by 5e-5 / (straight − oracle).)
-        let tolerance = 1e-3 * (1.0 + own.abs()) + 2e-4 / (straight - oracle);
-        assert!((score - own).abs() < tolerance, "{r:?} vs {own}");
+        // The score is the mean of the seeds' own scores, each on its own seed's straight
+        // (0) to oracle (1) scale: the scores its runs' summary.txt print (3 decimals).
+        let own = run_scores(&out, r[0], r[2]);
+        assert_eq!(own.len(), 2, "{r:?}");
+        let mean_own = own.iter().sum::<f64>() / own.len() as f64;
+        assert!((score - mean_own).abs() < 1e-3, "{r:?} vs {own:?}");
     }
     assert_eq!(
         rows.iter().map(|r| (r[0], r[2])).collect::<Vec<_>>(),
@@ -233,4 +259,71 @@ fn a_curves_reference_lines_are_level_with_those_policies_played_through_the_clu
         .unwrap()
         .path();
     assert!(read(&run.join("config.toml")).contains("seed = 5\n"));
+}
+
+#[test]
+fn a_curve_against_the_uplink_puts_each_precision_at_its_own_megabytes() {
+    let dir = TempDir::new("experiment-uplink");
+    let spec = SPEC
+        .replace(
+            "kind = \"sweep\"",
+            "kind = \"curve\"\nx_axis = \"uplink_mb\"",
+        )
+        .replace("seeds = 2", "seeds = 1")
+        .replace("count = 1", "count = 2")
+        .replace("key = \"learning.algo\"", "key = \"wire.precision\"")
+        .replace("values = [\"ar\", \"vd\"]", "values = [\"f32\", \"int8\"]")
+        .replace(
+            "labels = [\"AR-MARL\", \"VD-MARL\"]",
+            "labels = [\"f32\", \"int8\"]",
+        );
+    let spec = spec[..spec.find("[sweep]").unwrap()].to_string();
+    let out = run_spec(&dir, "tiny-uplink.toml", &spec);
+    ok(&out);
+    let results = dir.path().join("results").join("tiny-uplink");
+    let csv = read(&results.join("aggregate.csv"));
+    let mut lines = csv.lines();
+    assert!(
+        lines.next().unwrap().ends_with(",oracle,uplink_mb"),
+        "{csv}"
+    );
+    // (series, epoch) → cumulative MB: rising with the epochs, int8's about a quarter of f32's.
+    let mb: std::collections::BTreeMap<(String, String), f64> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            ((f[0].to_string(), f[2].to_string()), f[12].parse().unwrap())
+        })
+        .collect();
+    let at = |p: &str, e: &str| mb[&(p.to_string(), e.to_string())];
+    assert!(
+        0.0 < at("f32", "1") && at("f32", "1") < at("f32", "2"),
+        "{csv}"
+    );
+    // The two differ by the tensors' bytes saved per update, times the updates so far: 3
+    // by epoch 1 (training episodes 2-4, a batch of 2), 7 by epoch 2.
+    use armarl_protocol::codes::Precision;
+    use armarl_protocol::wire::validate::UpdateShape;
+    let shape = |precision| UpdateShape {
+        update: 0,
+        batch: 2,
+        slots: 8,
+        chi: 8,
+        precision,
+    };
+    let saved = (shape(Precision::F32).tensors_bytes() - shape(Precision::Int8).tensors_bytes())
+        as f64
+        / 1e6;
+    for (e, updates) in [("1", 3.0), ("2", 7.0)] {
+        let diff = at("f32", e) - at("int8", e);
+        // Printed to 4 decimals.
+        assert!(
+            (diff - updates * saved).abs() < 1.5e-4,
+            "epoch {e}: {diff}\n{csv}"
+        );
+    }
+    let svg = read(&results.join("tiny-uplink.svg"));
+    assert!(
+        svg.contains("Cumulative uplink of the busiest agent"),
+        "the x axis's label"
+    );
 }

@@ -31,6 +31,11 @@ pub struct Spec {
     /// The y axis's label.
     #[serde(default = "default_y_label")]
     pub y_label: String,
+    /// A curve's x axis: `epochs` (the default), or `uplink_mb` — the busiest agent's
+    /// cumulative bytes on the UAV–BS uplink by the end of each epoch, so that schemes
+    /// that send less are compared at the same traffic.
+    #[serde(default)]
+    pub x_axis: XAxis,
     /// The base run config: a preset and overrides, as an `armarl train` config file.
     pub config: toml::Table,
     pub series: Axis,
@@ -51,6 +56,15 @@ fn default_metric() -> String {
 
 fn default_y_label() -> String {
     "MSE of positioning (m²)".into()
+}
+
+/// A curve's x axis.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum XAxis {
+    #[default]
+    Epochs,
+    UplinkMb,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -140,6 +154,9 @@ impl Spec {
             (Kind::Curve, Some(_)) => bail!("kind = \"curve\" takes no [sweep] table"),
             (Kind::Sweep, Some(s)) if s.values.is_empty() => bail!("sweep.values is empty"),
             _ => {}
+        }
+        if self.kind == Kind::Sweep && self.x_axis != XAxis::Epochs {
+            bail!("x_axis = \"uplink_mb\" is a curve's: a sweep's x axis is its [sweep] key");
         }
         for c in &self.claims {
             for v in [&c.series, &c.versus] {
@@ -336,5 +353,26 @@ values = ["ar"]
                 .unwrap();
         let e = over.check().unwrap_err().to_string();
         assert!(e.contains("first_seed = 9223372036854775806"), "{e}");
+    }
+
+    #[test]
+    fn only_a_curve_is_drawn_against_the_uplink() {
+        let curve: Spec =
+            toml::from_str(&SPEC.replace("seeds = 3", "seeds = 3\nx_axis = \"uplink_mb\""))
+                .unwrap();
+        assert_eq!(curve.x_axis, XAxis::UplinkMb);
+        curve.check().unwrap();
+        let plain: Spec = toml::from_str(SPEC).unwrap();
+        assert_eq!(plain.x_axis, XAxis::Epochs);
+        let sweep = SPEC.replace(
+            "kind = \"curve\"",
+            "kind = \"sweep\"\nx_axis = \"uplink_mb\"",
+        ) + "[sweep]\nkey = \"fas.ports\"\nvalues = [4]\n";
+        let e = toml::from_str::<Spec>(&sweep).unwrap().check().unwrap_err();
+        assert!(e.to_string().contains("x_axis"), "{e}");
+        assert!(
+            toml::from_str::<Spec>(&SPEC.replace("seeds = 3", "seeds = 3\nx_axis = \"bytes\""))
+                .is_err()
+        );
     }
 }

@@ -9,7 +9,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::super::spec::{Kind, Spec};
+use super::super::spec::{Kind, Spec, XAxis};
 use super::super::stats::Summary;
 use super::{Stats, x_number};
 use crate::plot::{Figure, LEGEND_LINE, draw_legend, solid_legend};
@@ -63,7 +63,7 @@ impl ExperimentFigure<'_> {
                     .per_epoch
                     .iter()
                     .filter(|((si, _), _)| *si == s)
-                    .map(|(&(_, e), v)| (e as f64, v.mean, v.ci_low, v.ci_high))
+                    .map(|(&(_, e), v)| (self.epoch_x(s, e), v.mean, v.ci_low, v.ci_high))
                     .collect(),
                 Kind::Sweep => stats
                     .finals
@@ -76,6 +76,20 @@ impl ExperimentFigure<'_> {
                     .collect(),
             })
             .collect()
+    }
+
+    /// Where epoch `e` (1-based) of series `s` is on a curve's x axis.
+    fn epoch_x(&self, s: usize, e: usize) -> f64 {
+        match self.spec.x_axis {
+            XAxis::Epochs => e as f64,
+            XAxis::UplinkMb => self
+                .stats
+                .uplink_mb
+                .get(&s)
+                .and_then(|mb| mb.get(e.wrapping_sub(1)))
+                .copied()
+                .unwrap_or(f64::NAN),
+        }
     }
 
     fn reference_points(&self) -> Vec<RefPoint> {
@@ -102,10 +116,18 @@ impl ExperimentFigure<'_> {
         let y_max = all().fold(1e-9, f64::max) * 1.5;
         let y_min = all().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
         let (x_min, x_max) = match spec.kind {
-            Kind::Curve => (
-                0.0,
-                lines.iter().flatten().map(|p| p.0).fold(1.0, f64::max) + 0.5,
-            ),
+            Kind::Curve => {
+                let end = lines
+                    .iter()
+                    .flatten()
+                    .map(|p| p.0)
+                    .filter(|x| x.is_finite())
+                    .fold(1.0, f64::max);
+                match spec.x_axis {
+                    XAxis::Epochs => (0.0, end + 0.5),
+                    XAxis::UplinkMb => (0.0, end * 1.02),
+                }
+            }
             Kind::Sweep => {
                 let xs: Vec<f64> = (0..spec.sweep.as_ref().map_or(0, |s| s.values.len()))
                     .map(|i| x_number(spec, Some(i)))
@@ -125,9 +147,12 @@ impl ExperimentFigure<'_> {
     }
 
     fn x_label(&self) -> String {
-        match self.spec.kind {
-            Kind::Curve => "Number of training epochs".to_string(),
-            Kind::Sweep => self
+        match (self.spec.kind, self.spec.x_axis) {
+            (Kind::Curve, XAxis::Epochs) => "Number of training epochs".to_string(),
+            (Kind::Curve, XAxis::UplinkMb) => {
+                "Cumulative uplink of the busiest agent (MB, UAV-BS link)".to_string()
+            }
+            (Kind::Sweep, _) => self
                 .spec
                 .sweep
                 .as_ref()

@@ -29,7 +29,7 @@ use anyhow::Context;
 use armarl_bs_coordinator::episode::{Reference, eval_ids, final_ids, reference_totals, score};
 use armarl_bs_coordinator::positioning::floor_mse;
 
-use super::spec::{Kind, Point, Spec, show};
+use super::spec::{Kind, Point, Spec, XAxis, show};
 use super::stats::{Summary, group};
 
 /// Each point's `(seed, final value)`s, keyed by `(series, x)`.
@@ -46,6 +46,10 @@ pub struct Stats {
     pub references: BTreeMap<(usize, Option<usize>), References>,
     /// `(series, x)` → the seeds' scores (0 = straight, 1 = oracle).
     pub scores: Finals,
+    /// A curve drawn against the uplink (`x_axis = "uplink_mb"`): each series' busiest
+    /// agent's cumulative uplink (MB) by the end of each epoch, from its first finished
+    /// run (a config's traffic is the same for every seed).
+    pub uplink_mb: BTreeMap<usize, Vec<f64>>,
     /// Runs whose results are missing.
     pub missing: usize,
 }
@@ -139,6 +143,20 @@ fn references(spec: &Spec, p: &Point, oracle: Evaluated) -> anyhow::Result<Refer
     })
 }
 
+/// The busiest agent's cumulative uplink (MB) by the end of each epoch of the finished run
+/// in `run`: its link uplink per update (`armarl comm-report`) times the epoch's updates.
+fn uplink_mb(run: &Path) -> anyhow::Result<Vec<f64>> {
+    let report = crate::comm::CommReport::of_run(run)
+        .with_context(|| format!("the traffic of {}", run.display()))?;
+    let per_update = report
+        .per_agent
+        .iter()
+        .map(|l| l.up_bytes)
+        .fold(0.0, f64::max);
+    let updates = metrics_column(&run.join(armarl_protocol::run_dir::METRICS), "updates")?;
+    Ok(updates.iter().map(|u| u * per_update / 1e6).collect())
+}
+
 /// A run's final value in the spec's metric and its MSE, from its final evaluation
 /// (`final_eval.csv`); `None` for a run that has none.
 fn final_value(spec: &Spec, run: &Path) -> anyhow::Result<Option<(f64, f64)>> {
@@ -182,6 +200,9 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
             continue;
         };
         let values = metrics_column(&metrics, &spec.metric)?;
+        if spec.x_axis == XAxis::UplinkMb && !stats.uplink_mb.contains_key(&p.series) {
+            stats.uplink_mb.insert(p.series, uplink_mb(&run)?);
+        }
         stats.finals.entry(key).or_default().push((p.seed, fin));
         let r = &stats.references[&key];
         stats

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use super::super::spec::{Kind, Spec, show};
+use super::super::spec::{Kind, Spec, XAxis, show};
 use super::super::stats::Summary;
 use super::draw::ExperimentFigure;
 use super::{Finals, Stats, claims, x_value};
@@ -40,11 +40,14 @@ pub fn write_all(spec: &Spec, name: &str, dir: &Path, stats: &Stats) -> anyhow::
 }
 
 /// A curve's `aggregate.csv`: each series' mean and interval per epoch, beside the
-/// reference policies on the same evaluation episodes.
+/// reference policies on the same evaluation episodes (and, drawn against the uplink, the
+/// epoch's cumulative uplink in MB).
 fn aggregate_csv(spec: &Spec, stats: &Stats) -> String {
+    let uplink = spec.x_axis == XAxis::UplinkMb;
     let mut t = String::from(
-        "series,label,epoch,n,mean,std,ci95_low,ci95_high,random,straight,heuristic,oracle\n",
+        "series,label,epoch,n,mean,std,ci95_low,ci95_high,random,straight,heuristic,oracle",
     );
+    t.push_str(if uplink { ",uplink_mb\n" } else { "\n" });
     for (&(s, e), v) in &stats.per_epoch {
         let r = stats.references.get(&(s, None)).map(|r| r.lines);
         let [random, straight, heuristic, oracle] = r.unwrap_or([f64::NAN; 4]);
@@ -62,6 +65,13 @@ fn aggregate_csv(spec: &Spec, stats: &Stats) -> String {
             f(heuristic),
             f(oracle)
         ));
+        if uplink {
+            let mb = stats.uplink_mb.get(&s).and_then(|mb| mb.get(e - 1));
+            t.insert_str(
+                t.len() - 1,
+                &format!(",{}", f(mb.copied().unwrap_or(f64::NAN))),
+            );
+        }
     }
     t
 }
