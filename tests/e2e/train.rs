@@ -411,6 +411,11 @@ fn an_update_after_every_second_episode_halves_the_rounds_and_a_round_carries_tw
     ok(&report);
     let r: serde_json::Value = serde_json::from_slice(&report.stdout).unwrap();
     assert_eq!(r["episodes_per_update"], 2);
+    // The air time of an update has the two episodes between updates.
+    assert_eq!(
+        r["update_interval_s"].as_f64(),
+        r["episode_s"].as_f64().map(|s| 2.0 * s)
+    );
     // Two episodes' actions per update: one per slot each.
     let action = r["services"]
         .as_array()

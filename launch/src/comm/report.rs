@@ -150,9 +150,9 @@ pub struct RateModel {
 }
 
 impl RateModel {
-    /// Whether the band's air time per update fits in one episode.
-    pub fn fits(&self, episode_s: f64) -> Option<bool> {
-        self.band_s.map(|s| s <= episode_s)
+    /// Whether the band's air time per update fits in the time between two updates.
+    pub fn fits(&self, interval_s: f64) -> Option<bool> {
+        self.band_s.map(|s| s <= interval_s)
     }
 }
 
@@ -180,6 +180,9 @@ pub struct CommReport {
     pub episodes_per_update: usize,
     pub agents: usize,
     pub episode_s: f64,
+    /// The time between two updates, the budget of their air time: `episodes_per_update`
+    /// episodes.
+    pub update_interval_s: f64,
     /// UAV–BS services first, then the simulation's.
     pub services: Vec<ServiceCost>,
     pub per_agent: Vec<AgentLoad>,
@@ -278,6 +281,7 @@ impl CommReport {
             episodes_per_update: c.learning.update_every,
             agents,
             episode_s: slots as f64 * c.motion.slot_s,
+            update_interval_s: every * slots as f64 * c.motion.slot_s,
             header_share: if band_bytes > 0.0 {
                 tally.header_bytes / band_bytes
             } else {
@@ -373,13 +377,19 @@ impl CommReport {
         );
     }
 
-    /// Each rate model's air time against the episode.
+    /// Each rate model's air time against the time between two updates.
     fn air_time_text(&self, t: &mut String) {
-        let _ = writeln!(
-            t,
-            "air time per update against the episode's {:.1} s:",
-            self.episode_s
-        );
+        let (k, budget) = (self.episodes_per_update, self.update_interval_s);
+        let _ = match k {
+            1 => writeln!(
+                t,
+                "air time per update against the episode's {budget:.1} s:"
+            ),
+            _ => writeln!(
+                t,
+                "air time per update against the {k} episodes between two updates ({budget:.1} s):"
+            ),
+        };
         for r in &self.rates {
             let (Some(rate), Some(agent), Some(band)) = (r.rate_bps, r.busiest_agent_s, r.band_s)
             else {
@@ -390,10 +400,12 @@ impl CommReport {
                 );
                 continue;
             };
-            let verdict = if band <= self.episode_s {
+            let verdict = if band <= budget {
                 "fits".to_string()
+            } else if k == 1 {
+                format!("{:.1}× the episode", band / budget)
             } else {
-                format!("{:.1}× the episode", band / self.episode_s)
+                format!("{:.1}× the time between updates", band / budget)
             };
             let _ = writeln!(
                 t,
@@ -615,7 +627,7 @@ mod tests {
             Some(band * 8.0 / (c.report.bandwidth_hz * 0.5))
         );
         assert_eq!(
-            r.rates[0].fits(r.episode_s),
+            r.rates[0].fits(r.update_interval_s),
             Some(band * 8.0 / link_rate_bps(&c) <= 25.0)
         );
         assert!(r.text().contains("air time per update"));
