@@ -421,8 +421,14 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
         .context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
-    let comm = crate::comm::CommReport::of_run(dir).context("reporting the traffic")?;
-    crate::comm::figure::plot(dir, &comm).context("plotting the traffic")?;
+    // The traffic report is derived from the run's files: one that cannot be made is said
+    // so in the summary, and the run keeps its results.
+    let comm = crate::comm::CommReport::of_run(dir)
+        .and_then(|r| crate::comm::figure::plot(dir, &r).map(|()| r.text()))
+        .unwrap_or_else(|e| {
+            tracing::warn!("the traffic report: {e:#}");
+            format!("communication per update: not reported ({e:#})\n")
+        });
     armarl_nn::checkpoint::write_atomic(&files.references(), table.csv().as_bytes())
         .context("writing references.csv")?;
     let run = *table.run();
@@ -456,7 +462,7 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
             outcome.table,
             last_epoch_error_m,
             c.epochs.eval_episodes,
-            comm.text(),
+            comm,
         ),
     )
     .context("writing summary.txt")?;

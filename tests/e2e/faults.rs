@@ -192,6 +192,9 @@ fn an_agent_the_world_and_the_bs_killed_at_random_moments_leave_identical_metric
     }
     let output = wait_with_deadline(child, Duration::from_secs(300));
     ok(&output);
+    // The traffic report counts the work played again after the restarts too.
+    let summary = std::fs::read_to_string(out.join("summary.txt")).unwrap();
+    assert!(summary.contains("air time per update"), "{summary}");
     let events = restarts(&out);
     assert_eq!(events.len(), 3, "kill seed {seed:#x}: {events:?}");
     // The launcher noticed each exit (the signal it died of) and restarted after an epoch

@@ -174,7 +174,10 @@ pub struct WallShares {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CommReport {
     pub updates: u64,
-    pub episodes: u64,
+    /// Episodes played, from the reports' messages; not a whole number when the counts hold
+    /// the part of an episode a restarted cluster played again (`partial_episodes`).
+    pub episodes: f64,
+    pub partial_episodes: bool,
     /// `learning.update_every`: the training episodes (and their acting traffic) of one
     /// update.
     pub episodes_per_update: usize,
@@ -233,14 +236,14 @@ impl CommReport {
     ) -> anyhow::Result<Self> {
         let agents = c.uav_count();
         let slots = c.motion.episode_slots as u64;
-        let (updates, episodes) = updates_and_episodes(lines, slots)?;
+        let (updates, episodes) = updates_and_episodes(lines, slots);
         // Each update round follows `update_every` training episodes.
         let every = c.learning.update_every as f64;
         let mut tally = Tally::new(agents);
         for l in lines {
             let k = classify(&l.service);
             let per = match (k.per_slot, updates, episodes) {
-                (true, _, e) if e > 0 => every / e as f64,
+                (true, _, e) if e > 0.0 => every / e,
                 (false, u, _) if u > 0 => 1.0 / u as f64,
                 _ => 0.0,
             };
@@ -278,6 +281,7 @@ impl CommReport {
         Ok(Self {
             updates,
             episodes,
+            partial_episodes: episodes.fract() != 0.0,
             episodes_per_update: c.learning.update_every,
             agents,
             episode_s: slots as f64 * c.motion.slot_s,
@@ -313,6 +317,11 @@ impl CommReport {
                 "s"
             }
         );
+        if self.partial_episodes {
+            t.push_str(
+                "  (the counts hold parts of episodes played again after a restart: per episode, the means over all the work done)\n",
+            );
+        }
         self.services_text(&mut t);
         self.air_time_text(&mut t);
         if let Some(w) = &self.wall {
@@ -418,8 +427,10 @@ impl CommReport {
 }
 
 /// The number of update rounds (`update` messages) and of episodes played (the `reports`
-/// service sends a begin message and one per slot each episode).
-fn updates_and_episodes(lines: &[CommRow], slots: u64) -> anyhow::Result<(u64, u64)> {
+/// service sends a begin message and one per slot each episode; a cluster started again
+/// after a failure plays the failed epoch's episodes again, so their count can hold a part
+/// of one).
+fn updates_and_episodes(lines: &[CommRow], slots: u64) -> (u64, f64) {
     let count = |name: &str| {
         lines
             .iter()
@@ -428,13 +439,7 @@ fn updates_and_episodes(lines: &[CommRow], slots: u64) -> anyhow::Result<(u64, u
             .sum::<u64>()
     };
     let reports = count("reports");
-    if reports % (slots + 1) != 0 {
-        bail!(
-            "comm.csv's reports service has {reports} messages, not a whole number of episodes of {} messages",
-            slots + 1
-        );
-    }
-    Ok((count("update"), reports / (slots + 1)))
+    (count("update"), reports as f64 / (slots + 1) as f64)
 }
 
 /// The services' bytes per update as they are added up line by line.
@@ -600,7 +605,8 @@ mod tests {
     fn traffic_is_counted_per_update_broadcasts_once_on_the_band_and_reports_per_passive_uav() {
         let c = RunConfig::default_preset();
         let r = CommReport::new(&c, &lines(), (0.5, 0.2), None).unwrap();
-        assert_eq!((r.updates, r.episodes, r.agents), (1, 2, 5));
+        assert_eq!((r.updates, r.episodes, r.agents), (1, 2.0, 5));
+        assert!(!r.partial_episodes);
         // Per slot services count per episode: half of two episodes' bytes.
         let reports = r.service("reports").unwrap();
         assert_eq!(
@@ -634,14 +640,20 @@ mod tests {
     }
 
     #[test]
-    fn an_unmeasured_link_is_said_so_and_a_broken_count_is_refused() {
+    fn an_unmeasured_link_and_the_part_of_an_episode_played_again_are_said_so() {
         let c = RunConfig::default_preset();
         let r = CommReport::new(&c, &lines(), (f64::NAN, f64::NAN), None).unwrap();
         assert_eq!(r.rates[1].rate_bps, None);
         assert!(r.text().contains("not measured"), "{}", r.text());
-        let mut broken = lines();
-        broken[0].messages = 51;
-        let e = CommReport::new(&c, &broken, (0.5, 0.2), None).unwrap_err();
-        assert!(e.to_string().contains("51 messages"), "{e}");
+        // A restarted cluster played the first slots of an episode twice.
+        let mut again = lines();
+        again[0].messages = 60;
+        let r = CommReport::new(&c, &again, (0.5, 0.2), None).unwrap();
+        assert!(r.partial_episodes && (r.episodes - 60.0 / 26.0).abs() < 1e-12);
+        assert!(
+            r.text().contains("played again after a restart"),
+            "{}",
+            r.text()
+        );
     }
 }
