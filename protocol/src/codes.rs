@@ -46,6 +46,14 @@ macro_rules! wire_code {
                     $(Self::$variant => $text,)+
                 }
             }
+
+            /// A code as a person reads it: its name, or "unknown <field> N".
+            pub fn describe(code: u64) -> String {
+                match u32::try_from(code).ok().map(Self::try_from) {
+                    Some(Ok(v)) => v.name().to_string(),
+                    _ => format!("unknown {} {code}", $field),
+                }
+            }
         }
 
         impl TryFrom<u32> for $name {
@@ -150,25 +158,12 @@ wire_code! {
     }
 }
 
-impl Kind {
-    /// A kind code as a person reads it: its name, or "unknown kind N".
-    pub fn describe(code: u64) -> String {
-        match u32::try_from(code).ok().map(Kind::try_from) {
-            Some(Ok(k)) => k.name().to_string(),
-            _ => format!("unknown kind {code}"),
-        }
-    }
-}
-
 impl Refusal {
     /// A refused field's value as a person reads it (kinds by name).
     pub fn show(self, v: u64) -> String {
         match self {
             Refusal::Kind => Kind::describe(v),
-            Refusal::Precision => match u32::try_from(v).ok().map(Precision::try_from) {
-                Some(Ok(p)) => p.name().to_string(),
-                _ => format!("unknown precision {v}"),
-            },
+            Refusal::Precision => Precision::describe(v),
             _ => v.to_string(),
         }
     }
@@ -309,6 +304,8 @@ mod tests {
         assert_eq!(Refusal::Kind.show(1), "gru");
         assert_eq!(Refusal::Kind.show(99), "unknown kind 99");
         assert_eq!(Refusal::Chi.show(32), "32");
+        assert_eq!(Refusal::Precision.show(2), "bf16");
+        assert_eq!(Refusal::Precision.show(9), "unknown precision 9");
     }
 
     #[test]

@@ -63,7 +63,7 @@ impl LinkModel {
 
     /// Latency `W = D / (B log2(1 + γ))` (s); infinite at γ = 0.
     pub fn latency(&self, sinr: f64) -> f64 {
-        self.payload_bits / (self.bandwidth_hz * (1.0 + sinr).log2())
+        self.payload_bits / (self.bandwidth_hz * shannon_efficiency(sinr))
     }
 
     /// Whether a report at SINR γ meets the deadline (`W ≤ ζ`).
