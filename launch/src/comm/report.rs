@@ -73,7 +73,6 @@ struct Kind {
 }
 
 fn classify(service: &str) -> Kind {
-    let agent = |rest: &str| rest.parse::<usize>().ok().map(Audience::Agent);
     let kind = |name, direction, link, per_slot, audience| Kind {
         name,
         direction,
@@ -83,31 +82,24 @@ fn classify(service: &str) -> Kind {
     };
     use Direction::*;
     let (head, rest) = service.split_once('/').unwrap_or((service, ""));
-    match (head, rest) {
-        ("tensors", k) if agent(k).is_some() => kind("tensors", Up, true, false, agent(k).unwrap()),
-        ("grads", k) if agent(k).is_some() => kind("grads", Down, true, false, agent(k).unwrap()),
-        ("update", "") => kind("update", Down, true, false, Audience::Broadcast),
-        ("status", r) if r.strip_prefix("agent/").and_then(agent).is_some() => kind(
-            "status",
-            Up,
-            true,
-            false,
-            r.strip_prefix("agent/").and_then(agent).unwrap(),
-        ),
-        ("control", r) if r.strip_prefix("agent/").and_then(agent).is_some() => kind(
-            "control",
-            Down,
-            true,
-            false,
-            r.strip_prefix("agent/").and_then(agent).unwrap(),
-        ),
-        ("reports", "") => kind("reports", Up, true, true, Audience::Passive),
-        ("estimate", "") => kind("estimate", Down, true, true, Audience::Broadcast),
-        ("obs", k) if agent(k).is_some() => kind("obs", Down, false, true, agent(k).unwrap()),
-        ("action", k) if agent(k).is_some() => kind("action", Up, false, true, agent(k).unwrap()),
-        ("control", "world") => kind("control/world", Neither, false, true, Audience::Nobody),
-        ("status", "world") => kind("status/world", Neither, false, false, Audience::Nobody),
-        ("progress", "") => kind("progress", Neither, false, false, Audience::Nobody),
+    let index = |k: &str| k.parse::<usize>().ok().map(Audience::Agent);
+    // `tensors/<k>`, `grads/<k>`, `obs/<k>`, `action/<k>` are an agent's own;
+    // `status/agent/<k>` and `control/agent/<k>` its membership.
+    let own = index(rest);
+    let member = rest.strip_prefix("agent/").and_then(index);
+    match (head, own, member, rest) {
+        ("tensors", Some(a), _, _) => kind("tensors", Up, true, false, a),
+        ("grads", Some(a), _, _) => kind("grads", Down, true, false, a),
+        ("obs", Some(a), _, _) => kind("obs", Down, false, true, a),
+        ("action", Some(a), _, _) => kind("action", Up, false, true, a),
+        ("status", _, Some(a), _) => kind("status", Up, true, false, a),
+        ("control", _, Some(a), _) => kind("control", Down, true, false, a),
+        ("update", _, _, "") => kind("update", Down, true, false, Audience::Broadcast),
+        ("reports", _, _, "") => kind("reports", Up, true, true, Audience::Passive),
+        ("estimate", _, _, "") => kind("estimate", Down, true, true, Audience::Broadcast),
+        ("control", _, _, "world") => kind("control/world", Neither, false, true, Audience::Nobody),
+        ("status", _, _, "world") => kind("status/world", Neither, false, false, Audience::Nobody),
+        ("progress", _, _, "") => kind("progress", Neither, false, false, Audience::Nobody),
         _ => kind("other", Neither, false, false, Audience::Nobody),
     }
 }
@@ -170,7 +162,7 @@ pub struct WallShares {
     pub wire_and_scheduling: f64,
 }
 
-/// The whole report (its `Display` is what `armarl comm-report` prints).
+/// The whole report (its [`CommReport::text`] is what `armarl comm-report` prints).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CommReport {
     pub updates: u64,
@@ -223,7 +215,7 @@ impl CommReport {
             true => Some(read_wall(&files.timing())?),
             false => None,
         };
-        Self::new(&c, &lines, efficiency, wall)
+        Ok(Self::new(&c, &lines, efficiency, wall))
     }
 
     /// The report from a run's counts; `efficiency` is the link's mean spectral efficiency
@@ -233,7 +225,7 @@ impl CommReport {
         lines: &[CommRow],
         efficiency: (f64, f64),
         wall: Option<WallShares>,
-    ) -> anyhow::Result<Self> {
+    ) -> Self {
         let agents = c.uav_count();
         let slots = c.motion.episode_slots as u64;
         let (updates, episodes) = updates_and_episodes(lines, slots);
@@ -278,7 +270,7 @@ impl CommReport {
                 band_s: rate.map(|r| band_bytes * 8.0 / r),
             })
             .collect();
-        Ok(Self {
+        Self {
             updates,
             episodes,
             partial_episodes: episodes.fract() != 0.0,
@@ -296,7 +288,7 @@ impl CommReport {
             band_bytes,
             rates,
             wall,
-        })
+        }
     }
 
     /// A service's row by name.
@@ -604,7 +596,7 @@ mod tests {
     #[test]
     fn traffic_is_counted_per_update_broadcasts_once_on_the_band_and_reports_per_passive_uav() {
         let c = RunConfig::default_preset();
-        let r = CommReport::new(&c, &lines(), (0.5, 0.2), None).unwrap();
+        let r = CommReport::new(&c, &lines(), (0.5, 0.2), None);
         assert_eq!((r.updates, r.episodes, r.agents), (1, 2.0, 5));
         assert!(!r.partial_episodes);
         // Per slot services count per episode: half of two episodes' bytes.
@@ -642,13 +634,13 @@ mod tests {
     #[test]
     fn an_unmeasured_link_and_the_part_of_an_episode_played_again_are_said_so() {
         let c = RunConfig::default_preset();
-        let r = CommReport::new(&c, &lines(), (f64::NAN, f64::NAN), None).unwrap();
+        let r = CommReport::new(&c, &lines(), (f64::NAN, f64::NAN), None);
         assert_eq!(r.rates[1].rate_bps, None);
         assert!(r.text().contains("not measured"), "{}", r.text());
         // A restarted cluster played the first slots of an episode twice.
         let mut again = lines();
         again[0].messages = 60;
-        let r = CommReport::new(&c, &again, (0.5, 0.2), None).unwrap();
+        let r = CommReport::new(&c, &again, (0.5, 0.2), None);
         assert!(r.partial_episodes && (r.episodes - 60.0 / 26.0).abs() < 1e-12);
         assert!(
             r.text().contains("played again after a restart"),
