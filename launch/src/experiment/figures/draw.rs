@@ -82,13 +82,7 @@ impl ExperimentFigure<'_> {
     fn epoch_x(&self, s: usize, e: usize) -> f64 {
         match self.spec.x_axis {
             XAxis::Epochs => e as f64,
-            XAxis::UplinkMb => self
-                .stats
-                .uplink_mb
-                .get(&s)
-                .and_then(|mb| mb.get(e.wrapping_sub(1)))
-                .copied()
-                .unwrap_or(f64::NAN),
+            XAxis::UplinkMb => self.stats.uplink_at(s, e),
         }
     }
 

@@ -54,6 +54,19 @@ pub struct Stats {
     pub missing: usize,
 }
 
+impl Stats {
+    /// Series `s`'s cumulative uplink (MB) by the end of epoch `e` (1-based); NaN when the
+    /// curve is not drawn against the uplink or the series has no finished run.
+    pub fn uplink_at(&self, s: usize, e: usize) -> f64 {
+        self.uplink_mb
+            .get(&s)
+            .zip(e.checked_sub(1))
+            .and_then(|(mb, i)| mb.get(i))
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+}
+
 /// The policies drawn as lines, in [`References::values`] order.
 pub const LINES: [Reference; 4] = [
     Reference::Random,

@@ -52,7 +52,7 @@ fn aggregate_csv(spec: &Spec, stats: &Stats) -> String {
         let r = stats.references.get(&(s, None)).map(|r| r.lines);
         let [random, straight, heuristic, oracle] = r.unwrap_or([f64::NAN; 4]);
         t.push_str(&format!(
-            "{},{},{e},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{e},{},{},{},{},{},{},{},{},{}",
             show(&spec.series.values[s]),
             spec.series_label(s),
             v.n,
@@ -66,12 +66,9 @@ fn aggregate_csv(spec: &Spec, stats: &Stats) -> String {
             f(oracle)
         ));
         if uplink {
-            let mb = stats.uplink_mb.get(&s).and_then(|mb| mb.get(e - 1));
-            t.insert_str(
-                t.len() - 1,
-                &format!(",{}", f(mb.copied().unwrap_or(f64::NAN))),
-            );
+            t.push_str(&format!(",{}", f(stats.uplink_at(s, e))));
         }
+        t.push('\n');
     }
     t
 }
