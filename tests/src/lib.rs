@@ -60,7 +60,11 @@ pub fn armarl(args: &[&str]) -> Output {
 /// A fresh temporary folder, removed when dropped — or, when `ARMARL_TEST_KEEP` names a
 /// folder on the same file system, moved there as `NAME` (`NAME.2` … if taken), so that a
 /// failed test's run folders can be read and two checkouts' outputs compared file by file.
-pub struct TempDir(PathBuf);
+pub struct TempDir {
+    dir: PathBuf,
+    /// The test's name for it: what `ARMARL_TEST_KEEP` keeps it as.
+    name: String,
+}
 
 impl TempDir {
     pub fn new(name: &str) -> Self {
@@ -71,16 +75,19 @@ impl TempDir {
         let dir =
             std::env::temp_dir().join(format!("armarl-test-{name}-{}-{nanos}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir can be created");
-        Self(dir)
+        Self {
+            dir,
+            name: name.to_string(),
+        }
     }
 
     pub fn path(&self) -> &Path {
-        &self.0
+        &self.dir
     }
 
     /// Writes `text` to `name` inside the folder and returns its path.
     pub fn write(&self, name: &str, text: &str) -> PathBuf {
-        let p = self.0.join(name);
+        let p = self.dir.join(name);
         std::fs::write(&p, text).expect("temp file can be written");
         p
     }
@@ -90,31 +97,21 @@ impl Drop for TempDir {
     fn drop(&mut self) {
         if let Some(keep) = std::env::var_os("ARMARL_TEST_KEEP") {
             let keep = PathBuf::from(keep);
-            let name = self
-                .0
-                .file_name()
-                .and_then(|n| n.to_str())
-                .and_then(|n| n.strip_prefix("armarl-test-"))
-                .and_then(|n| n.rsplitn(3, '-').nth(2))
-                .unwrap_or("unnamed")
-                .to_string();
+            let name = &self.name;
             let _ = std::fs::create_dir_all(&keep);
             let free = (1..)
-                .map(|i| {
-                    keep.join(if i == 1 {
-                        name.clone()
-                    } else {
-                        format!("{name}.{i}")
-                    })
+                .map(|i| match i {
+                    1 => keep.join(name),
+                    _ => keep.join(format!("{name}.{i}")),
                 })
                 .find(|p| !p.exists());
             if let Some(to) = free
-                && std::fs::rename(&self.0, &to).is_ok()
+                && std::fs::rename(&self.dir, &to).is_ok()
             {
                 return;
             }
         }
-        let _ = std::fs::remove_dir_all(&self.0);
+        let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
 
