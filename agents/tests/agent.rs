@@ -189,3 +189,51 @@ fn a_frozen_movement_learner_flies_straight_and_level_and_learns_its_ports() {
         assert_eq!(ports.len() > 1, k > 0, "agent {k}: ports {ports:?}");
     }
 }
+
+/// With the acting split an agent keeps, as it acts a training episode, exactly what the
+/// update's forward pass gives that episode while the networks have not changed: the BS's
+/// gradients on either are the same. Greedy evaluation episodes keep nothing.
+#[test]
+fn the_values_kept_while_acting_are_the_update_forward_pass_of_the_same_networks() {
+    for algo in [Algo::Ar, Algo::NoRnn] {
+        let mut c = RunConfig::default_preset();
+        c.learning.split = armarl_protocol::config::Split::Acting;
+        c.learning.algo = algo;
+        for index in [0, 3] {
+            let mut a = Agent::<f32>::new(AgentConfig::from_run(&c, index));
+            // A target network unlike the online one, so that a mix-up shows.
+            a.target.fc1.weight.value.iter_mut().for_each(|w| *w *= 0.5);
+            let mut kept = Vec::new();
+            for e in 0..3 {
+                let id = EpisodeId::train(e);
+                a.begin_episode(id, true);
+                for s in 0..a.config.slots {
+                    a.act(&obs(a.config.obs_dim, s + 7 * e as usize)).unwrap();
+                }
+                kept.push(
+                    a.end_episode()
+                        .unwrap()
+                        .expect("a training episode's values"),
+                );
+            }
+            a.begin_episode(EpisodeId::eval(0), false);
+            for s in 0..a.config.slots {
+                a.act(&obs(a.config.obs_dim, s)).unwrap();
+            }
+            assert_eq!(a.end_episode().unwrap(), None);
+            // One episode, and three in one batch (batch-major: the episodes one after
+            // another).
+            let one = a.update_forward(&[EpisodeId::train(1)]).unwrap();
+            assert_eq!(one, kept[1], "{algo:?} agent {index}");
+            let ids: Vec<_> = (0..3).map(EpisodeId::train).collect();
+            let all = a.update_forward(&ids).unwrap();
+            let cat = |f: fn(&armarl_agents::AgentTensors<f32>) -> &Vec<f32>| {
+                kept.iter().flat_map(|k| f(k).clone()).collect::<Vec<_>>()
+            };
+            assert_eq!(all.q_taken, cat(|k| &k.q_taken), "{algo:?} agent {index}");
+            assert_eq!(all.chi, cat(|k| &k.chi));
+            assert_eq!(all.q_target, cat(|k| &k.q_target));
+            assert_eq!(all.chi_target, cat(|k| &k.chi_target));
+        }
+    }
+}

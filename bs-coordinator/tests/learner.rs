@@ -8,11 +8,11 @@ use armarl_bs_coordinator::learner::coordinator::{
     Coordinator, CoordinatorCache, CoordinatorConfig,
 };
 use armarl_bs_coordinator::learner::mixer::{Mixer, MixerCache};
-use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner, Mixing};
+use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsError, BsLearner, Mixing};
 use armarl_nn::gradcheck::{assert_close, max_relative_error, max_relative_error_input, reference};
 use armarl_nn::{Module, Param};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::{Algo, Csi};
+use armarl_protocol::config::{Algo, Csi, Split};
 use armarl_protocol::ids::EpisodeId;
 use rand::SeedableRng;
 
@@ -476,4 +476,165 @@ fn checkpoints_restore_agents_and_the_bs_exactly() {
     let (_, mut vd, _, _) = setup(Algo::Vd);
     assert!(vd.load(&bs_path).unwrap_err().to_string().contains("algo"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Agents in f32 that act `episodes` training episodes of synthetic observations with the
+/// acting split, and a BS learner that stores each with every agent's acting values, as
+/// the BS role does with the values it receives.
+fn acting_setup(episodes: u64) -> (Vec<Agent<f32>>, BsLearner<f32>, Vec<EpisodeId>, Vec<f32>) {
+    let mut c = tiny(Algo::Ar);
+    c.learning.split = Split::Acting;
+    let mut agents: Vec<Agent<f32>> = (0..c.uav_count())
+        .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
+        .collect();
+    let mut bs = BsLearner::<f32>::new(BsConfig::from_run(&c));
+    assert!(bs.config.acting_split);
+    let ids: Vec<EpisodeId> = (0..episodes).map(EpisodeId::train).collect();
+    let mut rewards = Vec::new();
+    for (e, id) in ids.iter().enumerate() {
+        let mut acted = Vec::new();
+        for a in agents.iter_mut() {
+            a.begin_episode(*id, true);
+            for s in 0..4 {
+                let obs: Vec<f32> =
+                    pattern(a.config.obs_dim, (e * 10 + s + a.config.index * 3) as f64)
+                        .iter()
+                        .map(|&v| v as f32)
+                        .collect();
+                a.act(&obs).unwrap();
+            }
+            let v = a
+                .end_episode()
+                .unwrap()
+                .expect("the acting split keeps values");
+            acted.push([v.q_taken, v.chi, v.q_target, v.chi_target].concat());
+        }
+        let r: Vec<f32> = (0..4).map(|s| -0.3 - 0.1 * (s + e) as f32).collect();
+        rewards.extend_from_slice(&r);
+        bs.store_acted_episode(*id, r, acted);
+    }
+    (agents, bs, ids, rewards)
+}
+
+/// The BS's loss and `∂L/∂Q_k`, `∂L/∂χ_k` on the values kept while acting, and every
+/// agent's parameter gradient through its current network from them.
+fn acting_gradients(
+    agents: &mut [Agent<f32>],
+    bs: &mut BsLearner<f32>,
+    ids: &[EpisodeId],
+    rewards: &[f32],
+) -> (
+    armarl_bs_coordinator::learner::LossOutput<f32>,
+    Vec<Vec<f32>>,
+) {
+    let payloads = bs.acted_batch(ids).unwrap();
+    let (t, h) = (bs.config.shape.slots, bs.config.shape.chi_dim);
+    let batches: Vec<AgentBatch<'_, f32>> = payloads
+        .iter()
+        .map(|p| AgentBatch::split(p, ids.len(), t, h).expect("a batch's tensors"))
+        .collect();
+    let out = bs.loss_and_grads(rewards, &batches).unwrap();
+    let grads = agents
+        .iter_mut()
+        .enumerate()
+        .map(|(k, a)| {
+            a.prepare_backward(ids).unwrap();
+            a.backward(&out.dq[k], &out.dchi[k]).unwrap();
+            a.online.flat_grads()
+        })
+        .collect();
+    (out, grads)
+}
+
+/// The exact split's: the agents' forward pass over the batch now.
+fn exact_gradients(
+    agents: &mut [Agent<f32>],
+    bs: &mut BsLearner<f32>,
+    ids: &[EpisodeId],
+    rewards: &[f32],
+) -> (
+    armarl_bs_coordinator::learner::LossOutput<f32>,
+    Vec<Vec<f32>>,
+) {
+    let tensors = common::forward_all(agents, ids);
+    let out = bs
+        .loss_and_grads(rewards, &common::batches(&tensors))
+        .unwrap();
+    let grads = agents
+        .iter_mut()
+        .enumerate()
+        .map(|(k, a)| {
+            a.backward(&out.dq[k], &out.dchi[k]).unwrap();
+            a.online.flat_grads()
+        })
+        .collect();
+    (out, grads)
+}
+
+#[test]
+fn the_acting_split_gives_the_exact_splits_gradients_while_the_networks_have_not_changed() {
+    let (mut agents, mut bs, ids, rewards) = acting_setup(2);
+    let (exact, exact_grads) = exact_gradients(&mut agents, &mut bs, &ids, &rewards);
+    let exact_bs = bs.online.flat_grads();
+    let (acting, acting_grads) = acting_gradients(&mut agents, &mut bs, &ids, &rewards);
+    assert_eq!(
+        acting, exact,
+        "the BS's loss and the agents' dL/dQ, dL/dchi"
+    );
+    assert_eq!(bs.online.flat_grads(), exact_bs, "the BS's own gradient");
+    assert_eq!(
+        acting_grads, exact_grads,
+        "every agent's parameter gradient"
+    );
+    assert!(exact_grads.iter().all(|g| g.iter().any(|&x| x != 0.0)));
+
+    // Once the agents have stepped, the values kept while acting are stale: the acting
+    // split's gradient is no longer the exact one.
+    for (k, a) in agents.iter_mut().enumerate() {
+        a.prepare_backward(&ids).unwrap();
+        a.backward(&exact.dq[k], &exact.dchi[k]).unwrap();
+        a.step();
+    }
+    let (exact, _) = exact_gradients(&mut agents, &mut bs, &ids, &rewards);
+    let (acting, _) = acting_gradients(&mut agents, &mut bs, &ids, &rewards);
+    assert_ne!(acting.dq, exact.dq);
+}
+
+#[test]
+fn the_acting_splits_replay_survives_a_checkpoint_and_refuses_an_episode_without_values() {
+    let (_, bs, ids, _) = acting_setup(3);
+    let dir = std::env::temp_dir().join(format!("armarl-acting-ck-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bs.safetensors");
+    bs.save(&path, 2).unwrap();
+    let mut fresh = BsLearner::<f32>::new(bs.config.clone());
+    assert_eq!(fresh.load(&path).unwrap(), 2);
+    assert_eq!(fresh.replay, bs.replay, "the rewards and the acting values");
+    assert_eq!(
+        fresh.acted_batch(&ids).unwrap(),
+        bs.acted_batch(&ids).unwrap()
+    );
+    // An exact-split learner's checkpoint has no acting values: an acting-split learner
+    // refuses it by the missing tensor's name.
+    let mut exact = BsLearner::<f32>::new(BsConfig {
+        acting_split: false,
+        ..bs.config.clone()
+    });
+    exact.store_episode(EpisodeId::train(0), vec![0.0; 4]);
+    let exact_path = dir.join("exact.safetensors");
+    exact.save(&exact_path, 1).unwrap();
+    let err = fresh.load(&exact_path).unwrap_err();
+    assert!(err.to_string().contains("replay.acting"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    // An episode stored without acting values cannot be batched from them.
+    let mut bare = BsLearner::<f32>::new(bs.config.clone());
+    bare.store_episode(EpisodeId::train(0), vec![0.0; 4]);
+    assert_eq!(
+        bare.acted_batch(&[EpisodeId::train(0)]),
+        Err(BsError::NoActingValues(EpisodeId::train(0)))
+    );
+    assert_eq!(
+        bare.acted_batch(&[EpisodeId::train(5)]),
+        Err(BsError::UnknownEpisode(EpisodeId::train(5)))
+    );
 }

@@ -3,7 +3,7 @@
 
 use armarl_protocol::codes::Precision;
 use armarl_protocol::ids::RunId;
-use armarl_protocol::wire::agent_to_bs::{Tensors, tensors_len};
+use armarl_protocol::wire::agent_to_bs::{ActingTensors, Tensors, tensors_len};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
 use armarl_protocol::wire::bs_to_launcher::Progress;
@@ -97,6 +97,7 @@ proptest! {
         let bytes: Vec<u8> = p32.iter().flat_map(|v| v.to_le_bytes()).collect();
         let mut out = Vec::new();
         let _ = validate::tensors("s", &Tensors { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, precision: e % 4 }, &bytes, RUN, agents, want, &mut out);
+        let _ = validate::acting_tensors("s", &ActingTensors { stamp: s, episode: a, slots: c % 8, chi: d % 8, precision: e % 4, _pad: b % 2 }, &bytes, RUN, (agents, w), want, &mut out);
         let _ = validate::gradients("s", &Gradients { stamp: s, update: a, batch: b % 8, slots: c % 8, chi: d % 8, sync_targets: e % 3, skipped: e % 3, precision: d % 4 }, &bytes, RUN, want, &mut out);
         let _ = validate::swap_request("s", &SwapRequest { stamp: s, request: a, agent: b, kind: c, checkpoint_len: d % 256, config_len: e % 256 }, &bytes, RUN);
         let _ = validate::swap_request("s", &SwapRequest { stamp: s, request: a, agent: b, kind: c, checkpoint_len: d, config_len: e }, &bytes, RUN);

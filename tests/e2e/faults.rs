@@ -694,3 +694,105 @@ fn a_process_whose_policy_is_never_fails_the_run_saying_so() {
     assert!(rows(&out) >= 2);
     assert!(leftovers(&out).is_empty());
 }
+
+/// The acting split through the cluster: each agent sends its values once per training
+/// episode (the sizes the protocol defines, in `comm.csv` and the report) and no tensors at
+/// update time; processes and threads give the same metrics; and the BS killed mid-run
+/// restarts from a checkpoint that holds the values with its replay, to identical metrics.
+#[test]
+fn the_acting_split_sends_each_episodes_values_once_and_survives_a_killed_bs_identically() {
+    use armarl_protocol::wire::agent_to_bs::ActingTensors;
+    use armarl_protocol::wire::validate::UpdateShape;
+    let (epochs, train) = (12, 6);
+    let toml = SmallConfig {
+        epochs,
+        train,
+        restart_backoff_s: Some(0.1),
+        ..SmallConfig::default()
+    }
+    .toml()
+    .replace(
+        "[learning]\n",
+        "[learning]\nsplit = \"acting\"\nupdate_every = 2\n",
+    );
+    assert!(toml.contains("split = \"acting\""), "{toml}");
+    let dir = TempDir::new("faults-acting");
+    let file = dir.write("acting.toml", &toml);
+    let run = |name: &str, extra: &[&str]| -> (Child, std::path::PathBuf) {
+        let out = dir.path().join(name);
+        let child = Command::new(armarl_bin())
+            .args(["train", "--quiet", "--config"])
+            .arg(&file)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("armarl starts");
+        (child, out)
+    };
+    let (child, reference) = run("reference", &[]);
+    ok(&wait_with_deadline(child, Duration::from_secs(300)));
+    let metrics = read(&reference.join("metrics.csv"));
+    let (child, threads) = run("threads", &["--in-process"]);
+    ok(&wait_with_deadline(child, Duration::from_secs(300)));
+    assert_eq!(
+        read(&threads.join("metrics.csv")),
+        metrics,
+        "processes vs threads"
+    );
+
+    // comm.csv: one message per training episode from each agent, of the one-episode shape.
+    let c = armarl_protocol::RunConfig::from_toml_str(&toml).unwrap();
+    let one = UpdateShape::episode(&c).tensors_bytes() as u64;
+    let header = std::mem::size_of::<ActingTensors>() as u64;
+    let comm = read(&reference.join("comm.csv"));
+    let episodes = (epochs * train) as u64;
+    for k in 0..5 {
+        assert_eq!(
+            crate::train::comm_counts(&comm, &format!("acting/{k}")),
+            vec![
+                episodes,
+                episodes * header,
+                episodes * one,
+                episodes * (header + one)
+            ]
+        );
+        assert!(
+            !comm.contains(&format!("tensors/{k},")),
+            "no tensors at update time: {comm}"
+        );
+    }
+    // The report: two episodes' values per update (an update every 2nd episode).
+    let out = Command::new(armarl_bin())
+        .args(["comm-report", "--json"])
+        .arg(&reference)
+        .output()
+        .unwrap();
+    ok(&out);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let acting = r["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == "acting")
+        .unwrap_or_else(|| panic!("no acting service in {r}"));
+    assert_eq!(acting["header_bytes"].as_f64(), Some(2.0 * header as f64));
+    assert_eq!(acting["payload_bytes"].as_f64(), Some(2.0 * one as f64));
+    assert_eq!(acting["link"], true);
+
+    // The BS killed after a few epochs: restarted from the last checkpoint, same numbers.
+    let (child, killed) = run("killed", &[]);
+    wait_until(
+        "3 epochs before killing the BS",
+        Duration::from_secs(120),
+        || rows(&killed) >= 3,
+    );
+    sigkill(running_pid(&killed, "bs"));
+    let output = wait_with_deadline(child, Duration::from_secs(300));
+    ok(&output);
+    assert_eq!(restarts(&killed).len(), 1, "{:?}", restarts(&killed));
+    assert_eq!(read(&killed.join("metrics.csv")), metrics);
+    assert!(leftovers(&killed).is_empty());
+}

@@ -105,7 +105,7 @@ fn csv_row<'a>(csv: &'a str, first: &str) -> Vec<&'a str> {
 }
 
 /// A service's messages and header, payload and total bytes in `comm.csv`.
-fn comm_counts(comm: &str, service: &str) -> Vec<u64> {
+pub(crate) fn comm_counts(comm: &str, service: &str) -> Vec<u64> {
     csv_row(comm, service)[2..6]
         .iter()
         .map(|v| v.parse().unwrap())

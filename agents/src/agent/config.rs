@@ -1,7 +1,7 @@
 //! What an agent is built from: its part of the run config.
 
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::{Algo, MovementMode, QHead};
+use armarl_protocol::config::{Algo, MovementMode, QHead, Split};
 use armarl_protocol::contract::actions::{Action, ActionSpace};
 use armarl_protocol::contract::observation::ObservationLayout;
 
@@ -34,6 +34,10 @@ pub struct AgentConfig {
     pub eps_anneal_steps: u64,
     pub buffer_episodes: usize,
     pub seed: u64,
+    /// With `learning.split = "acting"`: while acting a training episode, the agent also
+    /// steps its target network and keeps what both networks gave each slot, the values an
+    /// update's tensors hold, for the BS.
+    pub acting_split: bool,
 }
 
 impl AgentConfig {
@@ -95,6 +99,7 @@ impl AgentConfig {
             eps_anneal_steps: l.eps_anneal_steps,
             buffer_episodes: l.buffer_episodes,
             seed: c.seeds.seed,
+            acting_split: l.split == Split::Acting,
         }
     }
 

@@ -89,6 +89,24 @@ struct Running<T> {
     record: EpisodeRecord,
     chi: Vec<T>,
     prev: Option<u32>,
+    /// With the acting split, in a training episode: the target network's hidden state and
+    /// what both networks gave the slots so far.
+    acted: Option<Acted<T>>,
+}
+
+struct Acted<T> {
+    chi_target: Vec<T>,
+    values: AgentTensors<T>,
+}
+
+/// An update's episodes as the networks' inputs, time-major (`t·B + b`).
+struct BatchInputs<T> {
+    /// The observations `[T, B, D]`.
+    x: Vec<T>,
+    /// Each slot's previous action (none at the first).
+    prev: Vec<Option<u32>>,
+    /// The action taken.
+    taken: Vec<u32>,
 }
 
 struct Pending<T> {
@@ -163,6 +181,18 @@ impl<T: Real> Agent<T> {
             },
             chi: vec![T::zero(); self.config.hidden],
             prev: None,
+            acted: (explore && self.config.acting_split).then(|| {
+                let (t, h) = (self.config.slots, self.config.hidden);
+                Acted {
+                    chi_target: vec![T::zero(); h],
+                    values: AgentTensors {
+                        q_taken: Vec::with_capacity(t),
+                        chi: Vec::with_capacity(t * h),
+                        q_target: Vec::with_capacity(t),
+                        chi_target: Vec::with_capacity(t * h),
+                    },
+                }
+            }),
         });
     }
 
@@ -202,6 +232,18 @@ impl<T: Real> Agent<T> {
             run.record.obs.extend_from_slice(obs);
             run.record.actions.push(action);
         }
+        if let Some(acted) = &mut run.acted {
+            // What the update's forward pass gives this slot (`update_forward`), from the
+            // networks as they are now.
+            let head = self.config.head;
+            self.target.act_step(&x, run.prev, &mut acted.chi_target);
+            let v = &mut acted.values;
+            v.q_taken.push(head.value(&q, action));
+            v.chi.extend_from_slice(&run.chi);
+            v.q_target
+                .push(self.target.q_of(&acted.chi_target, &x, head.greedy(&q)));
+            v.chi_target.extend_from_slice(&acted.chi_target);
+        }
         run.prev = Some(action);
         let a = u64::from(action);
         Ok(
@@ -218,8 +260,10 @@ impl<T: Real> Agent<T> {
         )
     }
 
-    /// Ends the running episode; a training episode goes into the memory.
-    pub fn end_episode(&mut self) -> Result<(), AgentError> {
+    /// Ends the running episode; a training episode goes into the memory. With the acting
+    /// split, returns what the networks gave a training episode's slots as it was acted
+    /// (one episode's update tensors, `B` = 1), for the BS.
+    pub fn end_episode(&mut self) -> Result<Option<AgentTensors<T>>, AgentError> {
         let agent = self.config.index;
         let run = self.running.take().ok_or(AgentError::NoEpisode { agent })?;
         if run.explore {
@@ -234,44 +278,18 @@ impl<T: Real> Agent<T> {
             }
             self.memory.insert(run.id, run.record);
         }
-        Ok(())
+        Ok(run.acted.map(|a| a.values))
     }
 
     /// The forward half of an update over the episodes `ids`.
     pub fn update_forward(&mut self, ids: &[EpisodeId]) -> Result<AgentTensors<T>, AgentError> {
-        let agent = self.config.index;
         let (b, t, d, h) = (
             ids.len(),
             self.config.slots,
             self.config.obs_dim,
             self.config.hidden,
         );
-        if b == 0 {
-            return Err(AgentError::EmptyBatch { agent });
-        }
-        let mut records = Vec::with_capacity(b);
-        for id in ids {
-            records.push(self.memory.get(id).ok_or(AgentError::UnknownEpisode {
-                agent,
-                episode: *id,
-            })?);
-        }
-        let mut x = vec![T::zero(); t * b * d];
-        let mut prev = vec![None; t * b];
-        let mut taken = vec![0u32; t * b];
-        for (bi, r) in records.iter().enumerate() {
-            for s in 0..t {
-                let row = s * b + bi;
-                for (dst, &src) in x[row * d..(row + 1) * d]
-                    .iter_mut()
-                    .zip(&r.obs[s * d..(s + 1) * d])
-                {
-                    *dst = T::of(f64::from(src));
-                }
-                taken[row] = r.actions[s];
-                prev[row] = if s == 0 { None } else { Some(r.actions[s - 1]) };
-            }
-        }
+        let BatchInputs { x, prev, taken } = self.batch_inputs(ids)?;
         let online = self.online.unroll(x.clone(), prev.clone(), b, t);
         let q_all = self.online.all_q(&online);
         let target = self.target.unroll(x, prev, b, t);
@@ -300,6 +318,49 @@ impl<T: Real> Agent<T> {
             taken,
         });
         Ok(out)
+    }
+
+    /// The forward half of an update with the acting split: the BS computes its gradients
+    /// on the values sent while acting, so only the online network is unrolled over the
+    /// episodes `ids`, through the current weights, for the backward half to run through.
+    pub fn prepare_backward(&mut self, ids: &[EpisodeId]) -> Result<(), AgentError> {
+        let BatchInputs { x, prev, taken } = self.batch_inputs(ids)?;
+        let unroll = self.online.unroll(x, prev, ids.len(), self.config.slots);
+        self.pending = Some(Pending { unroll, taken });
+        Ok(())
+    }
+
+    /// The stored episodes `ids` as the networks' inputs.
+    fn batch_inputs(&self, ids: &[EpisodeId]) -> Result<BatchInputs<T>, AgentError> {
+        let agent = self.config.index;
+        let (b, t, d) = (ids.len(), self.config.slots, self.config.obs_dim);
+        if b == 0 {
+            return Err(AgentError::EmptyBatch { agent });
+        }
+        let mut records = Vec::with_capacity(b);
+        for id in ids {
+            records.push(self.memory.get(id).ok_or(AgentError::UnknownEpisode {
+                agent,
+                episode: *id,
+            })?);
+        }
+        let mut x = vec![T::zero(); t * b * d];
+        let mut prev = vec![None; t * b];
+        let mut taken = vec![0u32; t * b];
+        for (bi, r) in records.iter().enumerate() {
+            for s in 0..t {
+                let row = s * b + bi;
+                for (dst, &src) in x[row * d..(row + 1) * d]
+                    .iter_mut()
+                    .zip(&r.obs[s * d..(s + 1) * d])
+                {
+                    *dst = T::of(f64::from(src));
+                }
+                taken[row] = r.actions[s];
+                prev[row] = if s == 0 { None } else { Some(r.actions[s - 1]) };
+            }
+        }
+        Ok(BatchInputs { x, prev, taken })
     }
 
     /// The backward half without the optimizer step: gradients of the loss with respect to

@@ -5,12 +5,13 @@ use armarl_protocol::contract::Vec3;
 use armarl_protocol::ids::EpisodeKind;
 use armarl_protocol::transport::Transport;
 use armarl_protocol::wire::agent_to_world::Action;
-use armarl_protocol::wire::validate;
+use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::world_to_agent::Observation;
 use armarl_protocol::wire::{episode_from_code, expect_field};
 
 use super::brain::Brain;
 use super::{AgentRoleError, Session};
+use crate::agent::AgentTensors;
 
 /// One episode in progress.
 pub(super) struct Running {
@@ -59,13 +60,29 @@ impl<S: Transport> Session<'_, S> {
             &[],
         )?;
         if o.last == 1 {
-            if let Brain::Learner(a) = &mut self.brain {
-                a.end_episode()?;
+            if let Brain::Learner(a) = &mut self.brain
+                && let Some(values) = a.end_episode()?
+            {
+                self.send_acted(o.episode, &values)?;
             }
             self.running = None;
         } else if let Some(r) = &mut self.running {
             r.next_slot = slot + 1;
         }
+        Ok(())
+    }
+
+    /// Sends the BS this learner's values of the training episode `episode` as it acted
+    /// it (the acting split), encoded at the run's precision.
+    fn send_acted(&self, episode: u64, v: &AgentTensors<f32>) -> Result<(), AgentRoleError> {
+        let Some(outbox) = &self.ports.acting else {
+            return Ok(());
+        };
+        let want = UpdateShape::episode(self.config);
+        let parts = [&v.q_taken[..], &v.chi, &v.q_target, &v.chi_target];
+        let mut bytes = Vec::with_capacity(want.tensors_bytes());
+        want.precision.encode(&parts, &mut bytes);
+        outbox.send(want.acting(self.stamp, episode), &[&bytes])?;
         Ok(())
     }
 

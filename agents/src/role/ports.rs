@@ -3,13 +3,14 @@
 
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::Command;
+use armarl_protocol::config::Split;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::join::Membership;
 use armarl_protocol::transport::{
     Inbox, Listener, Outbox, Sample, Transport, TransportError, Wire,
 };
 use armarl_protocol::wire::Sender;
-use armarl_protocol::wire::agent_to_bs::Tensors;
+use armarl_protocol::wire::agent_to_bs::{ActingTensors, Tensors};
 use armarl_protocol::wire::agent_to_world::Action;
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::membership::Control;
@@ -29,6 +30,9 @@ pub(super) struct Ports<S: Transport> {
     pub(super) tensors: Outbox<S, u8, Tensors>,
     pub(super) grads: Inbox<S, u8, Gradients>,
     pub(super) estimate: Option<Inbox<S, u8, Estimate>>,
+    /// A learner's values of each training episode, with `learning.split = "acting"`;
+    /// encoded at the run's `wire.precision`.
+    pub(super) acting: Option<Outbox<S, u8, ActingTensors>>,
 }
 
 impl<S: Transport> Ports<S> {
@@ -67,6 +71,12 @@ impl<S: Transport> Ports<S> {
                 "bs",
             )?,
             grads: wire.inbox(&names::grads(run, index))?,
+            acting: (options.kind.learns() && c.learning.split == Split::Acting)
+                .then(|| {
+                    let bytes = UpdateShape::episode(c).tensors_bytes();
+                    wire.outbox(&names::acting(run, index), bytes, &role, "bs")
+                })
+                .transpose()?,
             // The heuristic steers by the BS's estimate; a learner sees it with
             // `learning.observe_estimate`.
             estimate: (options.kind == AgentKind::Heuristic

@@ -40,13 +40,19 @@ impl<S: Transport> Session<'_, S> {
         let ids: Vec<_> = codes.iter().map(|&c| episode_from_code(c)).collect();
         let want = UpdateShape::new(self.config, req.update, ids.len());
         let t0 = Instant::now();
-        let mut out = agent.update_forward(&ids)?;
-        if options.poison_update == Some(req.update) {
-            tracing::warn!(update = req.update, "fault injection: a NaN in Q");
-            out.q_taken[0] = f32::NAN;
+        if self.ports.acting.is_some() {
+            // The acting split: the BS has this agent's values of the batch from acting.
+            agent.prepare_backward(&ids)?;
+            self.forward_s += t0.elapsed().as_secs_f64();
+        } else {
+            let mut out = agent.update_forward(&ids)?;
+            if options.poison_update == Some(req.update) {
+                tracing::warn!(update = req.update, "fault injection: a NaN in Q");
+                out.q_taken[0] = f32::NAN;
+            }
+            self.forward_s += t0.elapsed().as_secs_f64();
+            send_tensors(self.ports, self.stamp, want, &out)?;
         }
-        self.forward_s += t0.elapsed().as_secs_f64();
-        send_tensors(self.ports, self.stamp, want, &out)?;
         let (g, payload) = receive_gradients(self.ports, &self.waiter, self.run, want)?;
         if g.skipped == 1 {
             tracing::warn!(

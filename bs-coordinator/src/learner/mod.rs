@@ -20,9 +20,10 @@ use std::path::Path;
 use armarl_nn::checkpoint::{Checkpoint, CheckpointError, TensorSet};
 use armarl_nn::{Adam, Module, Real};
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::Algo;
+use armarl_protocol::config::{Algo, Split};
 use armarl_protocol::contract::streams::stream;
 use armarl_protocol::ids::EpisodeId;
+use armarl_protocol::wire::agent_to_bs::tensors_len;
 use armarl_protocol::wire::{episode_code, episode_from_code};
 use rand_chacha::ChaCha8Rng;
 
@@ -50,6 +51,9 @@ pub struct BsConfig {
     pub batch: usize,
     pub buffer: usize,
     pub seed: u64,
+    /// `learning.split = "acting"`: the replay keeps each agent's acting values, and an
+    /// update is computed on them.
+    pub acting_split: bool,
 }
 
 impl BsConfig {
@@ -74,6 +78,7 @@ impl BsConfig {
             batch: l.batch_episodes,
             buffer: l.buffer_episodes,
             seed: c.seeds.seed,
+            acting_split: l.split == Split::Acting,
         }
     }
 }
@@ -127,6 +132,8 @@ pub enum BsError {
     },
     #[error("episode {0:?} is not in the replay")]
     UnknownEpisode(EpisodeId),
+    #[error("episode {0:?} has no acting values of every agent in the replay")]
+    NoActingValues(EpisodeId),
     #[error("the rewards of episode {episode:?} have {got} slots, expected {expected}")]
     RewardLength {
         episode: EpisodeId,
@@ -203,6 +210,43 @@ impl<T: Real> BsLearner<T> {
     /// Stores a finished training episode's rewards.
     pub fn store_episode(&mut self, id: EpisodeId, rewards: Vec<f32>) {
         self.replay.insert(id, rewards);
+    }
+
+    /// Stores a finished training episode's rewards with each agent's acting values (one
+    /// episode's tensors payload each, decoded), for the acting split.
+    pub fn store_acted_episode(&mut self, id: EpisodeId, rewards: Vec<f32>, acted: Vec<Vec<f32>>) {
+        self.replay.insert_acted(id, rewards, acted);
+    }
+
+    /// With the acting split: each agent's tensors payload of the batch `ids`
+    /// (batch-major, in payload order), assembled from the episodes' acting values, for
+    /// [`Self::update`] to read as the agents' tensors.
+    pub fn acted_batch(&self, ids: &[EpisodeId]) -> Result<Vec<Vec<f32>>, BsError> {
+        let shape = &self.config.shape;
+        let (t, h) = (shape.slots, shape.chi_dim);
+        let one = tensors_len(1, t, h);
+        let mut episodes = Vec::with_capacity(ids.len());
+        for id in ids {
+            let acted = self.replay.acted(id).ok_or(BsError::UnknownEpisode(*id))?;
+            if acted.len() != shape.agents || acted.iter().any(|v| v.len() != one) {
+                return Err(BsError::NoActingValues(*id));
+            }
+            episodes.push(acted);
+        }
+        let parts = [t, t * h, t, t * h];
+        Ok((0..shape.agents)
+            .map(|k| {
+                let mut out = Vec::with_capacity(one * ids.len());
+                let mut start = 0;
+                for len in parts {
+                    for e in &episodes {
+                        out.extend_from_slice(&e[k][start..start + len]);
+                    }
+                    start += len;
+                }
+                out
+            })
+            .collect())
     }
 
     /// The next update's batch of episode ids, once the replay holds a batch.
@@ -491,6 +535,22 @@ impl<T: Real> BsLearner<T> {
         }
         set.add_plain("replay.episodes", &[ids.len()], &ids);
         set.add_plain("replay.rewards", &[ids.len(), t], &rewards);
+        if self.config.acting_split {
+            // Each episode's acting values `[E, N, 2T(1 + H)]`.
+            let one = tensors_len(1, t, self.config.shape.chi_dim);
+            let n = self.config.shape.agents;
+            let mut acted = Vec::with_capacity(ids.len() * n * one);
+            for id in self.replay.ids() {
+                let values = self.replay.acted(id).unwrap_or(&[]);
+                for k in 0..n {
+                    match values.get(k) {
+                        Some(v) if v.len() == one => acted.extend_from_slice(v),
+                        _ => acted.extend(std::iter::repeat_n(f32::NAN, one)),
+                    }
+                }
+            }
+            set.add_plain("replay.acting", &[ids.len(), n, one], &acted);
+        }
         set.save(path)
     }
 
@@ -520,11 +580,26 @@ impl<T: Real> BsLearner<T> {
         let (_, ids) = ck.read_plain("replay.episodes", &|s| s.len() == 1)?;
         let e = ids.len();
         let (_, rewards) = ck.read_plain("replay.rewards", &|s| s == [e, t])?;
+        let (n, one) = (
+            self.config.shape.agents,
+            tensors_len(1, t, self.config.shape.chi_dim),
+        );
+        let acted = match self.config.acting_split {
+            true => ck.read_plain("replay.acting", &|s| s == [e, n, one])?.1,
+            false => Vec::new(),
+        };
         let mut replay = Replay::new(self.config.buffer);
         for (i, &code) in ids.iter().enumerate() {
-            replay.insert(
+            let values = match self.config.acting_split {
+                true => (0..n)
+                    .map(|k| acted[(i * n + k) * one..(i * n + k + 1) * one].to_vec())
+                    .collect(),
+                false => Vec::new(),
+            };
+            replay.insert_acted(
                 episode_from_code(code),
                 rewards[i * t..(i + 1) * t].to_vec(),
+                values,
             );
         }
         self.online = online;

@@ -1,49 +1,69 @@
 //! The BS's replay: each episode's rewards, keyed by episode id, and uniform sampling of
 //! update batches from a seeded stream. It holds the same episodes as every agent's
-//! memory (same capacity, same insertion order).
+//! memory (same capacity, same insertion order). With `learning.split = "acting"` it also
+//! keeps each agent's values of the episode as the agent acted it.
 
 use armarl_protocol::episodes::EpisodeStore;
 use armarl_protocol::ids::EpisodeId;
 use rand::Rng;
 
-/// Each stored episode's rewards `[T]`.
+/// One stored episode.
+#[derive(Debug, Clone, PartialEq)]
+struct Stored {
+    /// The rewards `[T]`.
+    rewards: Vec<f32>,
+    /// With the acting split, each agent's acting values: one episode's tensors payload
+    /// (`Q_k` `[T]`, `χ_k` `[T, H]`, `Q⁻_k` `[T]`, `χ⁻_k` `[T, H]`); empty otherwise.
+    acted: Vec<Vec<f32>>,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Replay {
-    rewards: EpisodeStore<Vec<f32>>,
+    episodes: EpisodeStore<Stored>,
 }
 
 impl Replay {
     pub fn new(capacity: usize) -> Self {
         Self {
-            rewards: EpisodeStore::new(capacity),
+            episodes: EpisodeStore::new(capacity),
         }
     }
 
     pub fn insert(&mut self, id: EpisodeId, rewards: Vec<f32>) {
-        self.rewards.insert(id, rewards);
+        self.insert_acted(id, rewards, Vec::new());
+    }
+
+    /// Stores an episode with each agent's acting values (see [`Stored`]).
+    pub fn insert_acted(&mut self, id: EpisodeId, rewards: Vec<f32>, acted: Vec<Vec<f32>>) {
+        self.episodes.insert(id, Stored { rewards, acted });
     }
 
     pub fn len(&self) -> usize {
-        self.rewards.len()
+        self.episodes.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.rewards.is_empty()
+        self.episodes.is_empty()
     }
 
     /// Stored ids, oldest first.
     pub fn ids(&self) -> impl Iterator<Item = &EpisodeId> {
-        self.rewards.ids().iter()
+        self.episodes.ids().iter()
     }
 
     pub fn rewards(&self, id: &EpisodeId) -> Option<&[f32]> {
-        self.rewards.get(id).map(Vec::as_slice)
+        self.episodes.get(id).map(|e| e.rewards.as_slice())
+    }
+
+    /// Each agent's acting values of episode `id` (empty when none were stored).
+    pub fn acted(&self, id: &EpisodeId) -> Option<&[Vec<f32>]> {
+        self.episodes.get(id).map(|e| e.acted.as_slice())
     }
 
     /// `batch` distinct episode ids drawn uniformly (a partial Fisher–Yates shuffle of the
     /// stored order), or `None` while fewer are stored.
     pub fn sample<R: Rng>(&self, batch: usize, rng: &mut R) -> Option<Vec<EpisodeId>> {
-        let order = self.rewards.ids();
+        let order = self.episodes.ids();
         if batch == 0 || order.len() < batch {
             return None;
         }

@@ -21,12 +21,13 @@ use std::time::Duration;
 use armarl_nn::checkpoint::CheckpointError;
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{Command, Misfit};
+use armarl_protocol::config::Split;
 use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{
     Inbox, Outbox, Transport, TransportError, Waiter, Watch, Wire, attach,
 };
-use armarl_protocol::wire::agent_to_bs::Tensors;
+use armarl_protocol::wire::agent_to_bs::{ActingTensors, Tensors};
 use armarl_protocol::wire::bs_to_agent::{Estimate, Gradients, UpdateRequest};
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use armarl_protocol::wire::membership::{Control, Status};
@@ -104,6 +105,8 @@ struct AgentPorts<S: Transport> {
     /// Encoded at the run's `wire.precision` (`protocol::wire::precision`).
     tensors: Inbox<S, u8, Tensors>,
     grads: Outbox<S, u8, Gradients>,
+    /// The agent's values of each training episode, with `learning.split = "acting"`.
+    acting: Option<Inbox<S, u8, ActingTensors>>,
 }
 
 struct Ports<S: Transport> {
@@ -218,6 +221,9 @@ pub fn run<S: Transport>(
                         "bs",
                         &role,
                     )?,
+                    acting: (c.learning.algo.learns() && c.learning.split == Split::Acting)
+                        .then(|| wire.inbox(&names::acting(run, i)))
+                        .transpose()?,
                 })
             })
             .collect::<Result<_, TransportError>>()?,
@@ -232,6 +238,7 @@ pub fn run<S: Transport>(
     for a in &ports.agents {
         listeners.push(a.status.listener());
         listeners.push(a.tensors.listener());
+        listeners.extend(a.acting.as_ref().map(|i| i.listener()));
     }
     let _guards = attach(&waitset, &listeners)?;
     let mut ctx = Ctx {

@@ -159,7 +159,13 @@ impl<S: Transport> Ctx<'_, S> {
             clock.slots += score.totals.slots;
             train.add(&score.totals);
             if let Some(learner) = learner.as_deref_mut() {
-                learner.store_episode(id, score.rewards);
+                match self.acting_split() {
+                    true => {
+                        let acted = self.acted(id)?;
+                        learner.store_acted_episode(id, score.rewards, acted);
+                    }
+                    false => learner.store_episode(id, score.rewards),
+                }
                 // Every `update_every`-th training episode (counted over the run) is
                 // followed by an update round, once the replay holds a batch.
                 let due = counters.train_index % c.learning.update_every as u64 == 0;

@@ -38,7 +38,11 @@ impl<S: Transport> Ctx<'_, S> {
         )?;
         let t0 = Instant::now();
         let want = UpdateShape::new(self.c, update_no, b);
-        let (tensors, finite) = self.tensors(want)?;
+        let (tensors, finite) = match self.acting_split() {
+            // The values the agents sent while acting, kept with the replay.
+            true => (learner.acted_batch(ids)?, true),
+            false => self.tensors(want)?,
+        };
         clock.wait_agents += t0.elapsed();
         let t1 = Instant::now();
         // Each payload was decoded to exactly its parts (validate::tensors).
@@ -60,6 +64,45 @@ impl<S: Transport> Ctx<'_, S> {
         clock.bs_compute += t1.elapsed();
         self.send_gradients(want, upd.as_ref())?;
         Ok(upd.map(|u| u.output.loss))
+    }
+
+    /// Whether the agents send their values while acting (`learning.split = "acting"`).
+    pub(super) fn acting_split(&self) -> bool {
+        self.ports.agents.iter().any(|a| a.acting.is_some())
+    }
+
+    /// Waits for every agent's acting values of the training episode `id`, each checked and
+    /// decoded (the acting split). A value that is not finite is kept and said: every
+    /// update that samples the episode is then skipped, as an update with a non-finite
+    /// tensor is.
+    pub(super) fn acted(&mut self, id: EpisodeId) -> Result<Vec<Vec<f32>>, BsRoleError> {
+        let (ports, run, code) = (self.ports, self.run, episode_code(id));
+        let want = UpdateShape::episode(self.c);
+        let mut values: Vec<Option<Vec<f32>>> = ports.agents.iter().map(|_| None).collect();
+        self.wait(
+            || format!("the agents' acting values of episode {id:?}"),
+            |_| {
+                for (i, a) in ports.agents.iter().enumerate() {
+                    let Some(inbox) = a.acting.as_ref().filter(|_| values[i].is_none()) else {
+                        continue;
+                    };
+                    if let Some(s) = inbox.try_recv()? {
+                        let mut v = Vec::new();
+                        let (h, p) = (s.user_header(), s.payload());
+                        if !validate::acting_tensors(inbox.name(), h, p, run, (i, code), want, &mut v)? {
+                            tracing::warn!(
+                                episode = ?id,
+                                "{}: a value is not finite; the updates that sample this episode are skipped",
+                                inbox.name()
+                            );
+                        }
+                        values[i] = Some(v);
+                    }
+                }
+                Ok(values.iter().all(Option::is_some).then_some(()))
+            },
+        )?;
+        Ok(values.into_iter().flatten().collect())
     }
 
     /// Waits for every agent's tensors of the update `want`, each checked and decoded; says

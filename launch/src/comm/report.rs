@@ -13,7 +13,11 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use armarl_protocol::RunConfig;
+use armarl_protocol::config::Split;
 use armarl_protocol::run_dir::RunDir;
+use armarl_protocol::wire::agent_to_bs::{ActingTensors, Tensors};
+use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
+use armarl_protocol::wire::validate::UpdateShape;
 use serde::Serialize;
 
 use armarl_protocol::transport::CommRow;
@@ -61,46 +65,60 @@ enum Audience {
 }
 
 /// What a service is: its name without the agent, its direction, whether a real
-/// deployment has it (the UAV–BS link) or only the simulation does, and whether it is
-/// sent per slot (counted per episode) or per update.
+/// deployment has it (the UAV–BS link) or only the simulation does, and how often it is
+/// sent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Kind {
     name: &'static str,
     direction: Direction,
     link: bool,
-    per_slot: bool,
+    per: Per,
     audience: Audience,
 }
 
+/// How often a service is sent, which says how its bytes count per update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Per {
+    /// Every slot of every episode: `update_every` episodes' bytes per update.
+    Slot,
+    /// Every update round or epoch boundary: its bytes over the updates.
+    Update,
+    /// Once per training episode (the acting split's values): `update_every` messages'
+    /// bytes per update.
+    TrainingEpisode,
+}
+
 fn classify(service: &str) -> Kind {
-    let kind = |name, direction, link, per_slot, audience| Kind {
+    let kind = |name, direction, link, per, audience| Kind {
         name,
         direction,
         link,
-        per_slot,
+        per,
         audience,
     };
     use Direction::*;
+    use Per::*;
     let (head, rest) = service.split_once('/').unwrap_or((service, ""));
     let index = |k: &str| k.parse::<usize>().ok().map(Audience::Agent);
-    // `tensors/<k>`, `grads/<k>`, `obs/<k>`, `action/<k>` are an agent's own;
-    // `status/agent/<k>` and `control/agent/<k>` its membership.
+    // `tensors/<k>`, `acting/<k>`, `grads/<k>`, `obs/<k>`, `action/<k>` are an agent's
+    // own; `status/agent/<k>` and `control/agent/<k>` its membership.
     let own = index(rest);
     let member = rest.strip_prefix("agent/").and_then(index);
     match (head, own, member, rest) {
-        ("tensors", Some(a), _, _) => kind("tensors", Up, true, false, a),
-        ("grads", Some(a), _, _) => kind("grads", Down, true, false, a),
-        ("obs", Some(a), _, _) => kind("obs", Down, false, true, a),
-        ("action", Some(a), _, _) => kind("action", Up, false, true, a),
-        ("status", _, Some(a), _) => kind("status", Up, true, false, a),
-        ("control", _, Some(a), _) => kind("control", Down, true, false, a),
-        ("update", _, _, "") => kind("update", Down, true, false, Audience::Broadcast),
-        ("reports", _, _, "") => kind("reports", Up, true, true, Audience::Passive),
-        ("estimate", _, _, "") => kind("estimate", Down, true, true, Audience::Broadcast),
-        ("control", _, _, "world") => kind("control/world", Neither, false, true, Audience::Nobody),
-        ("status", _, _, "world") => kind("status/world", Neither, false, false, Audience::Nobody),
-        ("progress", _, _, "") => kind("progress", Neither, false, false, Audience::Nobody),
-        _ => kind("other", Neither, false, false, Audience::Nobody),
+        ("tensors", Some(a), _, _) => kind("tensors", Up, true, Update, a),
+        ("acting", Some(a), _, _) => kind("acting", Up, true, TrainingEpisode, a),
+        ("grads", Some(a), _, _) => kind("grads", Down, true, Update, a),
+        ("obs", Some(a), _, _) => kind("obs", Down, false, Slot, a),
+        ("action", Some(a), _, _) => kind("action", Up, false, Slot, a),
+        ("status", _, Some(a), _) => kind("status", Up, true, Update, a),
+        ("control", _, Some(a), _) => kind("control", Down, true, Update, a),
+        ("update", _, _, "") => kind("update", Down, true, Update, Audience::Broadcast),
+        ("reports", _, _, "") => kind("reports", Up, true, Slot, Audience::Passive),
+        ("estimate", _, _, "") => kind("estimate", Down, true, Slot, Audience::Broadcast),
+        ("control", _, _, "world") => kind("control/world", Neither, false, Slot, Audience::Nobody),
+        ("status", _, _, "world") => kind("status/world", Neither, false, Update, Audience::Nobody),
+        ("progress", _, _, "") => kind("progress", Neither, false, Update, Audience::Nobody),
+        _ => kind("other", Neither, false, Update, Audience::Nobody),
     }
 }
 
@@ -234,9 +252,10 @@ impl CommReport {
         let mut tally = Tally::new(agents);
         for l in lines {
             let k = classify(&l.service);
-            let per = match (k.per_slot, updates, episodes) {
-                (true, _, e) if e > 0.0 => every / e,
-                (false, u, _) if u > 0 => 1.0 / u as f64,
+            let per = match (k.per, updates, episodes) {
+                (Per::Slot, _, e) if e > 0.0 => every / e,
+                (Per::TrainingEpisode, _, _) if l.messages > 0 => every / l.messages as f64,
+                (Per::Update, u, _) if u > 0 => 1.0 / u as f64,
                 _ => 0.0,
             };
             tally.add(
@@ -560,6 +579,43 @@ fn read_wall(path: &Path) -> anyhow::Result<WallShares> {
         agents_forward: share(forward.min(wait)),
         wire_and_scheduling: share((wait - forward).max(0.0)),
     })
+}
+
+/// The protocol's bytes of one update round on the band for config `c`: each of the N
+/// agents' tensors (or, with the acting split, the acting values of the `update_every`
+/// episodes before the round) and gradients, headers included, and the update request,
+/// which every agent reads from one broadcast.
+pub fn update_round_bytes(c: &RunConfig) -> f64 {
+    let n = c.uav_count() as f64;
+    let b = c.learning.batch_episodes;
+    let shape = UpdateShape::new(c, 0, b);
+    let up = match c.learning.split {
+        Split::Exact => size_of::<Tensors>() + shape.tensors_bytes(),
+        Split::Acting => {
+            c.learning.update_every
+                * (size_of::<ActingTensors>() + UpdateShape::episode(c).tensors_bytes())
+        }
+    };
+    let down = size_of::<Gradients>() + shape.gradients_bytes();
+    let request = size_of::<UpdateRequest>() + 8 * b;
+    n * (up + down) as f64 + request as f64
+}
+
+impl CommReport {
+    /// The update round's bytes on the band as this report counted them (see
+    /// [`update_round_bytes`]).
+    pub fn update_round_bytes(&self) -> f64 {
+        let per_agent = |name: &str| {
+            self.services
+                .iter()
+                .filter(|s| s.service == name)
+                .map(|s| s.bytes())
+                .sum::<f64>()
+        };
+        let agents = self.agents as f64;
+        agents * (per_agent("tensors") + per_agent("acting") + per_agent("grads"))
+            + per_agent("update")
+    }
 }
 
 #[cfg(test)]

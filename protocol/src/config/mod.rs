@@ -428,6 +428,29 @@ pub struct Learning {
     /// An update round after every `update_every`-th training episode (1: after each):
     /// fewer rounds, fewer tensors and gradients on the wire.
     pub update_every: usize,
+    /// Where the BS's update gets each agent's `Q_k` and `χ_k`: `exact`, from the agent's
+    /// forward pass over the batch at update time (the current networks: the gradient is
+    /// exact); `acting`, from the values the agent sent once at the end of each training
+    /// episode (the paper's Step 1), kept by the BS with its replay: fewer bytes, stale
+    /// values.
+    pub split: Split,
+}
+
+/// Where an update's `Q_k` and `χ_k` come from (see [`Learning::split`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Split {
+    Exact,
+    Acting,
+}
+
+impl Split {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Exact => "exact",
+            Self::Acting => "acting",
+        }
+    }
 }
 
 /// Whether the learners choose their movement (see [`Learning::movement`]).

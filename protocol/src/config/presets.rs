@@ -128,6 +128,7 @@ impl RunConfig {
                 // 600 of the 1200 training episodes.
                 eps_anneal_steps: 15_000,
                 update_every: 1,
+                split: Split::Exact,
             },
             epochs: Epochs {
                 count: 60,

@@ -526,6 +526,24 @@ pub mod agent_to_bs {
         pub precision: u32,
     }
 
+    /// With `learning.split = "acting"`: the values agent k's networks gave one training
+    /// episode while it was acting, sent once when the episode ends, for the BS to keep with
+    /// its replay. Payload: a [`Tensors`] payload of one episode (`batch` 1), encoded at
+    /// `precision`.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+    #[type_name("armarl::ActingTensors")]
+    pub struct ActingTensors {
+        pub stamp: Stamp,
+        /// The episode's code ([`crate::wire::episode_code`]).
+        pub episode: u64,
+        pub slots: u32,
+        pub chi: u32,
+        /// The payload's [`crate::codes::Precision`] code.
+        pub precision: u32,
+        pub _pad: u32,
+    }
+
     pub fn tensors_len(batch: usize, slots: usize, chi: usize) -> usize {
         2 * batch * slots * (1 + chi)
     }

@@ -58,6 +58,10 @@ pub fn update(run: RunId, agents: usize) -> Endpoint {
 pub fn tensors(run: RunId, k: usize) -> Endpoint {
     point(run, &format!("tensors/{k}"))
 }
+/// Agent k's values of each training episode, with `learning.split = "acting"`.
+pub fn acting(run: RunId, k: usize) -> Endpoint {
+    point(run, &format!("acting/{k}"))
+}
 pub fn grads(run: RunId, k: usize) -> Endpoint {
     point(run, &format!("grads/{k}"))
 }

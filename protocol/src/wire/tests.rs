@@ -18,7 +18,7 @@ macro_rules! layout {
 
 /// Every header's layout as built.
 fn layouts() -> Vec<String> {
-    use agent_to_bs::Tensors;
+    use agent_to_bs::{ActingTensors, Tensors};
     use agent_to_world::Action;
     use bs_to_agent::{Estimate, Gradients, UpdateRequest};
     use bs_to_launcher::Progress;
@@ -42,6 +42,7 @@ fn layouts() -> Vec<String> {
         layout!(UpdateRequest; stamp, update, batch, _pad),
         layout!(Gradients; stamp, update, batch, slots, chi, sync_targets, skipped, precision),
         layout!(Tensors; stamp, update, batch, slots, chi, precision),
+        layout!(ActingTensors; stamp, episode, slots, chi, precision, _pad),
         layout!(Progress; stamp, what, agent, epoch, episodes, updates, mean_error, epsilon,
             skipped, reason, _pad, expected, got),
         layout!(SwapRequest; stamp, request, agent, kind, checkpoint_len, config_len),
@@ -50,10 +51,10 @@ fn layouts() -> Vec<String> {
     ]
 }
 
-/// The layouts of protocol version 5. A header whose size, alignment, field order or
+/// The layouts of protocol version 6. A header whose size, alignment, field order or
 /// type name changes fails here: raise `PROTOCOL_VERSION` (so that old and new
 /// processes refuse each other at the hello) and pin the new layouts with it.
-const PINNED: (u32, &str) = (5, "\
+const PINNED: (u32, &str) = (6, "\
 armarl::Stamp 16 8 run_id@0 version@8 sender@12
 armarl::Status 88 8 stamp@0 what@16 kind@20 actions@24 chi@32 obs_len@36 epoch@40 steps@48 epsilon@56 forward_s@64 backward_s@72 instance@80 precision@84
 armarl::Control 64 8 stamp@0 command@16 reason@20 expected@24 got@32 episode@40 epoch@48 instance@56 _pad@60
@@ -65,6 +66,7 @@ armarl::Estimate 56 8 stamp@0 episode@16 slot@24 _pad@28 position@32
 armarl::UpdateRequest 32 8 stamp@0 update@16 batch@24 _pad@28
 armarl::Gradients 48 8 stamp@0 update@16 batch@24 slots@28 chi@32 sync_targets@36 skipped@40 precision@44
 armarl::Tensors 40 8 stamp@0 update@16 batch@24 slots@28 chi@32 precision@36
+armarl::ActingTensors 40 8 stamp@0 episode@16 slots@24 chi@28 precision@32 _pad@36
 armarl::Progress 96 8 stamp@0 what@16 agent@20 epoch@24 episodes@32 updates@40 mean_error@48 epsilon@56 skipped@64 reason@72 _pad@76 expected@80 got@88
 armarl::SwapRequest 40 8 stamp@0 request@16 agent@24 kind@28 checkpoint_len@32 config_len@36
 armarl::SwapReply 64 8 stamp@0 request@16 agent@24 outcome@28 epoch@32 reason@40 _pad@44 expected@48 got@56
@@ -300,4 +302,37 @@ fn service_names_live_under_the_run_id() {
     assert_ne!(a, b);
     assert!(a.starts_with("armarl/"));
     assert_eq!(names::event(&a), format!("{a}/event"));
+}
+
+#[test]
+fn an_episodes_acting_values_pass_the_checks_of_that_episode_and_only_of_it() {
+    let mut c = crate::RunConfig::default_preset();
+    c.wire.precision = Precision::Int8;
+    let run = RunId(7);
+    let want = validate::UpdateShape::episode(&c);
+    assert_eq!(want.batch, 1);
+    let values: Vec<f32> = (0..want.tensors_len()).map(|i| i as f32 / 64.0).collect();
+    let parts = want.split_tensors(&values).unwrap();
+    let mut bytes = Vec::new();
+    want.precision.encode(&parts.parts(), &mut bytes);
+    assert_eq!(bytes.len(), want.tensors_bytes());
+    let header = want.acting(Stamp::new(run, Sender::Agent(2)), 41);
+    let mut out = Vec::new();
+    let check = |h: &agent_to_bs::ActingTensors, bytes: &[u8], who: (usize, u64), out: &mut _| {
+        validate::acting_tensors("acting/2", h, bytes, run, who, want, out)
+    };
+    assert_eq!(check(&header, &bytes, (2, 41), &mut out), Ok(true));
+    assert_eq!(out.len(), values.len());
+    // Another episode's values, another agent's, a shorter payload: refused by name.
+    let e = check(&header, &bytes, (2, 42), &mut out).unwrap_err();
+    assert!(e.to_string().contains("episode"), "{e}");
+    assert!(check(&header, &bytes, (1, 41), &mut out).is_err());
+    let e = check(&header, &bytes[1..], (2, 41), &mut out).unwrap_err();
+    assert!(e.to_string().contains("acting/2"), "{e}");
+    let f32_header = agent_to_bs::ActingTensors {
+        precision: Precision::F32.code(),
+        ..header
+    };
+    let e = check(&f32_header, &bytes, (2, 41), &mut out).unwrap_err();
+    assert!(e.to_string().contains("precision = f32 where int8"), "{e}");
 }

@@ -1,4 +1,4 @@
-use super::agent_to_bs::{TensorParts, Tensors, tensors_len};
+use super::agent_to_bs::{ActingTensors, TensorParts, Tensors, tensors_len};
 use super::agent_to_world::Action;
 use super::bs_to_agent::{Estimate, Gradients, UpdateRequest, gradients_len};
 use super::membership::{Control, Status};
@@ -272,6 +272,25 @@ impl UpdateShape {
         }
     }
 
+    /// One training episode's acting values (`learning.split = "acting"`): a tensors
+    /// payload of one episode.
+    pub fn episode(c: &crate::RunConfig) -> Self {
+        Self::new(c, 0, 1)
+    }
+
+    /// The header of an agent's acting values of the episode `episode` (its code), of this
+    /// one-episode shape.
+    pub fn acting(&self, stamp: Stamp, episode: u64) -> ActingTensors {
+        ActingTensors {
+            stamp,
+            episode,
+            slots: self.slots as u32,
+            chi: self.chi as u32,
+            precision: self.precision.code(),
+            _pad: 0,
+        }
+    }
+
     /// The header of an agent's tensors of this update.
     pub fn tensors(&self, stamp: Stamp) -> Tensors {
         Tensors {
@@ -389,6 +408,29 @@ pub fn tensors(
 ) -> Result<bool, WireError> {
     x.stamp.check(service, run, Sender::Agent(agent as u32))?;
     shape(service, (x.update, x.batch, x.slots, x.chi), want)?;
+    precision(service, x.precision, want.precision)?;
+    decode(service, want.precision, payload, &want.tensor_parts(), out)?;
+    Ok(out.iter().all(|v| v.is_finite()))
+}
+
+/// Agent k → BS: its acting values of the episode `episode` (its code), decoded into
+/// `out` (`want.tensors_len()` values of the one-episode shape [`UpdateShape::episode`]).
+/// As with [`tensors`], whether every value is finite is returned: an update that samples
+/// the episode is then skipped.
+pub fn acting_tensors(
+    service: &str,
+    x: &ActingTensors,
+    payload: &[u8],
+    run: RunId,
+    (agent, episode): (usize, u64),
+    want: UpdateShape,
+    out: &mut Vec<f32>,
+) -> Result<bool, WireError> {
+    x.stamp.check(service, run, Sender::Agent(agent as u32))?;
+    expect_field(service, "episode", x.episode, episode)?;
+    expect_field(service, "slots", x.slots as usize, want.slots)?;
+    expect_field(service, "chi", x.chi as usize, want.chi)?;
+    expect_field(service, "_pad", x._pad, 0)?;
     precision(service, x.precision, want.precision)?;
     decode(service, want.precision, payload, &want.tensor_parts(), out)?;
     Ok(out.iter().all(|v| v.is_finite()))
