@@ -395,10 +395,11 @@ fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         jobs,
     })?;
     println!(
-        "{}: {} runs trained, {} reused; aggregate.csv/final.csv, claims.md and the figure are in {}",
+        "{}: {} runs trained, {} reused; {} and the figure are in {}",
         name,
         outcome.ran,
         outcome.reused,
+        outcome.tables,
         outcome.dir.display()
     );
     if !outcome.failed.is_empty() {

@@ -18,6 +18,7 @@ pub mod figures;
 pub mod runner;
 pub mod spec;
 pub mod stats;
+pub mod traffic;
 
 pub use runner::{ExperimentOptions, ExperimentOutcome, run};
 pub use spec::{Kind, Point, Spec, show};

@@ -13,7 +13,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::run_dir::{KEPT, RunDir};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::spec::{Point, Spec, config_hash, points, show};
+use super::spec::{Kind, Point, Spec, config_hash, points, show};
 use crate::ui::{last_lines, say};
 
 /// Whether `dir` holds every file a finished run keeps.
@@ -80,6 +80,8 @@ pub struct ExperimentOutcome {
     pub ran: usize,
     pub reused: usize,
     pub failed: Vec<String>,
+    /// The tables it wrote, as a person reads their names.
+    pub tables: &'static str,
 }
 
 /// Runs the missing runs of an experiment, then aggregates, plots and measures claims.
@@ -137,13 +139,22 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
         options.jobs
     );
     let failed = run_all(&spec, &name, options, &dir, todo)?;
-    let stats = super::figures::aggregate(&spec, &points, &dir)?;
-    super::figures::write_all(&spec, &name, &dir, &stats)?;
+    match spec.kind {
+        Kind::Traffic => super::traffic::write(&spec, &name, &points, &dir)?,
+        Kind::Curve | Kind::Sweep => {
+            let stats = super::figures::aggregate(&spec, &points, &dir)?;
+            super::figures::write_all(&spec, &name, &dir, &stats)?;
+        }
+    }
     Ok(ExperimentOutcome {
         dir,
         ran: total - failed.len(),
         reused,
         failed,
+        tables: match spec.kind {
+            Kind::Traffic => "growth.csv, growth.md",
+            Kind::Curve | Kind::Sweep => "aggregate.csv/final.csv, claims.md",
+        },
     })
 }
 

@@ -15,7 +15,8 @@ pub struct Spec {
     pub title: String,
     /// The paper's figure it regenerates ("Fig. 3").
     pub figure: String,
-    /// `curve`: the error per epoch of each series; `sweep`: the final error against x.
+    /// `curve`: the error per epoch of each series; `sweep`: the final error against x;
+    /// `traffic`: an update's bytes against x.
     pub kind: Kind,
     /// How many seeds: `first_seed .. first_seed + seeds`.
     pub seeds: u64,
@@ -72,6 +73,9 @@ pub enum XAxis {
 pub enum Kind {
     Curve,
     Sweep,
+    /// The bytes of an update against the `[sweep]` key, from the runs' `comm.csv`, with
+    /// the protocol's sizes ([`super::traffic`]); no errors, no claims.
+    Traffic,
 }
 
 /// A config key and the values it takes.
@@ -151,11 +155,16 @@ impl Spec {
         }
         match (self.kind, &self.sweep) {
             (Kind::Sweep, None) => bail!("kind = \"sweep\" needs a [sweep] table"),
+            (Kind::Traffic, None) => bail!("kind = \"traffic\" needs a [sweep] table"),
+            (Kind::Traffic, Some(s)) if s.values.is_empty() => bail!("sweep.values is empty"),
             (Kind::Curve, Some(_)) => bail!("kind = \"curve\" takes no [sweep] table"),
             (Kind::Sweep, Some(s)) if s.values.is_empty() => bail!("sweep.values is empty"),
             _ => {}
         }
-        if self.kind == Kind::Sweep && self.x_axis != XAxis::Epochs {
+        if self.kind == Kind::Traffic && !self.claims.is_empty() {
+            bail!("kind = \"traffic\" measures bytes, not the claims of errors: no [[claims]]");
+        }
+        if self.kind != Kind::Curve && self.x_axis != XAxis::Epochs {
             bail!("x_axis = \"uplink_mb\" is a curve's: a sweep's x axis is its [sweep] key");
         }
         for c in &self.claims {

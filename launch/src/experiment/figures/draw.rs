@@ -65,7 +65,7 @@ impl ExperimentFigure<'_> {
                     .filter(|((si, _), _)| *si == s)
                     .map(|(&(_, e), v)| (self.epoch_x(s, e), v.mean, v.ci_low, v.ci_high))
                     .collect(),
-                Kind::Sweep => stats
+                Kind::Sweep | Kind::Traffic => stats
                     .finals
                     .iter()
                     .filter(|((si, _), _)| *si == s)
@@ -122,7 +122,7 @@ impl ExperimentFigure<'_> {
                     XAxis::UplinkMb => (0.0, end * 1.02),
                 }
             }
-            Kind::Sweep => {
+            Kind::Sweep | Kind::Traffic => {
                 let xs: Vec<f64> = (0..spec.sweep.as_ref().map_or(0, |s| s.values.len()))
                     .map(|i| x_number(spec, Some(i)))
                     .collect();
@@ -146,7 +146,7 @@ impl ExperimentFigure<'_> {
             (Kind::Curve, XAxis::UplinkMb) => {
                 "Cumulative uplink of the busiest agent (MB, UAV-BS link)".to_string()
             }
-            (Kind::Sweep, _) => self
+            (Kind::Sweep | Kind::Traffic, _) => self
                 .spec
                 .sweep
                 .as_ref()
@@ -207,7 +207,7 @@ impl Figure for ExperimentFigure<'_> {
         // Sweeps rise to the right; the space under them is empty on the log axis.
         let legend = match spec.kind {
             Kind::Curve => SeriesLabelPosition::UpperRight,
-            Kind::Sweep => SeriesLabelPosition::LowerRight,
+            Kind::Sweep | Kind::Traffic => SeriesLabelPosition::LowerRight,
         };
         draw_legend(&mut chart, legend).map_err(err)?;
         area.present().map_err(err)?;

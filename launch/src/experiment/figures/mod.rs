@@ -112,7 +112,7 @@ fn evaluate(spec: &Spec, p: &Point, r: Reference) -> anyhow::Result<Evaluated> {
     let t = on(final_ids(&p.config).collect())?;
     let value = in_metric(spec, t.mse_m2(), t.mean_error_m());
     let line = match spec.kind {
-        Kind::Sweep => value,
+        Kind::Sweep | Kind::Traffic => value,
         Kind::Curve => {
             let t = on(eval_ids(&p.config).collect())?;
             in_metric(spec, t.mse_m2(), t.mean_error_m())
