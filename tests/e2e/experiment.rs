@@ -327,3 +327,53 @@ fn a_curve_against_the_uplink_puts_each_precision_at_its_own_megabytes() {
         "the x axis's label"
     );
 }
+
+/// A traffic experiment: each run's update round on the band, measured from its
+/// `comm.csv`, equals the protocol's sizes for both splits, and grows with B as they do.
+#[test]
+fn a_traffic_experiment_measures_each_update_round_at_the_protocols_sizes() {
+    let dir = TempDir::new("experiment-traffic");
+    let spec = SPEC
+        .replace("kind = \"sweep\"", "kind = \"traffic\"")
+        .replace("seeds = 2", "seeds = 1")
+        .replace("train_episodes = 4", "train_episodes = 6")
+        .replace(
+            "key = \"learning.algo\"\nvalues = [\"ar\", \"vd\"]\nlabels = [\"AR-MARL\", \"VD-MARL\"]",
+            "key = \"learning.split\"\nvalues = [\"exact\", \"acting\"]",
+        )
+        .replace(
+            "key = \"fas.ports\"\nvalues = [4, 8]",
+            "key = \"learning.batch_episodes\"\nvalues = [2, 4]",
+        );
+    let spec = spec[..spec.find("[[claims]]").unwrap()].to_string();
+    let out = run_spec(&dir, "tiny-traffic.toml", &spec);
+    ok(&out);
+    let results = dir.path().join("results").join("tiny-traffic");
+    let csv = read(&results.join("growth.csv"));
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    for r in &rows {
+        assert_eq!(r[2], r[3], "measured against the protocol: {csv}");
+    }
+    let round = |split: &str, b: &str| -> f64 {
+        rows.iter()
+            .find(|r| r[0] == split && r[1] == b)
+            .unwrap_or_else(|| panic!("no {split} B = {b} in {csv}"))[2]
+            .parse()
+            .unwrap()
+    };
+    // The exact split's round carries the batch's tensors; the acting split's only its
+    // gradients grow with B.
+    assert!(round("exact", "4") > round("acting", "4"));
+    assert!(
+        round("exact", "4") - round("exact", "2") > round("acting", "4") - round("acting", "2")
+    );
+    assert!(read(&results.join("growth.md")).contains("4 of 4 runs' update rounds equal"));
+    for ext in ["png", "svg"] {
+        assert!(results.join(format!("tiny-traffic.{ext}")).exists());
+    }
+}

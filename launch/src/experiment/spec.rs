@@ -365,6 +365,26 @@ values = ["ar"]
     }
 
     #[test]
+    fn a_traffic_experiment_needs_a_sweep_and_takes_no_claims() {
+        let traffic = SPEC.replace("kind = \"curve\"", "kind = \"traffic\"");
+        let e = toml::from_str::<Spec>(&traffic)
+            .unwrap()
+            .check()
+            .unwrap_err();
+        assert!(e.to_string().contains("needs a [sweep] table"), "{e}");
+        let swept = traffic + "[sweep]\nkey = \"learning.batch_episodes\"\nvalues = [2, 4]\n";
+        let spec: Spec = toml::from_str(&swept).unwrap();
+        spec.check().unwrap();
+        let claimed = swept
+            + "[[claims]]\nwhat = \"x\"\npaper_percent = 1.0\nseries = \"ar\"\nversus = \"ar\"\n";
+        let e = toml::from_str::<Spec>(&claimed)
+            .unwrap()
+            .check()
+            .unwrap_err();
+        assert!(e.to_string().contains("no [[claims]]"), "{e}");
+    }
+
+    #[test]
     fn only_a_curve_is_drawn_against_the_uplink() {
         let curve: Spec =
             toml::from_str(&SPEC.replace("seeds = 3", "seeds = 3\nx_axis = \"uplink_mb\""))
