@@ -71,7 +71,10 @@ pub fn write(spec: &Spec, name: &str, points: &[Point], dir: &Path) -> anyhow::R
         let value = &sweep.values[xi];
         rows.push(Row {
             series: p.series,
-            x_text: show(value),
+            x_text: match value {
+                toml::Value::Array(a) => format!("{} entries", a.len()),
+                v => show(v),
+            },
             x: x_of(value).unwrap_or(xi as f64),
             measured: report.update_round_bytes(),
             formula: update_round_bytes(&p.config),
