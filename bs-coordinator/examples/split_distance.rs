@@ -23,9 +23,8 @@ use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner};
 use armarl_nn::Module;
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::Split;
-use armarl_protocol::contract::observation::ObservationLayout;
 use armarl_protocol::ids::EpisodeId;
-use armarl_sim_world::{Vec3, WorldParams};
+use armarl_sim_world::WorldParams;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -52,16 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
         .collect();
     let mut bs = BsLearner::<f32>::new(BsConfig::from_run(&c));
-    let layout = ObservationLayout::new(&c);
-    let box_min = Vec3::from(c.geometry.box_min);
-    let box_size = Vec3::from(c.geometry.box_max) - box_min;
-    let observe = |o: &[f32], u: Vec3| {
-        let mut o = o.to_vec();
-        if c.learning.observe_estimate {
-            layout.write_estimate(&mut o, u, box_min, box_size);
-        }
-        o
-    };
+    let observe = common::observe(&c);
     let episodes = c.epochs.count as u64 * c.epochs.train_episodes as u64;
     // The update count when each stored episode was acted: its values' age.
     let mut acted_at: HashMap<EpisodeId, u64> = HashMap::new();

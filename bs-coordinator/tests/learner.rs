@@ -3,14 +3,14 @@
 
 mod common;
 
-use armarl_agents::{Agent, AgentConfig};
+use armarl_agents::{Agent, AgentConfig, AgentTensors};
 use armarl_bs_coordinator::learner::coordinator::{
     Coordinator, CoordinatorCache, CoordinatorConfig,
 };
 use armarl_bs_coordinator::learner::mixer::{Mixer, MixerCache};
 use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsError, BsLearner, Mixing};
 use armarl_nn::gradcheck::{assert_close, max_relative_error, max_relative_error_input, reference};
-use armarl_nn::{Module, Param};
+use armarl_nn::{Module, Param, Real};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Algo, Csi, Split};
 use armarl_protocol::ids::EpisodeId;
@@ -159,6 +159,20 @@ fn setup(algo: Algo) -> (Vec<Agent<f64>>, BsLearner<f64>, Vec<EpisodeId>, Vec<f6
     setup_with(tiny(algo))
 }
 
+/// Agent `a` acts training episode `id` (the `e`-th) on 4 slots of synthetic observations;
+/// returns what it keeps of it with the acting split.
+fn act_episode<T: Real>(a: &mut Agent<T>, id: EpisodeId, e: usize) -> Option<AgentTensors<T>> {
+    a.begin_episode(id, true);
+    for s in 0..4 {
+        let obs: Vec<f32> = pattern(a.config.obs_dim, (e * 10 + s + a.config.index * 3) as f64)
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        a.act(&obs).unwrap();
+    }
+    a.end_episode().unwrap()
+}
+
 fn setup_with(c: RunConfig) -> (Vec<Agent<f64>>, BsLearner<f64>, Vec<EpisodeId>, Vec<f64>) {
     let mut agents: Vec<Agent<f64>> = (0..c.uav_count())
         .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
@@ -168,16 +182,7 @@ fn setup_with(c: RunConfig) -> (Vec<Agent<f64>>, BsLearner<f64>, Vec<EpisodeId>,
     let mut rewards = Vec::new();
     for (e, id) in ids.iter().enumerate() {
         for a in agents.iter_mut() {
-            a.begin_episode(*id, true);
-            for s in 0..4 {
-                let obs: Vec<f32> =
-                    pattern(a.config.obs_dim, (e * 10 + s + a.config.index * 3) as f64)
-                        .iter()
-                        .map(|&v| v as f32)
-                        .collect();
-                a.act(&obs).unwrap();
-            }
-            a.end_episode().unwrap();
+            act_episode(a, *id, e);
         }
         let r: Vec<f32> = (0..4).map(|s| -0.3 - 0.1 * (s + e) as f32).collect();
         rewards.extend(r.iter().map(|&x| f64::from(x)));
@@ -494,19 +499,7 @@ fn acting_setup(episodes: u64) -> (Vec<Agent<f32>>, BsLearner<f32>, Vec<EpisodeI
     for (e, id) in ids.iter().enumerate() {
         let mut acted = Vec::new();
         for a in agents.iter_mut() {
-            a.begin_episode(*id, true);
-            for s in 0..4 {
-                let obs: Vec<f32> =
-                    pattern(a.config.obs_dim, (e * 10 + s + a.config.index * 3) as f64)
-                        .iter()
-                        .map(|&v| v as f32)
-                        .collect();
-                a.act(&obs).unwrap();
-            }
-            let v = a
-                .end_episode()
-                .unwrap()
-                .expect("the acting split keeps values");
+            let v = act_episode(a, *id, e).expect("the acting split keeps values");
             acted.push([v.q_taken, v.chi, v.q_target, v.chi_target].concat());
         }
         let r: Vec<f32> = (0..4).map(|s| -0.3 - 0.1 * (s + e) as f32).collect();

@@ -15,8 +15,7 @@ use armarl_bs_coordinator::learner::{BsConfig, BsLearner};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{Algo, EstimatorMethod, MovementMode, Shaping};
 use armarl_protocol::ids::EpisodeId;
-use armarl_sim_world::observe::ObservationLayout;
-use armarl_sim_world::{Vec3, WorldParams};
+use armarl_sim_world::WorldParams;
 
 /// Training episodes per seed.
 const EPISODES: u64 = 2000;
@@ -85,16 +84,7 @@ fn train_for(c: &RunConfig, episodes: u64) -> Evaluation {
     let mut agents: Vec<Agent<f32>> = (0..c.uav_count())
         .map(|k| Agent::new(AgentConfig::from_run(c, k)))
         .collect();
-    let layout = ObservationLayout::new(c);
-    let box_min = Vec3::from(c.geometry.box_min);
-    let box_size = Vec3::from(c.geometry.box_max) - box_min;
-    let observe = |o: &[f32], u: Vec3| {
-        let mut o = o.to_vec();
-        if c.learning.observe_estimate {
-            layout.write_estimate(&mut o, u, box_min, box_size);
-        }
-        o
-    };
+    let observe = common::observe(c);
     let mut bs = BsLearner::<f32>::new(BsConfig::from_run(c));
     for e in 0..episodes {
         let id = EpisodeId::train(e);

@@ -25,3 +25,23 @@ pub fn forward_all<T: Real>(agents: &mut [Agent<T>], ids: &[EpisodeId]) -> Vec<A
         .map(|a| a.update_forward(ids).expect("the agents hold the batch"))
         .collect()
 }
+
+/// The observation an agent sees: `o` with the BS's latest estimate `u` of the target
+/// written in, as the agent role writes it, with `learning.observe_estimate`; `o` as it is
+/// otherwise.
+// The learner's tests do not observe; the training tests and examples/split_distance do.
+#[allow(dead_code)]
+pub fn observe(
+    c: &armarl_protocol::RunConfig,
+) -> impl Fn(&[f32], armarl_sim_world::Vec3) -> Vec<f32> + '_ {
+    let layout = armarl_sim_world::observe::ObservationLayout::new(c);
+    let box_min = armarl_sim_world::Vec3::from(c.geometry.box_min);
+    let box_size = armarl_sim_world::Vec3::from(c.geometry.box_max) - box_min;
+    move |o, u| {
+        let mut o = o.to_vec();
+        if c.learning.observe_estimate {
+            layout.write_estimate(&mut o, u, box_min, box_size);
+        }
+        o
+    }
+}
