@@ -82,7 +82,10 @@ pub enum Kind {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Axis {
-    /// A dotted config key (`learning.algo`, `target.speed_mps`).
+    /// A dotted config key (`learning.algo`, `target.speed_mps`); for the series, `""`
+    /// makes each value a table of dotted keys (`{ "wire.precision" = "int8",
+    /// "learning.update_every" = 5 }`), a series that differs in several keys, each with a
+    /// label (claims may name a series by its label).
     pub key: String,
     pub values: Vec<toml::Value>,
     /// Legend entries (series) — one per value; default: the values.
@@ -143,6 +146,15 @@ impl Spec {
         if self.series.values.is_empty() {
             bail!("series.values is empty");
         }
+        if self.series.key.is_empty() {
+            // Each value is a table of dotted keys: a series that differs in several keys.
+            if let Some(v) = self.series.values.iter().find(|v| !v.is_table()) {
+                bail!("series.key = \"\" takes tables of dotted keys as values, not {v}");
+            }
+            if self.series.labels.len() != self.series.values.len() {
+                bail!("series.key = \"\" needs a label for each of its values");
+            }
+        }
         for axis in std::iter::once(&self.series).chain(&self.sweep) {
             if !axis.labels.is_empty() && axis.labels.len() != axis.values.len() {
                 bail!(
@@ -169,7 +181,7 @@ impl Spec {
         }
         for c in &self.claims {
             for v in [&c.series, &c.versus] {
-                if !self.series.values.contains(v) {
+                if self.series_index(v).is_none() {
                     bail!("claim `{}`: {v} is not one of the series", c.what);
                 }
             }
@@ -197,6 +209,14 @@ impl Spec {
         }
     }
 
+    /// The series a claim names: by its value, or by its label.
+    pub fn series_index(&self, v: &toml::Value) -> Option<usize> {
+        self.series.values.iter().position(|s| s == v).or_else(|| {
+            let label = v.as_str()?;
+            self.series.labels.iter().position(|l| l == label)
+        })
+    }
+
     /// Legend entry of series value `i`.
     pub fn series_label(&self, i: usize) -> String {
         self.series
@@ -211,6 +231,12 @@ impl Spec {
 pub fn show(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
+        // A series of several keys, without the commas a CSV field cannot hold.
+        toml::Value::Table(t) => t
+            .iter()
+            .map(|(k, v)| format!("{k}={}", show(v)))
+            .collect::<Vec<_>>()
+            .join("; "),
         other => other.to_string(),
     }
 }
@@ -263,7 +289,14 @@ pub fn points(spec: &Spec, epochs: Option<usize>) -> anyhow::Result<Vec<Point>> 
         for (xi, xv) in spec.xs().into_iter().enumerate() {
             for seed in spec.seed_range() {
                 let mut t = spec.config.clone();
-                set(&mut t, &spec.series.key, sv.clone())?;
+                match (spec.series.key.as_str(), sv) {
+                    ("", toml::Value::Table(keys)) => {
+                        for (k, v) in keys {
+                            set(&mut t, k, v.clone())?;
+                        }
+                    }
+                    (key, v) => set(&mut t, key, v.clone())?,
+                }
                 if let (Some(sweep), Some(xv)) = (&spec.sweep, &xv) {
                     set(&mut t, &sweep.key, xv.clone())?;
                 }
@@ -362,6 +395,46 @@ values = ["ar"]
                 .unwrap();
         let e = over.check().unwrap_err().to_string();
         assert!(e.contains("first_seed = 9223372036854775806"), "{e}");
+    }
+
+    #[test]
+    fn a_series_of_several_keys_sets_each_and_is_named_by_its_label() {
+        let spec = SPEC.replace(
+            "key = \"learning.algo\"\nvalues = [\"ar\"]",
+            "key = \"\"\nvalues = [{ \"wire.precision\" = \"int8\", \"learning.update_every\" = 5 }, { \"wire.precision\" = \"f32\" }]\nlabels = [\"int8, every 5th\", \"f32\"]",
+        );
+        let spec: Spec = toml::from_str(&spec).unwrap();
+        spec.check().unwrap();
+        let p = points(&spec, None).unwrap();
+        let first = &p[0].config;
+        assert_eq!(
+            first.wire.precision,
+            armarl_protocol::config::Precision::Int8
+        );
+        assert_eq!(first.learning.update_every, 5);
+        let last = &p[p.len() - 1].config;
+        assert_eq!(last.learning.update_every, 1);
+        assert_eq!(
+            spec.series_index(&toml::Value::String("f32".into())),
+            Some(1)
+        );
+        assert_eq!(
+            show(&spec.series.values[0]),
+            "learning.update_every=5; wire.precision=int8"
+        );
+        // Without labels, or with a value that is not a table, it is refused by name.
+        let mut bare = spec.clone();
+        bare.series.labels.clear();
+        assert!(bare.check().unwrap_err().to_string().contains("label"));
+        let mut odd = spec.clone();
+        odd.series.values.push(toml::Value::Integer(3));
+        odd.series.labels.push("3".into());
+        assert!(
+            odd.check()
+                .unwrap_err()
+                .to_string()
+                .contains("tables of dotted keys")
+        );
     }
 
     #[test]

@@ -297,7 +297,7 @@ pub fn claims(spec: &Spec, stats: &Stats) -> Vec<Measured> {
     spec.claims
         .iter()
         .map(|c| {
-            let index = |v: &toml::Value| spec.series.values.iter().position(|s| s == v);
+            let index = |v: &toml::Value| spec.series_index(v);
             let x =
                 c.at.as_ref()
                     .and_then(|at| spec.sweep.as_ref()?.values.iter().position(|v| v == at));
