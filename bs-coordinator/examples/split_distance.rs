@@ -77,46 +77,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let Some(ids) = bs.sample_batch() else {
             continue;
         };
-        let batch = rewards_of(&bs, &ids);
         let probe = bs.updates % every == 0;
-        let exact = probe
-            .then(|| exact_gradients(&mut agents, &mut bs, &ids, &batch))
-            .transpose()?;
-        let payloads = bs.acted_batch(&ids)?;
-        let (t, h) = (bs.config.shape.slots, bs.config.shape.chi_dim);
-        let batches: Vec<AgentBatch<'_, f32>> = payloads
-            .iter()
-            .map(|p| AgentBatch::split(p, ids.len(), t, h).ok_or("a batch's tensors"))
-            .collect::<Result<_, _>>()?;
-        let bs_acting = match probe {
-            true => {
-                bs.loss_and_grads(&batch, &batches)?;
-                bs.online.flat_grads()
-            }
-            false => Vec::new(),
-        };
         let update_no = bs.updates;
-        let up = bs.update(&ids, &batches)?;
-        let mut acting = Vec::new();
-        for (k, a) in agents.iter_mut().enumerate() {
-            a.prepare_backward(&ids)?;
-            a.backward(&up.output.dq[k], &up.output.dchi[k])?;
-            if probe {
-                acting.extend(a.online.flat_grads());
-            }
-            a.step();
-            if up.sync_targets {
-                a.sync_target();
-            }
-        }
+        let (exact, acting) = acting_update(&mut agents, &mut bs, &ids, probe)?;
         if let Some((agents_exact, bs_exact)) = exact {
             let age = ids
                 .iter()
                 .map(|id| (update_no - acted_at[id]) as f64)
                 .sum::<f64>()
                 / ids.len() as f64;
-            let (ac, ar) = distance(&acting, &agents_exact);
-            let (bc, br) = distance(&bs_acting, &bs_exact);
+            let (ac, ar) = distance(&acting.0, &agents_exact);
+            let (bc, br) = distance(&acting.1, &bs_exact);
             println!("{update_no},{age:.1},{ac:.6},{ar:.6},{bc:.6},{br:.6}");
             probes.push([age, ac, ar, bc, br]);
         }
@@ -136,6 +107,50 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         median(4)
     );
     Ok(())
+}
+
+/// Gradients as one vector of every agent's parameters, and the BS's own.
+type Gradients = (Vec<f32>, Vec<f32>);
+
+/// One update of the acting split on the batch `ids`, stepped; with `probe`, first the exact
+/// split's gradients on the same batch (nothing steps on them), then the acting split's.
+fn acting_update(
+    agents: &mut [Agent<f32>],
+    bs: &mut BsLearner<f32>,
+    ids: &[EpisodeId],
+    probe: bool,
+) -> Result<(Option<Gradients>, Gradients), Box<dyn std::error::Error>> {
+    let batch = rewards_of(bs, ids);
+    let exact = probe
+        .then(|| exact_gradients(agents, bs, ids, &batch))
+        .transpose()?;
+    let payloads = bs.acted_batch(ids)?;
+    let (t, h) = (bs.config.shape.slots, bs.config.shape.chi_dim);
+    let batches: Vec<AgentBatch<'_, f32>> = payloads
+        .iter()
+        .map(|p| AgentBatch::split(p, ids.len(), t, h).ok_or("a batch's tensors"))
+        .collect::<Result<_, _>>()?;
+    let bs_acting = match probe {
+        true => {
+            bs.loss_and_grads(&batch, &batches)?;
+            bs.online.flat_grads()
+        }
+        false => Vec::new(),
+    };
+    let up = bs.update(ids, &batches)?;
+    let mut acting = Vec::new();
+    for (k, a) in agents.iter_mut().enumerate() {
+        a.prepare_backward(ids)?;
+        a.backward(&up.output.dq[k], &up.output.dchi[k])?;
+        if probe {
+            acting.extend(a.online.flat_grads());
+        }
+        a.step();
+        if up.sync_targets {
+            a.sync_target();
+        }
+    }
+    Ok((exact, (acting, bs_acting)))
 }
 
 /// The rewards `[B, T]` of the batch `ids`.

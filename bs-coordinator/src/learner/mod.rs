@@ -223,30 +223,8 @@ impl<T: Real> BsLearner<T> {
     /// [`Self::update`] to read as the agents' tensors.
     pub fn acted_batch(&self, ids: &[EpisodeId]) -> Result<Vec<Vec<f32>>, BsError> {
         let shape = &self.config.shape;
-        let (t, h) = (shape.slots, shape.chi_dim);
-        let one = tensors_len(1, t, h);
-        let mut episodes = Vec::with_capacity(ids.len());
-        for id in ids {
-            let acted = self.replay.acted(id).ok_or(BsError::UnknownEpisode(*id))?;
-            if acted.len() != shape.agents || acted.iter().any(|v| v.len() != one) {
-                return Err(BsError::NoActingValues(*id));
-            }
-            episodes.push(acted);
-        }
-        let parts = [t, t * h, t, t * h];
-        Ok((0..shape.agents)
-            .map(|k| {
-                let mut out = Vec::with_capacity(one * ids.len());
-                let mut start = 0;
-                for len in parts {
-                    for e in &episodes {
-                        out.extend_from_slice(&e[k][start..start + len]);
-                    }
-                    start += len;
-                }
-                out
-            })
-            .collect())
+        self.replay
+            .acted_batch(ids, shape.agents, shape.slots, shape.chi_dim)
     }
 
     /// The next update's batch of episode ids, once the replay holds a batch.

@@ -5,7 +5,10 @@
 
 use armarl_protocol::episodes::EpisodeStore;
 use armarl_protocol::ids::EpisodeId;
+use armarl_protocol::wire::agent_to_bs::tensors_len;
 use rand::Rng;
+
+use super::BsError;
 
 /// One stored episode.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +61,42 @@ impl Replay {
     /// Each agent's acting values of episode `id` (empty when none were stored).
     pub fn acted(&self, id: &EpisodeId) -> Option<&[Vec<f32>]> {
         self.episodes.get(id).map(|e| e.acted.as_slice())
+    }
+
+    /// Each of `agents` agents' tensors payload of the batch `ids` (batch-major, in payload
+    /// order: `Q_k` `[B, T]`, `χ_k` `[B, T, H]`, `Q⁻_k`, `χ⁻_k`) from the episodes' acting
+    /// values, `slots` T and χ of `chi` H values each.
+    pub fn acted_batch(
+        &self,
+        ids: &[EpisodeId],
+        agents: usize,
+        slots: usize,
+        chi: usize,
+    ) -> Result<Vec<Vec<f32>>, BsError> {
+        let (t, h) = (slots, chi);
+        let one = tensors_len(1, t, h);
+        let mut episodes = Vec::with_capacity(ids.len());
+        for id in ids {
+            let acted = self.acted(id).ok_or(BsError::UnknownEpisode(*id))?;
+            if acted.len() != agents || acted.iter().any(|v| v.len() != one) {
+                return Err(BsError::NoActingValues(*id));
+            }
+            episodes.push(acted);
+        }
+        let parts = [t, t * h, t, t * h];
+        Ok((0..agents)
+            .map(|k| {
+                let mut out = Vec::with_capacity(one * ids.len());
+                let mut start = 0;
+                for len in parts {
+                    for e in &episodes {
+                        out.extend_from_slice(&e[k][start..start + len]);
+                    }
+                    start += len;
+                }
+                out
+            })
+            .collect())
     }
 
     /// `batch` distinct episode ids drawn uniformly (a partial Fisher–Yates shuffle of the

@@ -137,6 +137,24 @@ impl<S: Transport> Ctx<'_, S> {
         Ok(final_eval)
     }
 
+    /// Stores a played training episode's rewards in the replay, with the agents' acting
+    /// values of it when the split is `acting`.
+    fn store(
+        &mut self,
+        learner: &mut BsLearner<f32>,
+        id: EpisodeId,
+        rewards: Vec<f32>,
+    ) -> Result<(), BsRoleError> {
+        match self.acting_split() {
+            true => {
+                let acted = self.acted(id)?;
+                learner.store_acted_episode(id, rewards, acted);
+            }
+            false => learner.store_episode(id, rewards),
+        }
+        Ok(())
+    }
+
     /// One epoch: its training episodes and updates, its evaluation, the checkpoints and
     /// the hand-over. Returns its metrics, its clock and the agents' checkpoint statuses.
     fn epoch(
@@ -159,13 +177,7 @@ impl<S: Transport> Ctx<'_, S> {
             clock.slots += score.totals.slots;
             train.add(&score.totals);
             if let Some(learner) = learner.as_deref_mut() {
-                match self.acting_split() {
-                    true => {
-                        let acted = self.acted(id)?;
-                        learner.store_acted_episode(id, score.rewards, acted);
-                    }
-                    false => learner.store_episode(id, score.rewards),
-                }
+                self.store(learner, id, score.rewards)?;
                 // Every `update_every`-th training episode (counted over the run) is
                 // followed by an update round, once the replay holds a batch.
                 let due = counters.train_index % c.learning.update_every as u64 == 0;

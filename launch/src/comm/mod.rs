@@ -12,6 +12,7 @@ use crate::roles::read_comm_parts;
 
 pub mod figure;
 pub mod report;
+pub mod round;
 pub use report::CommReport;
 
 pub const COMM_HEADER: &str =

@@ -21,7 +21,8 @@ use plotters::prelude::*;
 
 use super::spec::{Axis, Point, Spec, show};
 use crate::comm::link_rate_bps;
-use crate::comm::report::{CommReport, read_comm_csv, update_round_bytes};
+use crate::comm::report::{CommReport, read_comm_csv};
+use crate::comm::round::update_round_bytes;
 use crate::plot::{Figure, draw_legend, save_png_and_svg};
 
 /// One run of a traffic experiment.
@@ -119,7 +120,7 @@ fn markdown(spec: &Spec, sweep: &Axis, rows: &[Row], missing: usize) -> String {
         "# {}\n\nPer update, on the band (every agent's link traffic, a broadcast once), as \
          `{}` varies. The update round: tensors or acting values, gradients and the update \
          request, measured from `comm.csv` and by the protocol's sizes \
-         (`armarl_launch::comm::report::update_round_bytes`); the whole link adds the \
+         (`armarl_launch::comm::round::update_round_bytes`); the whole link adds the \
          per-slot reports and estimates; its air time is at the deadline rate.\n\n\
          | series | {} | round, measured (kB) | round, protocol (kB) | link (kB) | air time (s) |\n\
          | --- | --- | ---: | ---: | ---: | ---: |\n",
