@@ -51,7 +51,7 @@ fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
                 continue;
             };
             if let Ok(config) = RunConfig::from_toml_str(&text)
-                && (config.to_toml_string() == text || config.to_hash_text() == text)
+                && config.is_written_as(&text)
             {
                 found.entry(config_hash(&config)).or_insert(run);
             }
@@ -309,8 +309,15 @@ mod tests {
         keep(&root.join("goal-default").join("ar-s11"), &text);
         c.seeds.seed = 12;
         let twelve = c.to_toml_string();
-        // The same config without its last key: what an older format wrote.
-        let old = twelve.trim_end().rsplit_once('\n').unwrap().0.to_string();
+        // The same config without a key that is not one added at its default
+        // (`config::ADDED_AT_DEFAULT`): what an older format wrote, whose runs may have
+        // behaved otherwise.
+        let old: String = twelve
+            .lines()
+            .filter(|l| !l.starts_with("gamma = "))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(old, twelve);
         assert!(RunConfig::from_toml_str(&old).is_ok(), "still parses");
         keep(&root.join("goal-default").join("ar-s12"), &old);
         // Unfinished: no summary.

@@ -23,41 +23,55 @@ impl RunConfig {
     /// The canonical text without the keys of [`ADDED_AT_DEFAULT`] that are at their
     /// default (and a table left empty by that): what names an experiment's kept run.
     pub fn to_hash_text(&self) -> String {
-        let text = self.to_toml_string();
-        let mut out: Vec<&str> = Vec::new();
-        let mut table = "";
-        for line in text.lines() {
-            if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
-                table = name;
-            } else if ADDED_AT_DEFAULT.contains(&(table, line)) {
-                continue;
-            }
-            out.push(line);
-        }
-        // Drop the header of an added key's table that no key follows, with the blank line
-        // before it.
-        let mut kept: Vec<&str> = Vec::new();
-        for (i, line) in out.iter().enumerate() {
-            let added = line
-                .strip_prefix('[')
-                .and_then(|l| l.strip_suffix(']'))
-                .is_some_and(|name| ADDED_AT_DEFAULT.iter().any(|(t, _)| *t == name));
-            let empty = out
-                .get(i + 1)
-                .is_none_or(|n| n.is_empty() || n.starts_with('['));
-            if added && empty {
-                if kept.last().is_some_and(|l| l.is_empty()) {
-                    kept.pop();
-                }
-                continue;
-            }
-            kept.push(line);
-        }
-        let mut t = kept.join("\n");
-        t.push('\n');
-        t
+        without_added_defaults(&self.to_toml_string())
     }
 
+    /// Whether `text` (a run folder's `config.toml`) is this config's canonical text as
+    /// some version wrote it: the same, but for any of the keys of [`ADDED_AT_DEFAULT`]
+    /// written at their default or left out (a version before the key wrote none, a later
+    /// one all).
+    pub fn is_written_as(&self, text: &str) -> bool {
+        without_added_defaults(text) == self.to_hash_text()
+    }
+}
+
+/// `text` without the lines of [`ADDED_AT_DEFAULT`] (and a table left empty by that).
+fn without_added_defaults(text: &str) -> String {
+    let mut out: Vec<&str> = Vec::new();
+    let mut table = "";
+    for line in text.lines() {
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            table = name;
+        } else if ADDED_AT_DEFAULT.contains(&(table, line)) {
+            continue;
+        }
+        out.push(line);
+    }
+    // Drop the header of an added key's table that no key follows, with the blank line
+    // before it.
+    let mut kept: Vec<&str> = Vec::new();
+    for (i, line) in out.iter().enumerate() {
+        let added = line
+            .strip_prefix('[')
+            .and_then(|l| l.strip_suffix(']'))
+            .is_some_and(|name| ADDED_AT_DEFAULT.iter().any(|(t, _)| *t == name));
+        let empty = out
+            .get(i + 1)
+            .is_none_or(|n| n.is_empty() || n.starts_with('['));
+        if added && empty {
+            if kept.last().is_some_and(|l| l.is_empty()) {
+                kept.pop();
+            }
+            continue;
+        }
+        kept.push(line);
+    }
+    let mut t = kept.join("\n");
+    t.push('\n');
+    t
+}
+
+impl RunConfig {
     /// The config as a person reads it (`armarl config`): every array on its key's line,
     /// `passive_start = [[237.0, 890.0, 744.0], ...]`. The same keys and values as
     /// [`Self::to_toml_string`], which stays the canonical text (run folders'
@@ -87,6 +101,15 @@ mod tests {
         let old = RunConfig::from_toml_str(before).unwrap();
         assert_eq!(old, c);
         assert_eq!(old.to_hash_text(), before);
+        // A text of any version is recognised as the config's: all the added keys, none,
+        // or only the older ones (written before `learning.split` existed); another value
+        // is not.
+        assert!(c.is_written_as(&text));
+        assert!(c.is_written_as(before));
+        let between = text.replace("split = \"exact\"\n", "");
+        assert_ne!(between, text);
+        assert!(c.is_written_as(&between));
+        assert!(!c.is_written_as(&text.replace("update_every = 1\n", "update_every = 2\n")));
         // Away from its default the key is part of the hash text.
         let mut bf16 = c.clone();
         bf16.wire.precision = Precision::Bf16;
