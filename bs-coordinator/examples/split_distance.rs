@@ -67,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut acted = Vec::with_capacity(agents.len());
         for a in agents.iter_mut() {
             let v = a.end_episode()?.ok_or("the acting split keeps values")?;
-            acted.push([v.q_taken, v.chi, v.q_target, v.chi_target].concat());
+            acted.push(v.parts().parts().concat());
         }
         bs.store_acted_episode(id, rewards, acted);
         acted_at.insert(id, bs.updates);

@@ -500,7 +500,7 @@ fn acting_setup(episodes: u64) -> (Vec<Agent<f32>>, BsLearner<f32>, Vec<EpisodeI
         let mut acted = Vec::new();
         for a in agents.iter_mut() {
             let v = act_episode(a, *id, e).expect("the acting split keeps values");
-            acted.push([v.q_taken, v.chi, v.q_target, v.chi_target].concat());
+            acted.push(v.parts().parts().concat());
         }
         let r: Vec<f32> = (0..4).map(|s| -0.3 - 0.1 * (s + e) as f32).collect();
         rewards.extend_from_slice(&r);

@@ -10,6 +10,7 @@
 use armarl_nn::{Adam, Module, Real};
 use armarl_protocol::contract::streams::stream;
 use armarl_protocol::ids::EpisodeId;
+use armarl_protocol::wire::agent_to_bs::TensorParts;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -37,6 +38,18 @@ pub struct AgentTensors<T> {
     pub q_target: Vec<T>,
     /// `χ^-_k` `[B, T, H]`.
     pub chi_target: Vec<T>,
+}
+
+impl<T> AgentTensors<T> {
+    /// The four parts as a tensors payload holds them, in its order.
+    pub fn parts(&self) -> TensorParts<'_, T> {
+        TensorParts {
+            q_taken: &self.q_taken,
+            chi: &self.chi,
+            q_target: &self.q_target,
+            chi_target: &self.chi_target,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

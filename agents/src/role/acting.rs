@@ -79,9 +79,8 @@ impl<S: Transport> Session<'_, S> {
             return Ok(());
         };
         let want = UpdateShape::episode(self.config);
-        let parts = [&v.q_taken[..], &v.chi, &v.q_target, &v.chi_target];
         let mut bytes = Vec::with_capacity(want.tensors_bytes());
-        want.precision.encode(&parts, &mut bytes);
+        want.precision.encode(&v.parts().parts(), &mut bytes);
         outbox.send(want.acting(self.stamp, episode), &[&bytes])?;
         Ok(())
     }

@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{Transport, Waiter};
-use armarl_protocol::wire::agent_to_bs::TensorParts;
 use armarl_protocol::wire::bs_to_agent::{Gradients, UpdateRequest};
 use armarl_protocol::wire::validate::{self, UpdateShape};
 use armarl_protocol::wire::{Stamp, WireError, episode_from_code};
@@ -87,14 +86,8 @@ fn send_tensors<S: Transport>(
     want: UpdateShape,
     out: &AgentTensors<f32>,
 ) -> Result<(), AgentRoleError> {
-    let parts = TensorParts {
-        q_taken: &out.q_taken,
-        chi: &out.chi,
-        q_target: &out.q_target,
-        chi_target: &out.chi_target,
-    };
     let mut bytes = Vec::with_capacity(want.tensors_bytes());
-    want.precision.encode(&parts.parts(), &mut bytes);
+    want.precision.encode(&out.parts().parts(), &mut bytes);
     ports.tensors.send(want.tensors(stamp), &[&bytes])?;
     Ok(())
 }

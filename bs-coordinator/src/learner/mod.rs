@@ -566,18 +566,14 @@ impl<T: Real> BsLearner<T> {
             true => ck.read_plain("replay.acting", &|s| s == [e, n, one])?.1,
             false => Vec::new(),
         };
+        // Each agent's values in turn, n per episode (none without the acting split).
+        let mut values = acted.chunks_exact(one).map(<[f32]>::to_vec);
         let mut replay = Replay::new(self.config.buffer);
         for (i, &code) in ids.iter().enumerate() {
-            let values = match self.config.acting_split {
-                true => (0..n)
-                    .map(|k| acted[(i * n + k) * one..(i * n + k + 1) * one].to_vec())
-                    .collect(),
-                false => Vec::new(),
-            };
             replay.insert_acted(
                 episode_from_code(code),
                 rewards[i * t..(i + 1) * t].to_vec(),
-                values,
+                values.by_ref().take(n).collect(),
             );
         }
         self.online = online;

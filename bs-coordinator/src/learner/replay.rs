@@ -5,7 +5,7 @@
 
 use armarl_protocol::episodes::EpisodeStore;
 use armarl_protocol::ids::EpisodeId;
-use armarl_protocol::wire::agent_to_bs::tensors_len;
+use armarl_protocol::wire::agent_to_bs::{TensorParts, tensors_len};
 use rand::Rng;
 
 use super::BsError;
@@ -65,7 +65,7 @@ impl Replay {
 
     /// Each of `agents` agents' tensors payload of the batch `ids` (batch-major, in payload
     /// order: `Q_k` `[B, T]`, `χ_k` `[B, T, H]`, `Q⁻_k`, `χ⁻_k`) from the episodes' acting
-    /// values, `slots` T and χ of `chi` H values each.
+    /// values, each a one-episode payload of `slots` T and χ of `chi` H values.
     pub fn acted_batch(
         &self,
         ids: &[EpisodeId],
@@ -73,26 +73,26 @@ impl Replay {
         slots: usize,
         chi: usize,
     ) -> Result<Vec<Vec<f32>>, BsError> {
-        let (t, h) = (slots, chi);
-        let one = tensors_len(1, t, h);
+        // Per episode, each agent's four parts.
         let mut episodes = Vec::with_capacity(ids.len());
         for id in ids {
             let acted = self.acted(id).ok_or(BsError::UnknownEpisode(*id))?;
-            if acted.len() != agents || acted.iter().any(|v| v.len() != one) {
-                return Err(BsError::NoActingValues(*id));
+            let parts: Option<Vec<_>> = acted
+                .iter()
+                .map(|v| TensorParts::split(v.as_slice(), 1, slots, chi).map(|p| p.parts()))
+                .collect();
+            match parts {
+                Some(p) if p.len() == agents => episodes.push(p),
+                _ => return Err(BsError::NoActingValues(*id)),
             }
-            episodes.push(acted);
         }
-        let parts = [t, t * h, t, t * h];
         Ok((0..agents)
             .map(|k| {
-                let mut out = Vec::with_capacity(one * ids.len());
-                let mut start = 0;
-                for len in parts {
+                let mut out = Vec::with_capacity(tensors_len(ids.len(), slots, chi));
+                for part in 0..4 {
                     for e in &episodes {
-                        out.extend_from_slice(&e[k][start..start + len]);
+                        out.extend_from_slice(e[k][part]);
                     }
-                    start += len;
                 }
                 out
             })

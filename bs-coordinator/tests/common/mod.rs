@@ -7,15 +7,7 @@ use armarl_nn::Real;
 use armarl_protocol::ids::EpisodeId;
 
 pub fn batches<T: Real>(tensors: &[AgentTensors<T>]) -> Vec<AgentBatch<'_, T>> {
-    tensors
-        .iter()
-        .map(|t| AgentBatch {
-            q_taken: &t.q_taken,
-            chi: &t.chi,
-            q_target: &t.q_target,
-            chi_target: &t.chi_target,
-        })
-        .collect()
+    tensors.iter().map(AgentTensors::parts).collect()
 }
 
 /// Every agent's forward half of an update over `ids`.

@@ -444,15 +444,6 @@ pub enum Split {
     Acting,
 }
 
-impl Split {
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Exact => "exact",
-            Self::Acting => "acting",
-        }
-    }
-}
-
 /// Whether the learners choose their movement (see [`Learning::movement`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

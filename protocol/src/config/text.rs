@@ -33,6 +33,14 @@ impl RunConfig {
     pub fn is_written_as(&self, text: &str) -> bool {
         without_added_defaults(text) == self.to_hash_text()
     }
+
+    /// The config as a person reads it (`armarl config`): every array on its key's line,
+    /// `passive_start = [[237.0, 890.0, 744.0], ...]`. The same keys and values as
+    /// [`Self::to_toml_string`], which stays the canonical text (run folders'
+    /// `config.toml`; its hash names an experiment's kept results).
+    pub fn to_toml_display(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
 }
 
 /// `text` without the lines of [`ADDED_AT_DEFAULT`] (and a table left empty by that).
@@ -69,16 +77,6 @@ fn without_added_defaults(text: &str) -> String {
     let mut t = kept.join("\n");
     t.push('\n');
     t
-}
-
-impl RunConfig {
-    /// The config as a person reads it (`armarl config`): every array on its key's line,
-    /// `passive_start = [[237.0, 890.0, 744.0], ...]`. The same keys and values as
-    /// [`Self::to_toml_string`], which stays the canonical text (run folders'
-    /// `config.toml`; its hash names an experiment's kept results).
-    pub fn to_toml_display(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
-    }
 }
 
 #[cfg(test)]
