@@ -1,5 +1,6 @@
 //! The run's plot: the evaluation's mean positioning error per epoch, as PNG and SVG.
 
+use plotters::element::DashedPathElement;
 use std::path::Path;
 
 use anyhow::{Context, anyhow};
@@ -301,6 +302,17 @@ pub(crate) const LEGEND_LINE: i32 = 42;
 /// A legend entry for a solid line of `color`, 2 px wide.
 pub(crate) fn solid_legend(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], color.stroke_width(2))
+}
+
+/// A legend entry for a dashed line, [`LEGEND_LINE`] long: two dashes and a gap even of
+/// the longest pattern, so that the entries tell the policies apart as the plot does.
+pub(crate) fn dashed_legend(
+    (x, y): (i32, i32),
+    dash: u32,
+    gap: u32,
+    color: RGBAColor,
+) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, u32> {
+    DashedPathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], dash, gap, color)
 }
 
 /// The legend box of every figure: framed, over a nearly opaque white, at `position`.

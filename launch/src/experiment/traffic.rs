@@ -23,7 +23,7 @@ use super::spec::{Axis, Point, Spec, show};
 use crate::comm::link_rate_bps;
 use crate::comm::report::{CommReport, read_comm_csv};
 use crate::comm::round::update_round_bytes;
-use crate::plot::{Figure, draw_legend, save_png_and_svg};
+use crate::plot::{Figure, dashed_legend, draw_legend, save_png_and_svg, solid_legend};
 
 /// One run of a traffic experiment.
 #[derive(Debug, Clone, PartialEq)]
@@ -207,9 +207,7 @@ impl Figure for Growth<'_> {
                 ))
                 .map_err(err)?
                 .label(format!("{label}: update round, protocol"))
-                .legend(move |(x, y)| {
-                    PathElement::new([(x, y), (x + 30, y)], color.stroke_width(2))
-                });
+                .legend(solid_legend(color));
             chart
                 .draw_series(
                     mine.iter()
@@ -227,9 +225,7 @@ impl Figure for Growth<'_> {
                 ))
                 .map_err(err)?
                 .label(format!("{label}: whole link, measured"))
-                .legend(move |(x, y)| {
-                    PathElement::new([(x, y), (x + 30, y)], color.stroke_width(1))
-                });
+                .legend(move |(x, y)| dashed_legend((x, y), 8, 5, color));
         }
         draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(err)?;
         area.present().map_err(err)?;

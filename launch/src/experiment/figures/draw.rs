@@ -6,13 +6,12 @@ use std::collections::BTreeMap;
 use anyhow::anyhow;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
-use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::super::spec::{Kind, Spec, XAxis};
 use super::super::stats::Summary;
 use super::{Stats, x_number};
-use crate::plot::{Figure, LEGEND_LINE, draw_legend, solid_legend};
+use crate::plot::{Figure, dashed_legend, draw_legend, solid_legend};
 
 pub(super) struct ExperimentFigure<'a> {
     pub(super) spec: &'a Spec,
@@ -340,15 +339,4 @@ fn draw_reference<DB: DrawingBackend>(
             .legend(move |(x, y)| dashed_legend((x, y), dash, gap, BLACK.to_rgba()));
     }
     Ok(())
-}
-
-/// A legend entry for a dashed line, [`LEGEND_LINE`] long: two dashes and a gap even of
-/// the longest pattern, so that the entries tell the policies apart as the plot does.
-fn dashed_legend(
-    (x, y): (i32, i32),
-    dash: u32,
-    gap: u32,
-    color: RGBAColor,
-) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, u32> {
-    DashedPathElement::new(vec![(x, y), (x + LEGEND_LINE, y)], dash, gap, color)
 }
