@@ -168,9 +168,10 @@ impl Spec {
         match (self.kind, &self.sweep) {
             (Kind::Sweep, None) => bail!("kind = \"sweep\" needs a [sweep] table"),
             (Kind::Traffic, None) => bail!("kind = \"traffic\" needs a [sweep] table"),
-            (Kind::Traffic, Some(s)) if s.values.is_empty() => bail!("sweep.values is empty"),
             (Kind::Curve, Some(_)) => bail!("kind = \"curve\" takes no [sweep] table"),
-            (Kind::Sweep, Some(s)) if s.values.is_empty() => bail!("sweep.values is empty"),
+            (Kind::Sweep | Kind::Traffic, Some(s)) if s.values.is_empty() => {
+                bail!("sweep.values is empty")
+            }
             _ => {}
         }
         if self.kind == Kind::Traffic && !self.claims.is_empty() {
