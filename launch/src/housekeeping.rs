@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use armarl_protocol::ids::RunId;
-use armarl_protocol::transport::{Ipc, census};
+use armarl_protocol::transport::{Ipc, census, nodes};
 
 /// An exclusive `flock` on `<run dir>/.lock`, held while the launcher lives.
 #[derive(Debug)]
@@ -110,7 +110,9 @@ fn collect_runs(dir: &Path, runs: &mut BTreeSet<RunId>) {
 pub fn sweep_dead_runs() -> Vec<RunId> {
     let mut removed = Vec::new();
     for run in runs_in_shared_memory() {
-        match census::<Ipc>(run) {
+        // Listed without removing the dead nodes: a run still alive keeps them for its
+        // BS's watch, which notices a killed peer by them.
+        match nodes::<Ipc>(run) {
             Ok(c) if c.alive.is_empty() => {
                 remove_shared_memory(run);
                 tracing::info!(

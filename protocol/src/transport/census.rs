@@ -21,13 +21,20 @@ pub(super) fn run_config(run: RunId) -> Result<Config, TransportError> {
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Census {
     pub alive: Vec<String>,
-    /// Dead nodes found, whose stale resources were removed.
+    /// Dead nodes found ([`census`] removes their stale resources, [`nodes`] leaves them).
     pub dead: Vec<String>,
 }
 
 /// Lists the nodes of run `run` and cleans up the dead ones.
 pub fn census<S: Service>(run: RunId) -> Result<Census, TransportError> {
     census_of::<S>(run, true)
+}
+
+/// Lists the nodes of run `run` and leaves the dead ones as they are: a run with live
+/// nodes may have a BS watching for its dead peers, which it notices only while they are
+/// listed dead ([`census_of`]).
+pub fn nodes<S: Service>(run: RunId) -> Result<Census, TransportError> {
+    census_of::<S>(run, false)
 }
 
 /// Lists the nodes of run `run`; with `clean`, removes the dead ones' stale resources (then

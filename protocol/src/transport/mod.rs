@@ -14,7 +14,7 @@ mod comm;
 mod mailbox;
 mod wait;
 
-pub use census::{Census, census};
+pub use census::{Census, census, nodes};
 use census::{census_of, run_config};
 pub use comm::{CommLog, CommRow};
 pub use mailbox::{Inbox, Outbox};
