@@ -25,7 +25,9 @@ impl TransportError {
             TransportError::Setup { .. }
             | TransportError::Service { .. }
             | TransportError::Timeout { .. }
-            | TransportError::PeerDied { .. } => Disposition::Restart,
+            | TransportError::PeerDied { .. }
+            | TransportError::Relay { .. } => Disposition::Restart,
+            TransportError::RelaySetup { .. } => Disposition::Fatal,
         }
     }
 }

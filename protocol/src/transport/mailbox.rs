@@ -6,8 +6,8 @@ use super::*;
 /// Sends on one service and notifies its event.
 pub struct Outbox<S: Service, P, H>
 where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
+    P: Debug + Plain + ZeroCopySend,
+    H: Debug + Plain + ZeroCopySend,
 {
     pub(super) name: String,
     pub(super) from: String,
@@ -16,12 +16,14 @@ where
     pub(super) publisher: Publisher<S, [P], H>,
     pub(super) notifier: Notifier<S>,
     pub(super) comm: CommLog,
+    /// With a relay: the cross-host publisher every message goes to instead.
+    pub(super) remote: Option<relay::Sender>,
 }
 
 impl<S: Service, P, H> Outbox<S, P, H>
 where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
+    P: Debug + Plain + ZeroCopySend,
+    H: Debug + Plain + ZeroCopySend,
 {
     pub fn name(&self) -> &str {
         &self.name
@@ -31,6 +33,11 @@ where
     /// the loaned shared memory.
     pub fn send(&self, header: H, parts: &[&[P]]) -> Result<(), TransportError> {
         let len: usize = parts.iter().map(|p| p.len()).sum();
+        if let Some(remote) = &self.remote {
+            remote.send(&self.name, &header, parts)?;
+            self.count(len);
+            return Ok(());
+        }
         let mut sample = self
             .publisher
             .loan_slice(len)
@@ -46,6 +53,12 @@ where
         self.notifier
             .notify()
             .map_err(|e| service_error(&self.name, e))?;
+        self.count(len);
+        Ok(())
+    }
+
+    /// One message of `len` payload values sent: the protocol's bytes, on one host or across.
+    fn count(&self, len: usize) {
         self.comm.add(
             &self.name,
             &self.from,
@@ -53,30 +66,34 @@ where
             std::mem::size_of::<H>(),
             len * std::mem::size_of::<P>(),
         );
-        Ok(())
     }
 
-    /// Subscribers connected to this service now.
+    /// Subscribers connected to this service now (across hosts: 1 once any matches).
     pub fn subscribers(&self) -> usize {
-        self.factory.dynamic_config().number_of_subscribers()
+        match &self.remote {
+            Some(r) => usize::from(r.matched()),
+            None => self.factory.dynamic_config().number_of_subscribers(),
+        }
     }
 }
 
 /// Receives from one service; its listener is what a WaitSet waits on.
 pub struct Inbox<S: Service, P, H>
 where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
+    P: Debug + Plain + ZeroCopySend,
+    H: Debug + Plain + ZeroCopySend,
 {
     pub(super) name: String,
     pub(super) subscriber: Subscriber<S, [P], H>,
     pub(super) listener: Listener<S>,
+    /// With a relay: the cross-host subscriber that feeds this inbox.
+    pub(super) _remote: Option<relay::Receiver>,
 }
 
 impl<S: Service, P, H> Inbox<S, P, H>
 where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
+    P: Debug + Plain + ZeroCopySend,
+    H: Debug + Plain + ZeroCopySend,
 {
     pub fn name(&self) -> &str {
         &self.name

@@ -7,17 +7,27 @@
 //!
 //! Here: the errors, the stop flag, a role's [`Wire`] (its node, the services it opens);
 //! `mailbox`: the [`Outbox`] and [`Inbox`] of one service; `wait`: waiting in a WaitSet
-//! with a deadline; `census`: the run's nodes, alive and dead; `comm`: the send counts.
+//! with a deadline; `census`: the run's nodes, alive and dead; `comm`: the send counts;
+//! `relay` (the `zenoh` feature): a role's services carried to other hosts, each message
+//! as the bytes of `envelope`.
 
 mod census;
 mod comm;
+pub mod envelope;
 mod mailbox;
+#[cfg(feature = "zenoh")]
+pub mod relay;
+#[cfg(not(feature = "zenoh"))]
+#[path = "relay_off.rs"]
+pub mod relay;
 mod wait;
 
 pub use census::{Census, census, nodes};
 use census::{census_of, run_config};
 pub use comm::{CommLog, CommRow};
+pub use envelope::Plain;
 pub use mailbox::{Inbox, Outbox};
+pub use relay::{Link, Relay, RelaySpec};
 pub use wait::{Waiter, attach, await_subscriber, wait_for};
 
 pub use iceoryx2::service::{ipc::Service as Ipc, local::Service as Local};
@@ -80,6 +90,17 @@ pub enum TransportError {
     Stopped,
     #[error("peers died without closing their connection: {peers}")]
     PeerDied { peers: String },
+    /// The cross-host link cannot be set up as asked (an endpoint, a credentials file, a
+    /// build without it): starting again would fail again.
+    #[error("cross-host link: {what}")]
+    RelaySetup { what: String },
+    /// The cross-host link failed (`what`: opening it, a send …); `source` is Zenoh's error.
+    #[error("cross-host link: {what}: {source}")]
+    Relay {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 fn setup_error<E: std::error::Error + Send + Sync + 'static>(
@@ -135,7 +156,8 @@ pub enum Watch {
     Named(Vec<String>),
 }
 
-/// One role's connection to the run: its iceoryx2 node, the run id and its send counts.
+/// One role's connection to the run: its iceoryx2 node, the run id and its send counts;
+/// with a relay, its presence on the cross-host link.
 pub struct Wire<S: Service> {
     node: Node<S>,
     run: RunId,
@@ -143,6 +165,7 @@ pub struct Wire<S: Service> {
     shutdown: Shutdown,
     watch: RefCell<Watch>,
     last_census: Cell<Instant>,
+    remote: Option<relay::Remote>,
 }
 
 impl<S: Service> Wire<S> {
@@ -168,7 +191,23 @@ impl<S: Service> Wire<S> {
             shutdown,
             watch: RefCell::new(Watch::Nothing),
             last_census: Cell::new(Instant::now()),
+            remote: None,
         })
+    }
+
+    /// Opens a node named `name` whose services cross hosts through `relay`: what it sends
+    /// goes out over the link, what it receives comes in from it, and its waits watch the
+    /// run's peers on the link ([`relay`]). Meant for the in-process service type (`Local`),
+    /// so that the process's own services are its role's alone.
+    pub fn open_relayed(
+        run: RunId,
+        name: &str,
+        shutdown: Shutdown,
+        relay: &Arc<Relay>,
+    ) -> Result<Self, TransportError> {
+        let mut wire = Self::open_as(run, name, shutdown)?;
+        wire.remote = Some(relay::Remote::join(relay, run, name)?);
+        Ok(wire)
     }
 
     /// Sets which peers this wire's waits watch for death.
@@ -186,18 +225,24 @@ impl<S: Service> Wire<S> {
             Watch::Everyone => (true, None),
             Watch::Named(names) => (false, Some(names)),
         };
-        if self.last_census.get().elapsed() < CENSUS_EVERY {
-            return Ok(());
-        }
-        self.last_census.set(Instant::now());
-        let dead: Vec<String> = census_of::<S>(self.run, clean)
-            .map(|c| c.dead)
-            .unwrap_or_default()
-            .into_iter()
-            .filter(|d| {
-                names.is_none_or(|ns| ns.iter().any(|n| d.starts_with(&format!("{n} (pid "))))
-            })
-            .collect();
+        let watched = |d: &str| {
+            names.is_none_or(|ns| ns.iter().any(|n| d.starts_with(&format!("{n} (pid "))))
+        };
+        let dead: Vec<String> = if let Some(remote) = &self.remote {
+            // The link's watch is pushed, not listed: nothing to rate-limit.
+            remote.take_dead(watched)
+        } else {
+            if self.last_census.get().elapsed() < CENSUS_EVERY {
+                return Ok(());
+            }
+            self.last_census.set(Instant::now());
+            census_of::<S>(self.run, clean)
+                .map(|c| c.dead)
+                .unwrap_or_default()
+                .into_iter()
+                .filter(|d| watched(d))
+                .collect()
+        };
         if dead.is_empty() {
             Ok(())
         } else {
@@ -225,8 +270,8 @@ impl<S: Service> Wire<S> {
         shape: Shape,
     ) -> Result<PubSubFactory<S, [P], H>, TransportError>
     where
-        P: Debug + Copy + Default + ZeroCopySend + 'static,
-        H: Debug + Copy + Default + ZeroCopySend,
+        P: Debug + Plain + ZeroCopySend,
+        H: Debug + Plain + ZeroCopySend,
     {
         let service_name: ServiceName = name.try_into().map_err(|e| service_error(name, e))?;
         self.node
@@ -262,7 +307,8 @@ impl<S: Service> Wire<S> {
     }
 
     /// A sender on `name` whose messages carry up to `max_len` payload values; `from` and
-    /// `to` label its rows in the communication counts.
+    /// `to` label its rows in the communication counts. With a relay, it sends over the
+    /// cross-host link.
     pub fn outbox<P, H>(
         &self,
         endpoint: &Endpoint,
@@ -271,18 +317,54 @@ impl<S: Service> Wire<S> {
         to: &str,
     ) -> Result<Outbox<S, P, H>, TransportError>
     where
-        P: Debug + Copy + Default + ZeroCopySend + 'static,
-        H: Debug + Copy + Default + ZeroCopySend,
+        P: Debug + Plain + ZeroCopySend,
+        H: Debug + Plain + ZeroCopySend,
+    {
+        // One fixed segment: a receiver maps it when it connects, so a message stays
+        // readable after its sender has gone (a growing segment is mapped lazily and a
+        // sender that exits right after sending loses the message).
+        let mut outbox =
+            self.outbox_with(endpoint, max_len, AllocationStrategy::Static, from, to)?;
+        if let Some(remote) = &self.remote {
+            outbox.remote = Some(remote.sender(&endpoint.name)?);
+        }
+        Ok(outbox)
+    }
+
+    /// A local sender on `name` whose segment grows with its messages: the relay's, which
+    /// lives as long as its process, into the inbox of a role of that process.
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))]
+    pub(crate) fn outbox_growing<P, H>(
+        &self,
+        endpoint: &Endpoint,
+        from: &str,
+        to: &str,
+    ) -> Result<Outbox<S, P, H>, TransportError>
+    where
+        P: Debug + Plain + ZeroCopySend,
+        H: Debug + Plain + ZeroCopySend,
+    {
+        self.outbox_with(endpoint, 1, AllocationStrategy::PowerOfTwo, from, to)
+    }
+
+    fn outbox_with<P, H>(
+        &self,
+        endpoint: &Endpoint,
+        max_len: usize,
+        strategy: AllocationStrategy,
+        from: &str,
+        to: &str,
+    ) -> Result<Outbox<S, P, H>, TransportError>
+    where
+        P: Debug + Plain + ZeroCopySend,
+        H: Debug + Plain + ZeroCopySend,
     {
         let name = endpoint.name.as_str();
         let factory = self.pubsub::<P, H>(name, endpoint.shape)?;
         let publisher = factory
             .publisher_builder()
-            // One fixed segment: a receiver maps it when it connects, so a message stays
-            // readable after its sender has gone (a growing segment is mapped lazily and a
-            // sender that exits right after sending loses the message).
             .initial_max_slice_len(max_len.max(1))
-            .allocation_strategy(AllocationStrategy::Static)
+            .allocation_strategy(strategy)
             .create()
             .map_err(|e| service_error(name, e))?;
         let notifier = self
@@ -298,14 +380,15 @@ impl<S: Service> Wire<S> {
             publisher,
             notifier,
             comm: self.comm.clone(),
+            remote: None,
         })
     }
 
-    /// A receiver on `name`.
+    /// A receiver on `name`. With a relay, what arrives for it over the cross-host link.
     pub fn inbox<P, H>(&self, endpoint: &Endpoint) -> Result<Inbox<S, P, H>, TransportError>
     where
-        P: Debug + Copy + Default + ZeroCopySend + 'static,
-        H: Debug + Copy + Default + ZeroCopySend,
+        P: Debug + Plain + ZeroCopySend,
+        H: Debug + Plain + ZeroCopySend,
     {
         let name = endpoint.name.as_str();
         let factory = self.pubsub::<P, H>(name, endpoint.shape)?;
@@ -319,10 +402,16 @@ impl<S: Service> Wire<S> {
             .listener_builder()
             .create()
             .map_err(|e| service_error(name, e))?;
+        // The local subscriber exists before the relay's sender into it.
+        let remote = match &self.remote {
+            Some(r) => Some(r.receiver::<P, H>(endpoint)?),
+            None => None,
+        };
         Ok(Inbox {
             name: name.into(),
             subscriber,
             listener,
+            _remote: remote,
         })
     }
 

@@ -117,8 +117,8 @@ pub fn await_subscriber<S: Service, P, H>(
     timeout: Duration,
 ) -> Result<(), TransportError>
 where
-    P: Debug + Copy + Default + ZeroCopySend + 'static,
-    H: Debug + Copy + Default + ZeroCopySend,
+    P: Debug + Plain + ZeroCopySend,
+    H: Debug + Plain + ZeroCopySend,
 {
     let start = Instant::now();
     while outbox.subscribers() == 0 {

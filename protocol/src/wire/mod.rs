@@ -648,6 +648,33 @@ pub mod swap {
     pub const MAX_TEXT: usize = 8192;
 }
 
+/// Every header is its bytes (`repr(C)`, integers and floats only, explicit `_pad` fields,
+/// checked by the layout test), so the relay can carry it between hosts as bytes.
+macro_rules! plain {
+    ($($t:ty),+ $(,)?) => {
+        // SAFETY: see the macro's comment; `tests::layouts` fails if a header's fields do
+        // not fill its size (implicit padding).
+        $(unsafe impl crate::transport::Plain for $t {})+
+    };
+}
+plain!(
+    Stamp,
+    membership::Status,
+    membership::Control,
+    world_to_agent::Observation,
+    agent_to_world::Action,
+    world_to_bs::SlotReports,
+    world_to_bs::Report,
+    bs_to_agent::Estimate,
+    bs_to_agent::UpdateRequest,
+    bs_to_agent::Gradients,
+    agent_to_bs::Tensors,
+    agent_to_bs::ActingTensors,
+    bs_to_launcher::Progress,
+    swap::SwapRequest,
+    swap::SwapReply,
+);
+
 /// The checks a receiver makes before it trusts a message, one function per message it
 /// receives: run id, protocol version and sender ([`Stamp::check`]), the numbers the
 /// lockstep expects (episode, slot, update), sizes, and finite values. Each error names the

@@ -12,8 +12,16 @@ macro_rules! layout {
             std::mem::align_of::<$t>()
         );
         $(line += &format!(" {}@{}", stringify!($f), std::mem::offset_of!($t, $f));)+
+        // The fields fill the struct: no implicit padding, so its bytes are all its own
+        // (`transport::Plain`, which the relay relies on).
+        let filled = 0 $(+ field_size(|v: &$t| &v.$f))+;
+        assert_eq!(filled, std::mem::size_of::<$t>(), "{name} has implicit padding");
         line
     }};
+}
+
+fn field_size<T, F>(_: impl Fn(&T) -> &F) -> usize {
+    std::mem::size_of::<F>()
 }
 
 /// Every header's layout as built.
