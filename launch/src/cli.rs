@@ -12,7 +12,7 @@ use crate::model_report::model_report;
 use crate::roles::{AgentSpec, Role, RoleEnd, parse_kind, run_role};
 use armarl_protocol::config::Algo;
 use armarl_protocol::ids::RunId;
-use armarl_protocol::transport::{Ipc, Shutdown};
+use armarl_protocol::transport::{Ipc, Link, Local, Relay, RelaySpec, Shutdown};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -122,8 +122,13 @@ pub struct TrainArgs {
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
     /// Run every role as a thread of this process (iceoryx2's local services).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "hosts")]
     pub in_process: bool,
+    /// Run the roles on the hosts this file places them on, across hosts over Zenoh
+    /// (built with the `zenoh` feature): the launcher listens, every role connects
+    /// (`armarl::hosts` documents the file).
+    #[arg(long, value_name = "FILE")]
+    pub hosts: Option<PathBuf>,
     /// One line per epoch instead of a progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -176,6 +181,78 @@ pub struct RoleArgs {
     /// Continue after this epoch's checkpoints.
     #[arg(long, value_name = "E")]
     pub resume_epoch: Option<u64>,
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+/// How a role process reaches roles on other hosts (built with the `zenoh` feature).
+/// Without either flag, its peers are on this host, over shared memory.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LinkArgs {
+    /// Listen for the cluster's other processes on this Zenoh endpoint
+    /// (`tcp/ADDRESS:PORT`); every other process of the run connects to it.
+    #[arg(long, value_name = "ENDPOINT", conflicts_with = "connect")]
+    pub listen: Option<String>,
+    /// Reach the cluster's other processes through the process listening at this Zenoh
+    /// endpoint (`tcp/ADDRESS:PORT`).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// A file of `user:password` lines: a listener admits only those, a connecting process
+    /// proves the first. Required with --listen or --connect: anyone who can reach the
+    /// address could otherwise send to the cluster (a run id is no secret).
+    #[arg(long, value_name = "FILE")]
+    pub credentials: Option<PathBuf>,
+    /// Seconds a connecting process keeps trying to reach the listener.
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub connect_timeout: f64,
+}
+
+impl LinkArgs {
+    /// The relay these flags ask for, if any; refuses a link without credentials and a bad
+    /// timeout.
+    pub fn spec(&self) -> anyhow::Result<Option<RelaySpec>> {
+        let link = match (&self.listen, &self.connect) {
+            (Some(e), _) => Link::Listen(e.clone()),
+            (None, Some(e)) => Link::Connect(e.clone()),
+            (None, None) => return Ok(None),
+        };
+        if !(self.connect_timeout.is_finite() && self.connect_timeout > 0.0) {
+            anyhow::bail!(
+                "--connect-timeout {}: not a positive number of seconds",
+                self.connect_timeout
+            );
+        }
+        if self.credentials.is_none() {
+            anyhow::bail!(
+                "{link:?} without --credentials: a cluster across hosts admits only processes \
+                 that prove a user and password of the listener's credentials file"
+            );
+        }
+        Ok(Some(RelaySpec {
+            link,
+            credentials: self.credentials.clone(),
+            connect_timeout: std::time::Duration::from_secs_f64(self.connect_timeout),
+        }))
+    }
+
+    /// The flags that give this link to a role process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(e) = &self.listen {
+            v.extend(["--listen".to_string(), e.clone()]);
+        }
+        if let Some(e) = &self.connect {
+            v.extend(["--connect".to_string(), e.clone()]);
+        }
+        if let Some(c) = &self.credentials {
+            v.extend(["--credentials".to_string(), c.display().to_string()]);
+        }
+        v.extend([
+            "--connect-timeout".to_string(),
+            self.connect_timeout.to_string(),
+        ]);
+        v
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -299,8 +376,14 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         .map(|s| parse_fault("--panic", s))
         .transpose()?;
     let episodes = c.epochs.final_episodes;
+    let hosts = args
+        .hosts
+        .as_deref()
+        .map(|p| crate::hosts::Hosts::load(p, c.uav_count()))
+        .transpose()?;
     let outcome = crate::train::train(crate::train::TrainOptions {
         in_process: args.in_process,
+        hosts,
         quiet: args.quiet,
         resume: args.resume.is_some(),
         force: args.force,
@@ -473,14 +556,29 @@ fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<Exit> {
             );
         }
     };
-    let end = match run_role::<Ipc>(
-        &role,
-        &c,
-        run,
-        Some(&args.out),
-        args.resume_epoch,
-        Shutdown::new(),
-    ) {
+    let relay = match args.link.spec() {
+        Ok(Some(spec)) => match Relay::open(&spec) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                let d = e.disposition();
+                let e = anyhow::Error::from(e).context(format!("{} failed", role.name()));
+                return if d == Disposition::Fatal {
+                    fatal(e)
+                } else {
+                    Err(e)
+                };
+            }
+        },
+        Ok(None) => None,
+        Err(e) => return fatal(e),
+    };
+    let (out, resume) = (Some(args.out.as_path()), args.resume_epoch);
+    let ran = match &relay {
+        // Across hosts: the process's own in-process services, carried by the relay.
+        Some(r) => run_role::<Local>(&role, &c, run, out, resume, Shutdown::new(), Some(r)),
+        None => run_role::<Ipc>(&role, &c, run, out, resume, Shutdown::new(), None),
+    };
+    let end = match ran {
         Ok(end) => end,
         Err(f) if f.disposition == Disposition::Fatal => return fatal(f.error),
         Err(f) => return Err(f.error),

@@ -21,6 +21,7 @@ pub mod cli;
 pub mod cluster;
 pub mod comm;
 pub mod experiment;
+pub mod hosts;
 pub mod housekeeping;
 pub mod model_report;
 pub mod plot;

@@ -11,7 +11,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::RunDir;
-use armarl_protocol::transport::{CommRow, Shutdown, Transport, Wire};
+use armarl_protocol::transport::{CommRow, Relay, Shutdown, Transport, Wire};
 
 /// Which role, with its own options.
 #[derive(Debug, Clone)]
@@ -152,7 +152,7 @@ pub struct RoleFailure {
 }
 
 /// Runs `role` of run `run` with results under `out` (if any), continuing after epoch
-/// `resume_epoch`'s checkpoints if given.
+/// `resume_epoch`'s checkpoints if given; with `relay`, its services cross hosts.
 pub fn run_role<S: Transport>(
     role: &Role,
     c: &RunConfig,
@@ -160,12 +160,17 @@ pub fn run_role<S: Transport>(
     out: Option<&Path>,
     resume_epoch: Option<u64>,
     shutdown: Shutdown,
+    relay: Option<&std::sync::Arc<Relay>>,
 ) -> Result<RoleEnd, RoleFailure> {
     let failed = |error: anyhow::Error, disposition| RoleFailure {
         error: error.context(format!("{} failed", role.name())),
         disposition,
     };
-    let wire = Wire::<S>::open_as(run, &role.name(), shutdown).map_err(|e| {
+    let wire = match relay {
+        Some(r) => Wire::<S>::open_relayed(run, &role.name(), shutdown, r),
+        None => Wire::<S>::open_as(run, &role.name(), shutdown),
+    }
+    .map_err(|e| {
         let d = e.disposition();
         failed(e.into(), d)
     })?;

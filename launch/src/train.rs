@@ -28,6 +28,8 @@ pub struct TrainOptions {
     pub config: RunConfig,
     pub out: PathBuf,
     pub in_process: bool,
+    /// Where each role runs, across hosts (`--hosts`).
+    pub hosts: Option<crate::hosts::Hosts>,
     /// Print one line per epoch instead of a progress bar.
     pub quiet: bool,
     /// Continue the run in `out` (its config, its checkpoints) instead of starting one.
@@ -46,6 +48,7 @@ impl TrainOptions {
             config,
             out,
             in_process: false,
+            hosts: None,
             quiet: false,
             resume: false,
             force: false,
@@ -127,6 +130,14 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         tracing::info!(runs = swept.len(), "removed shared memory of dead runs");
     }
     let mut resume_epoch = start_or_resume(&options)?;
+    // Across hosts, the launcher listens for the roles' links for the whole run: a
+    // restarted cluster's roles connect to the same endpoint.
+    let relay = options
+        .hosts
+        .as_ref()
+        .map(|h| armarl_protocol::transport::Relay::open(&h.listener()))
+        .transpose()
+        .context("opening the launcher's end of the cross-host link")?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -148,6 +159,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
             dir,
             run,
             in_process: options.in_process,
+            hosts: options.hosts.as_ref().zip(relay.as_ref()),
             quiet: options.quiet,
             resume_epoch,
             agents: &mut agents,

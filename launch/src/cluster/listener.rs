@@ -6,7 +6,9 @@ use std::time::Duration;
 
 use armarl_protocol::codes::SwapOutcome;
 use armarl_protocol::ids::RunId;
-use armarl_protocol::transport::{Shutdown, Transport, TransportError, Wire, attach, wait_for};
+use armarl_protocol::transport::{
+    Relay, Shutdown, Transport, TransportError, Wire, attach, wait_for,
+};
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest};
 use armarl_protocol::wire::{Sender, Stamp, WireError, names, validate};
@@ -23,8 +25,12 @@ pub(super) fn listen<S: Transport>(
     tx: &mpsc::UnboundedSender<Event>,
     ready: &std::sync::mpsc::Sender<()>,
     answers: &std::sync::mpsc::Receiver<Answer>,
+    relay: Option<std::sync::Arc<Relay>>,
 ) -> anyhow::Result<()> {
-    let wire = Wire::<S>::open_as(run, "launcher", shutdown.clone())?;
+    let wire = match &relay {
+        Some(r) => Wire::<S>::open_relayed(run, "launcher", shutdown.clone(), r)?,
+        None => Wire::<S>::open_as(run, "launcher", shutdown.clone())?,
+    };
     let progress = wire.inbox::<u8, Progress>(&names::progress(run))?;
     let requests = wire.inbox::<u8, SwapRequest>(&names::swap_request(run))?;
     let replies =

@@ -14,6 +14,7 @@ use armarl_protocol::transport::{Local, Shutdown};
 use tokio::sync::mpsc;
 
 use super::{ClusterPlan, Event, role_args};
+use crate::hosts::Hosts;
 use crate::roles::{Role, RoleEnd, run_role};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,6 +47,8 @@ pub(super) struct Cluster {
     run: RunId,
     resume_epoch: Option<u64>,
     pub(super) in_process: bool,
+    /// Across hosts: where each role runs.
+    hosts: Option<Hosts>,
     pub(super) tx: mpsc::UnboundedSender<Event>,
     shutdown: Shutdown,
     pub(super) members: Vec<Member>,
@@ -68,6 +71,7 @@ impl Cluster {
             run: plan.run,
             resume_epoch: plan.resume_epoch,
             in_process: plan.in_process,
+            hosts: plan.hosts.map(|(h, _)| h.clone()),
             tx,
             shutdown,
             members: Vec::new(),
@@ -95,7 +99,7 @@ impl Cluster {
                     // (with the panic's message) so that the cluster stops at once
                     // instead of its peers waiting for it.
                     let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        run_role::<Local>(&role, &c, run, Some(&out), resume, shutdown)
+                        run_role::<Local>(&role, &c, run, Some(&out), resume, shutdown, None)
                     }));
                     let result = match ran {
                         Ok(r) => r.map_err(|f| {
@@ -129,7 +133,18 @@ impl Cluster {
     }
 
     fn spawn_process(&self, role: &Role, member: usize) -> anyhow::Result<Handle> {
-        let exe = std::env::current_exe().context("finding the armarl binary")?;
+        let mut exe = std::env::current_exe().context("finding the armarl binary")?;
+        // Across hosts: the host's command prefix, its armarl, and the flags of its link.
+        let (prefix, link) = match &self.hosts {
+            Some(hosts) => {
+                let host = hosts.host_of(role);
+                if let Some(a) = &host.armarl {
+                    exe = a.clone();
+                }
+                (host.command.clone(), hosts.link_args(host).to_args())
+            }
+            None => (Vec::new(), Vec::new()),
+        };
         let name = match role {
             Role::Agent(a) if a.instance > 0 => format!("{}.{}", role.name(), a.instance),
             _ => role.name(),
@@ -142,7 +157,14 @@ impl Cluster {
             .open(&log)
             .with_context(|| format!("opening {}", log.display()))?;
         let err = file.try_clone()?;
-        let mut cmd = tokio::process::Command::new(&exe);
+        let mut cmd = match prefix.split_first() {
+            Some((program, rest)) => {
+                let mut cmd = tokio::process::Command::new(program);
+                cmd.args(rest).arg(&exe);
+                cmd
+            }
+            None => tokio::process::Command::new(&exe),
+        };
         cmd.args(role_args(
             role,
             self.run,
@@ -150,6 +172,7 @@ impl Cluster {
             &self.plan_dir,
             self.resume_epoch,
         ))
+        .args(link)
         .stdin(std::process::Stdio::null())
         .stdout(file)
         .stderr(err)

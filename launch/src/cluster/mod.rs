@@ -14,17 +14,19 @@ mod members;
 mod replacements;
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use armarl_protocol::RunConfig;
 use armarl_protocol::codes::{ProgressWhat, SwapOutcome};
 use armarl_protocol::ids::RunId;
-use armarl_protocol::transport::{Ipc, Local, Shutdown};
+use armarl_protocol::transport::{Ipc, Local, Relay, Shutdown};
 use armarl_protocol::wire::bs_to_launcher::Progress;
 use indicatif::{ProgressBar, ProgressStyle};
 use tokio::sync::mpsc;
 
+use crate::hosts::Hosts;
 use crate::roles::{AgentSpec, Role, RoleEnd};
 use members::{Cluster, Standing};
 use replacements::{Answer, REFUSAL_GRACE, SwapAsk, reply};
@@ -36,6 +38,8 @@ pub struct ClusterPlan<'a> {
     pub dir: &'a Path,
     pub run: RunId,
     pub in_process: bool,
+    /// Across hosts: where each role runs, and the launcher's end of the link.
+    pub hosts: Option<(&'a Hosts, &'a Arc<Relay>)>,
     pub quiet: bool,
     /// Continue after this epoch's checkpoints.
     pub resume_epoch: Option<u64>,
@@ -128,13 +132,14 @@ pub async fn run_cluster(plan: ClusterPlan<'_>) -> anyhow::Result<ClusterEnd> {
         let tx = tx.clone();
         let shutdown = shutdown.clone();
         let in_process = plan.in_process;
+        let relay = plan.hosts.map(|(_, r)| r.clone());
         std::thread::Builder::new()
             .name("launcher".into())
             .spawn(move || {
-                let r = if in_process {
-                    listener::listen::<Local>(run, &shutdown, &tx, &ready_tx, &answers_rx)
+                let r = if in_process || relay.is_some() {
+                    listener::listen::<Local>(run, &shutdown, &tx, &ready_tx, &answers_rx, relay)
                 } else {
-                    listener::listen::<Ipc>(run, &shutdown, &tx, &ready_tx, &answers_rx)
+                    listener::listen::<Ipc>(run, &shutdown, &tx, &ready_tx, &answers_rx, None)
                 };
                 if let Err(e) = r {
                     let _ = tx.send(Event::ListenerFailed(format!("{e:#}")));
