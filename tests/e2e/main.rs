@@ -1,6 +1,8 @@
 //! End-to-end tests: the real `armarl` binary, started as a user would.
 
 mod config_errors;
+#[cfg(feature = "zenoh")]
+mod cross_host;
 mod damage;
 mod experiment;
 mod faults;

@@ -34,6 +34,9 @@ pub fn armarl_bin() -> &'static Path {
         if !cfg!(debug_assertions) {
             cmd.arg("--release");
         }
+        if cfg!(feature = "zenoh") {
+            cmd.args(["--features", "zenoh"]);
+        }
         let out = cmd.output().expect("cargo can be started");
         assert!(
             out.status.success(),
