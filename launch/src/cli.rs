@@ -82,20 +82,23 @@ pub enum Command {
         /// Seconds to wait for the swap (it happens at the next epoch boundary).
         #[arg(long, value_name = "S", default_value_t = 600.0)]
         timeout: f64,
+        /// A run started with `--hosts`: reach its launcher with --connect and
+        /// --credentials (its `listen` endpoint and credentials file).
+        #[command(flatten)]
+        link: LinkArgs,
     },
-    /// (Started by `armarl train`.) The world role.
-    #[command(hide = true)]
+    /// The world role: started by `armarl train`, or by hand on its host with --listen or
+    /// --connect (the README's "Across hosts").
     World(RoleArgs),
-    /// (Started by `armarl train`.) One agent role.
-    #[command(hide = true)]
+    /// One agent role: started by `armarl train`, or by hand on its host with --connect.
     Agent {
         #[command(flatten)]
         agent: AgentSpec,
         #[command(flatten)]
         role: RoleArgs,
     },
-    /// (Started by `armarl train`.) The BS role.
-    #[command(hide = true)]
+    /// The BS role: started by `armarl train`, or by hand on its host with --listen or
+    /// --connect.
     Bs(RoleArgs),
 }
 
@@ -329,6 +332,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
             checkpoint,
             config,
             timeout,
+            link,
         } => {
             let kind = kind
                 .map(|k| parse_kind(&k).map_err(|e| anyhow::anyhow!("--kind {k}: {e}")))
@@ -343,6 +347,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
                 checkpoint,
                 config,
                 timeout: std::time::Duration::from_secs_f64(timeout),
+                link: link.spec()?,
             })?;
             println!("{}", outcome.text);
             if !outcome.swapped {
@@ -534,7 +539,7 @@ fn run_role_process(role: Role, args: &RoleArgs) -> anyhow::Result<Exit> {
         .with_writer(std::io::stderr)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(crate::DEFAULT_LOG)),
         )
         .init();
     let fatal = |e: anyhow::Error| {

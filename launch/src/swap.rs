@@ -13,7 +13,8 @@ use armarl_protocol::codes;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::RunDir;
 use armarl_protocol::transport::{
-    Ipc, Shutdown, TransportError, Watch, Wire, attach, await_subscriber, wait_for,
+    Ipc, Local, Relay, RelaySpec, Shutdown, Transport, TransportError, Watch, Wire, attach,
+    await_subscriber, wait_for,
 };
 use armarl_protocol::wire::swap::{MAX_TEXT, SwapReply, SwapRequest};
 use armarl_protocol::wire::{Sender, Stamp, names};
@@ -28,6 +29,8 @@ pub struct SwapAsk {
     pub config: Option<PathBuf>,
     /// How long to wait for the answer: the swap happens at the next epoch boundary.
     pub timeout: Duration,
+    /// Across hosts: how to reach the launcher of a run started with `--hosts`.
+    pub link: Option<RelaySpec>,
 }
 
 /// How a swap ended.
@@ -70,8 +73,28 @@ pub fn swap(ask: &SwapAsk) -> anyhow::Result<SwapOutcome> {
     if a.len() + b.len() > MAX_TEXT {
         bail!("the paths are longer than {MAX_TEXT} bytes");
     }
+    match &ask.link {
+        Some(spec) => {
+            let relay = Relay::open(spec).context("reaching the launcher across hosts")?;
+            ask_launcher::<Local>(ask, run, (&a, &b), Some(&relay))
+        }
+        None => ask_launcher::<Ipc>(ask, run, (&a, &b), None),
+    }
+}
+
+/// Sends the swap request (its payload: the checkpoint's and the config's paths) to run
+/// `run`'s launcher, over `relay` if given, and waits for the answer.
+fn ask_launcher<S: Transport>(
+    ask: &SwapAsk,
+    run: RunId,
+    (a, b): (&[u8], &[u8]),
+    relay: Option<&std::sync::Arc<Relay>>,
+) -> anyhow::Result<SwapOutcome> {
     let shutdown = Shutdown::new();
-    let wire = Wire::<Ipc>::open_as(run, names::SWAP_NODE, shutdown.clone())?;
+    let wire = match relay {
+        Some(r) => Wire::<S>::open_relayed(run, names::SWAP_NODE, shutdown.clone(), r)?,
+        None => Wire::<S>::open_as(run, names::SWAP_NODE, shutdown.clone())?,
+    };
     // A launcher killed while the swap is in flight fails the wait at once.
     wire.watch(Watch::Named(vec!["launcher".into()]));
     let requests =

@@ -8,172 +8,16 @@
 //! the veth, each byte late by the delay in each direction (these kernels have no
 //! `netem`).
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
+use armarl_tests::netns::{Namespaces, RELAY_PORT, run};
 use armarl_tests::{SmallConfig, TempDir, armarl_bin};
 
 use crate::faults::{restarts, rows, wait_until};
 
-const PORT: u16 = 7447;
-const RELAY_PORT: u16 = 7448;
-
-fn run(cmd: &mut Command) -> Output {
-    let out = cmd.output().expect("the command starts");
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn ip(args: &[&str]) {
-    run(Command::new("ip").args(args));
-}
-
-/// Two namespaces and the veth pair between them, removed on drop.
-struct Namespaces {
-    ground: String,
-    uavs: String,
-    /// The uavs side of the veth pair.
-    uav_veth: String,
-    subnet: String,
-}
-
-impl Namespaces {
-    fn new(tag: u32) -> Self {
-        let uid = std::fs::read_to_string("/proc/self/status")
-            .ok()
-            .and_then(|s| {
-                s.lines()
-                    .find_map(|l| l.strip_prefix("Uid:"))
-                    .and_then(|l| l.split_whitespace().next().map(str::to_string))
-            })
-            .unwrap_or_default();
-        assert_eq!(
-            uid, "0",
-            "the cross-host tests make network namespaces: run them as root"
-        );
-        let id = std::process::id() % 100_000;
-        let ns = Self {
-            ground: format!("armarl-g{id}-{tag}"),
-            uavs: format!("armarl-u{id}-{tag}"),
-            uav_veth: format!("av{id}u{tag}"),
-            // One /24 per test and process, in 10.201.0.0/16.
-            subnet: format!("10.201.{}", (id as u32 * 7 + tag) % 250 + 1),
-        };
-        let ground_veth = format!("av{id}g{tag}");
-        ip(&["netns", "add", &ns.ground]);
-        ip(&["netns", "add", &ns.uavs]);
-        ip(&[
-            "link",
-            "add",
-            &ground_veth,
-            "type",
-            "veth",
-            "peer",
-            "name",
-            &ns.uav_veth,
-        ]);
-        ip(&["link", "set", &ground_veth, "netns", &ns.ground]);
-        ip(&["link", "set", &ns.uav_veth, "netns", &ns.uavs]);
-        for (n, dev, host) in [(&ns.ground, &ground_veth, 1), (&ns.uavs, &ns.uav_veth, 2)] {
-            let addr = format!("{}.{host}/24", ns.subnet);
-            ip(&["-n", n, "addr", "add", &addr, "dev", dev]);
-            ip(&["-n", n, "link", "set", dev, "up"]);
-            ip(&["-n", n, "link", "set", "lo", "up"]);
-        }
-        ns
-    }
-
-    fn ground_endpoint(&self) -> String {
-        format!("tcp/{}.1:{PORT}", self.subnet)
-    }
-
-    fn exec(&self, ns: &str) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", ns]);
-        c
-    }
-
-    /// Bytes the uavs namespace sent on the veth pair so far.
-    fn uav_tx_bytes(&self) -> u64 {
-        let path = format!("/sys/class/net/{}/statistics/tx_bytes", self.uav_veth);
-        let out = run(self.exec(&self.uavs).args(["cat", &path]));
-        String::from_utf8_lossy(&out.stdout)
-            .trim()
-            .parse()
-            .expect("a byte count")
-    }
-
-    fn set_link(&self, up: bool) {
-        let state = if up { "up" } else { "down" };
-        ip(&["-n", &self.uavs, "link", "set", &self.uav_veth, state]);
-    }
-
-    /// Starts a delay relay in the uavs namespace on its loopback, to the launcher.
-    fn delay_relay(&self, delay_ms: u64) -> Child {
-        let mut child = self
-            .exec(&self.uavs)
-            .arg(env!("CARGO_BIN_EXE_delay-relay"))
-            .args([
-                format!("127.0.0.1:{RELAY_PORT}"),
-                format!("{}.1:{PORT}", self.subnet),
-                delay_ms.to_string(),
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("the delay relay starts");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().expect("piped"))
-            .read_line(&mut line)
-            .expect("the relay prints");
-        assert_eq!(line.trim(), "listening");
-        child
-    }
-
-    /// A hosts file: bs and world on the ground, the agents in the uavs namespace, which
-    /// reach the launcher at `uav_connect`.
-    fn hosts_file(&self, dir: &TempDir, name: &str, uav_connect: &str) -> PathBuf {
-        dir.write(
-            name,
-            &format!(
-                "listen = \"{}\"\ncredentials = \"cluster.credentials\"\n\
-                 [[host]]\nname = \"ground\"\nroles = [\"bs\", \"world\"]\n\
-                 [[host]]\nname = \"uavs\"\nroles = [\"agents\"]\n\
-                 command = [\"ip\", \"netns\", \"exec\", \"{}\"]\nconnect = \"{uav_connect}\"\n",
-                self.ground_endpoint(),
-                self.uavs
-            ),
-        )
-    }
-
-    /// `armarl train` in the ground namespace over `hosts`.
-    fn train(&self, config: &Path, hosts: &Path, out: &Path) -> Command {
-        let mut c = self.exec(&self.ground);
-        c.arg(armarl_bin())
-            .args(["train", "--quiet", "--config"])
-            .arg(config)
-            .arg("--hosts")
-            .arg(hosts)
-            .arg("--out")
-            .arg(out);
-        c
-    }
-}
-
-impl Drop for Namespaces {
-    fn drop(&mut self) {
-        // Removing a namespace removes its end of the veth pair, and with it the other.
-        for n in [&self.ground, &self.uavs] {
-            let _ = Command::new("ip").args(["netns", "del", n]).status();
-        }
-    }
-}
+const RELAY: &str = env!("CARGO_BIN_EXE_delay-relay");
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
@@ -237,7 +81,7 @@ fn a_run_across_namespaces_equals_the_shared_memory_run_at_0_5_and_20_ms_of_dela
         let (relay, connect) = match delay_ms {
             0 => (None, ns.ground_endpoint()),
             d => (
-                Some(ns.delay_relay(d)),
+                Some(ns.delay_relay(Path::new(RELAY), d, None)),
                 format!("tcp/127.0.0.1:{RELAY_PORT}"),
             ),
         };
@@ -272,7 +116,7 @@ fn strangers_are_refused_by_name_and_the_run_goes_on_to_the_same_numbers() {
     let shm = shared_memory_run(&dir, &config);
     let ns = Namespaces::new(2);
     // Through a slow link, so that the run is still going when the strangers come.
-    let relay = ns.delay_relay(20);
+    let relay = ns.delay_relay(Path::new(RELAY), 20, None);
     let hosts = ns.hosts_file(&dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
     let out = dir.path().join("across");
     let mut train = ns
@@ -383,7 +227,7 @@ fn cutting_the_link_to_the_uavs_restarts_the_cluster_which_ends_identically() {
     let shm = shared_memory_run(&dir, &config);
     let ns = Namespaces::new(3);
     // A slow link keeps the run going while the cut is made.
-    let relay = ns.delay_relay(5);
+    let relay = ns.delay_relay(Path::new(RELAY), 5, None);
     let hosts = ns.hosts_file(&dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
     let out = dir.path().join("across");
     let mut train = ns
@@ -420,4 +264,140 @@ fn cutting_the_link_to_the_uavs_restarts_the_cluster_which_ends_identically() {
     let mut relay = relay;
     let _ = relay.kill();
     let _ = relay.wait();
+}
+
+#[test]
+fn an_agent_is_swapped_across_hosts_by_a_tool_that_connects_to_the_launcher() {
+    let c = SmallConfig {
+        epochs: 4,
+        ..SmallConfig::default()
+    };
+    let (dir, config) = setup("xhost-swap", &c);
+    let shm = shared_memory_run(&dir, &config);
+    let ns = Namespaces::new(4);
+    let relay = ns.delay_relay(Path::new(RELAY), 20, None);
+    let hosts = ns.hosts_file(&dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
+    let out = dir.path().join("across");
+    let mut train = ns
+        .train(&config, &hosts, &out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("armarl train starts");
+    wait_until("the first epoch", Duration::from_secs(120), || {
+        rows(&out) >= 1
+    });
+    // The tool runs on the ground and reaches the launcher over the link.
+    let swap = run(ns
+        .exec(&ns.ground)
+        .arg(armarl_bin())
+        .arg("swap")
+        .arg(&out)
+        .args(["--agent", "2", "--kind", "mlp", "--timeout", "120"])
+        .args(["--connect", &ns.ground_endpoint(), "--credentials"])
+        .arg(dir.path().join("cluster.credentials")));
+    let said = String::from_utf8_lossy(&swap.stdout);
+    assert!(
+        said.contains("agent 2 is now a mlp agent"),
+        "the tool says {said}"
+    );
+    let status = train.wait().expect("armarl train ends");
+    let mut err = String::new();
+    let _ = std::io::Read::read_to_string(&mut train.stderr.take().expect("piped"), &mut err);
+    assert!(
+        status.success(),
+        "the run did not go on after the swap:\n{err}"
+    );
+    // The replacement ran where agent 2's host is, and the run went on from the swap.
+    let log = read(&out.join("logs").join("agent-2.1.log"));
+    assert!(log.contains("agent joined agent=2 kind=\"mlp\""), "{log}");
+    let epochs_before = |p: &Path| -> Vec<String> {
+        read(&p.join("metrics.csv"))
+            .lines()
+            .take(2)
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(
+        epochs_before(&out),
+        epochs_before(&shm),
+        "the epoch before the swap differs from the shared-memory run's"
+    );
+    let mut relay = relay;
+    let _ = relay.kill();
+    let _ = relay.wait();
+}
+
+#[test]
+fn without_a_launcher_the_bs_names_an_agent_killed_on_the_other_host_long_before_its_timeout() {
+    let c = SmallConfig {
+        epochs: 40,
+        peer_timeout_s: 120.0,
+        ..SmallConfig::default()
+    };
+    let (dir, config) = setup("xhost-by-hand", &c);
+    let resolved = dir.path().join("resolved.toml");
+    let text = run(Command::new(armarl_bin())
+        .arg("config")
+        .arg("--config")
+        .arg(&config));
+    std::fs::write(&resolved, &text.stdout).expect("the resolved config is written");
+    let ns = Namespaces::new(5);
+    let out = dir.path().join("by-hand");
+    std::fs::create_dir_all(&out).expect("the run folder");
+    let run_id = format!("{:016x}", 0xa5a5_0000_u64 + std::process::id() as u64);
+    let creds = dir.path().join("cluster.credentials");
+    let role = |ns_name: &str, args: &[&str], link: &[&str]| {
+        ns.exec(ns_name)
+            .arg(armarl_bin())
+            .args(args)
+            .args(["--run-id", &run_id, "--config"])
+            .arg(&resolved)
+            .arg("--out")
+            .arg(&out)
+            .args(link)
+            .arg("--credentials")
+            .arg(&creds)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("a role starts")
+    };
+    let endpoint = ns.ground_endpoint();
+    let bs = role(&ns.ground, &["bs"], &["--listen", &endpoint]);
+    let world = role(&ns.ground, &["world"], &["--connect", &endpoint]);
+    let agents: Vec<Child> = (0..5)
+        .map(|k| {
+            let k = k.to_string();
+            role(
+                &ns.uavs,
+                &["agent", "--index", &k, "--kind", "gru"],
+                &["--connect", &endpoint],
+            )
+        })
+        .collect();
+    wait_until("the first epoch", Duration::from_secs(120), || {
+        rows(&out) >= 1
+    });
+    let victim = agents[3].id();
+    let killed_at = std::time::Instant::now();
+    run(Command::new("kill").args(["-KILL", &victim.to_string()]));
+    let bs_out = bs.wait_with_output().expect("the BS ends");
+    let noticed = killed_at.elapsed();
+    let said = String::from_utf8_lossy(&bs_out.stderr);
+    assert!(!bs_out.status.success(), "the BS went on without agent 3");
+    assert!(
+        said.contains(&format!(
+            "peers died without closing their connection: agent-3 (pid {victim} on "
+        )),
+        "the BS did not name the killed agent:\n{said}"
+    );
+    assert!(
+        noticed < Duration::from_secs(60),
+        "the BS took {noticed:?}, as long as waiting out its peer timeout"
+    );
+    for mut child in agents.into_iter().chain([world]) {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
 }

@@ -3,6 +3,9 @@
 //!
 //! The tests themselves are in `e2e/`, one module per command.
 
+#[cfg(feature = "zenoh")]
+pub mod netns;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;

@@ -178,7 +178,7 @@ impl Cluster {
         .stderr(err)
         .env(
             "RUST_LOG",
-            std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into()),
+            std::env::var("RUST_LOG").unwrap_or_else(|_| crate::DEFAULT_LOG.into()),
         )
         .process_group(0)
         .kill_on_drop(true);
@@ -292,7 +292,7 @@ pub(super) fn install_thread_logging(dir: &Path) -> anyhow::Result<()> {
         .with_thread_names(true)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(crate::DEFAULT_LOG)),
         )
         .with_writer(move || SharedFile(writer.clone()))
         .finish();

@@ -94,8 +94,9 @@ pub enum TransportError {
     /// build without it): starting again would fail again.
     #[error("cross-host link: {what}")]
     RelaySetup { what: String },
-    /// The cross-host link failed (`what`: opening it, a send …); `source` is Zenoh's error.
-    #[error("cross-host link: {what}: {source}")]
+    /// The cross-host link failed (`what`: opening it, a send …); `source` is Zenoh's error
+    /// (shown by the error's chain).
+    #[error("cross-host link: {what}")]
     Relay {
         what: String,
         #[source]

@@ -570,3 +570,164 @@ impl Drop for Remote {
         drop(closing);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{Shape, Stamp};
+
+    fn free_port() -> u16 {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| a.port())
+            .expect("a free port")
+    }
+
+    fn pair() -> (Arc<Relay>, Arc<Relay>, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("armarl-relay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let creds = dir.join(format!("c-{}", free_port()));
+        std::fs::write(&creds, "armarl:test-password\n").unwrap();
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let spec = |link| RelaySpec {
+            link,
+            credentials: Some(creds.clone()),
+            connect_timeout: Duration::from_secs(10),
+        };
+        let router = Relay::open(&spec(Link::Listen(endpoint.clone()))).unwrap();
+        let client = Relay::open(&spec(Link::Connect(endpoint))).unwrap();
+        (router, client, creds)
+    }
+
+    fn endpoint(run: RunId) -> Endpoint {
+        Endpoint {
+            name: format!("armarl/{run}/test/relay"),
+            shape: Shape {
+                subscribers: 2,
+                depth: 4,
+            },
+        }
+    }
+
+    #[test]
+    fn a_message_crosses_the_link_whole_and_bytes_of_another_layout_are_refused() {
+        let (router, client, _) = pair();
+        let run = RunId::fresh();
+        let sender = Wire::<Local>::open_relayed(run, "a", Shutdown::new(), &router).unwrap();
+        let receiver = Wire::<Local>::open_relayed(run, "b", Shutdown::new(), &client).unwrap();
+        let inbox = receiver.inbox::<f32, Stamp>(&endpoint(run)).unwrap();
+        let outbox = sender
+            .outbox::<f32, Stamp>(&endpoint(run), 8, "a", "b")
+            .unwrap();
+        let waitset = receiver.waitset().unwrap();
+        let _guards = attach(&waitset, &[inbox.listener()]).unwrap();
+        let wait = |what: &str| {
+            wait_for(
+                &waitset,
+                &[inbox.listener()],
+                &receiver,
+                Duration::from_secs(10),
+                || what.to_string(),
+                || -> Result<_, TransportError> {
+                    Ok(inbox
+                        .try_recv()?
+                        .map(|s| (*s.user_header(), s.payload().to_vec())))
+                },
+            )
+        };
+        await_subscriber(&outbox, &Shutdown::new(), Duration::from_secs(10)).unwrap();
+        let stamp = Stamp::new(run, crate::wire::Sender::Bs);
+        outbox.send(stamp, &[&[1.5, -2.0], &[3.25]]).unwrap();
+        let (h, p) = wait("the message").unwrap();
+        assert_eq!((h, p), (stamp, vec![1.5, -2.0, 3.25]));
+        // The protocol's bytes are counted as on one host; the link's are the relay's.
+        assert_eq!(sender.comm().rows()[0].payload_bytes, 12);
+        assert_eq!(
+            router.counts().sent_bytes.load(Ordering::Relaxed),
+            (envelope::ENVELOPE_BYTES + 16 + 12) as u64
+        );
+
+        // A message whose header is another build's size is refused, and never read.
+        router
+            .session
+            .put(
+                endpoint(run).name,
+                envelope::encode::<f32, u64>(&7, &[&[1.0]]),
+            )
+            .wait()
+            .unwrap();
+        let refused = &client.counts().refused;
+        let start = Instant::now();
+        while refused.load(Ordering::Relaxed) == 0 {
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "nothing was refused"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(inbox.try_recv().unwrap().is_none());
+    }
+
+    #[test]
+    fn a_peer_that_ends_cleanly_is_not_taken_for_dead_and_one_that_vanishes_is() {
+        let (router, client, _) = pair();
+        let run = RunId::fresh();
+        let watcher = Wire::<Local>::open_relayed(run, "bs", Shutdown::new(), &router).unwrap();
+        watcher.watch(Watch::Everyone);
+        let peer = Wire::<Local>::open_relayed(run, "agent-1", Shutdown::new(), &client).unwrap();
+        drop(peer);
+        std::thread::sleep(Duration::from_millis(300));
+        watcher.check_peers().unwrap();
+
+        // One whose session goes without a clean end (as a killed process's does) is dead.
+        let doomed = Wire::<Local>::open_relayed(run, "agent-2", Shutdown::new(), &client).unwrap();
+        std::mem::forget(doomed);
+        client.session.close().wait().unwrap();
+        let start = Instant::now();
+        let dead = loop {
+            match watcher.check_peers() {
+                Err(TransportError::PeerDied { peers }) => break peers,
+                other => other.unwrap(),
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "the death was not seen"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let pid = std::process::id();
+        assert!(
+            dead.starts_with(&format!("agent-2 (pid {pid} on ")),
+            "{dead}"
+        );
+        // Reported once.
+        watcher.check_peers().unwrap();
+    }
+
+    #[test]
+    fn a_credentials_file_without_a_user_and_password_is_refused_by_line() {
+        let dir = std::env::temp_dir().join(format!("armarl-relay-creds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("bad");
+        std::fs::write(&file, "# the cluster's\n\nonly-a-user\n").unwrap();
+        let e = credentials(&file).unwrap_err().to_string();
+        assert!(e.contains("line 3 is not `user:password`"), "{e}");
+        let spec = RelaySpec {
+            link: Link::Connect("tcp/127.0.0.1:1".into()),
+            credentials: Some(dir.join("missing")),
+            connect_timeout: Duration::from_secs(1),
+        };
+        let e = Relay::open(&spec).unwrap_err();
+        assert!(matches!(e, TransportError::RelaySetup { .. }), "{e}");
+        assert!(e.to_string().contains("missing"), "{e}");
+        let c = credentials(&{
+            std::fs::write(&file, "u:p:with:colons\n").unwrap();
+            file
+        })
+        .unwrap();
+        assert_eq!(
+            (c.user.as_str(), c.password.as_str()),
+            ("u", "p:with:colons")
+        );
+    }
+}
