@@ -71,6 +71,45 @@ fn setup(name: &str, c: &SmallConfig) -> (TempDir, PathBuf) {
     (dir, config)
 }
 
+/// A training run across the namespaces, in the background, its agents behind a delay
+/// relay of `delay_ms`; [`Across::finish`] waits for it to succeed.
+struct Across {
+    out: PathBuf,
+    train: Child,
+    relay: Child,
+}
+
+impl Across {
+    /// Starts it and waits for its first epoch.
+    fn start(ns: &Namespaces, dir: &TempDir, config: &Path, delay_ms: u64) -> Self {
+        let relay = ns.delay_relay(Path::new(RELAY), delay_ms, None);
+        let hosts = ns.hosts_file(dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
+        let out = dir.path().join("across");
+        let train = ns
+            .train(config, &hosts, &out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("armarl train starts");
+        wait_until("the first epoch", Duration::from_secs(120), || {
+            rows(&out) >= 1
+        });
+        Self { out, train, relay }
+    }
+
+    /// Waits for the run; fails with its stderr unless it succeeded.
+    fn finish(mut self, what: &str) -> PathBuf {
+        let status = self.train.wait().expect("armarl train ends");
+        let mut err = String::new();
+        let _ =
+            std::io::Read::read_to_string(&mut self.train.stderr.take().expect("piped"), &mut err);
+        assert!(status.success(), "{what}:\n{err}");
+        let _ = self.relay.kill();
+        let _ = self.relay.wait();
+        self.out
+    }
+}
+
 #[test]
 fn a_run_across_namespaces_equals_the_shared_memory_run_at_0_5_and_20_ms_of_delay() {
     let (dir, config) = setup("xhost-same", &SmallConfig::default());
@@ -116,18 +155,8 @@ fn strangers_are_refused_by_name_and_the_run_goes_on_to_the_same_numbers() {
     let shm = shared_memory_run(&dir, &config);
     let ns = Namespaces::new(2);
     // Through a slow link, so that the run is still going when the strangers come.
-    let relay = ns.delay_relay(Path::new(RELAY), 20, None);
-    let hosts = ns.hosts_file(&dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
-    let out = dir.path().join("across");
-    let mut train = ns
-        .train(&config, &hosts, &out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("armarl train starts");
-    wait_until("the first epoch", Duration::from_secs(120), || {
-        rows(&out) >= 1
-    });
+    let mut across = Across::start(&ns, &dir, &config, 20);
+    let out = across.out.clone();
     let run_id = read(&out.join("run_id")).trim().to_string();
     let endpoint = ns.ground_endpoint();
 
@@ -195,25 +224,20 @@ fn strangers_are_refused_by_name_and_the_run_goes_on_to_the_same_numbers() {
     );
 
     assert!(
-        train
+        across
+            .train
             .try_wait()
             .expect("armarl train can be waited for")
             .is_none(),
         "the run ended before the last stranger came: the test saw nothing"
     );
 
-    let status = train.wait().expect("armarl train ends");
-    let mut err = String::new();
-    let _ = std::io::Read::read_to_string(&mut train.stderr.take().expect("piped"), &mut err);
-    assert!(status.success(), "the run did not go on:\n{err}");
+    across.finish("the run did not go on");
     assert!(
         restarts(&out).is_empty(),
         "the strangers made the cluster restart"
     );
     assert_same_numbers(&out, &shm, "with strangers");
-    let mut relay = relay;
-    let _ = relay.kill();
-    let _ = relay.wait();
 }
 
 #[test]
@@ -227,28 +251,15 @@ fn cutting_the_link_to_the_uavs_restarts_the_cluster_which_ends_identically() {
     let shm = shared_memory_run(&dir, &config);
     let ns = Namespaces::new(3);
     // A slow link keeps the run going while the cut is made.
-    let relay = ns.delay_relay(Path::new(RELAY), 5, None);
-    let hosts = ns.hosts_file(&dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
-    let out = dir.path().join("across");
-    let mut train = ns
-        .train(&config, &hosts, &out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("armarl train starts");
-    wait_until("the first epoch", Duration::from_secs(120), || {
-        rows(&out) >= 1
-    });
+    let across = Across::start(&ns, &dir, &config, 5);
+    let out = across.out.clone();
     // Longer than Zenoh's 10 s lease: the link is lost, not merely slow.
     ns.set_link(false);
     wait_until("a restart", Duration::from_secs(60), || {
         !restarts(&out).is_empty()
     });
     ns.set_link(true);
-    let status = train.wait().expect("armarl train ends");
-    let mut err = String::new();
-    let _ = std::io::Read::read_to_string(&mut train.stderr.take().expect("piped"), &mut err);
-    assert!(status.success(), "the run did not recover:\n{err}");
+    across.finish("the run did not recover");
     // The lost link was noticed as peers that died, by the roles on either side of it.
     let logs: Vec<String> = std::fs::read_dir(out.join("logs"))
         .expect("the run has logs")
@@ -261,9 +272,6 @@ fn cutting_the_link_to_the_uavs_restarts_the_cluster_which_ends_identically() {
         restarts(&out)
     );
     assert_same_numbers(&out, &shm, "after the cut");
-    let mut relay = relay;
-    let _ = relay.kill();
-    let _ = relay.wait();
 }
 
 #[test]
@@ -275,18 +283,8 @@ fn an_agent_is_swapped_across_hosts_by_a_tool_that_connects_to_the_launcher() {
     let (dir, config) = setup("xhost-swap", &c);
     let shm = shared_memory_run(&dir, &config);
     let ns = Namespaces::new(4);
-    let relay = ns.delay_relay(Path::new(RELAY), 20, None);
-    let hosts = ns.hosts_file(&dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
-    let out = dir.path().join("across");
-    let mut train = ns
-        .train(&config, &hosts, &out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("armarl train starts");
-    wait_until("the first epoch", Duration::from_secs(120), || {
-        rows(&out) >= 1
-    });
+    let across = Across::start(&ns, &dir, &config, 20);
+    let out = across.out.clone();
     // The tool runs on the ground and reaches the launcher over the link.
     let swap = run(ns
         .exec(&ns.ground)
@@ -301,13 +299,7 @@ fn an_agent_is_swapped_across_hosts_by_a_tool_that_connects_to_the_launcher() {
         said.contains("agent 2 is now a mlp agent"),
         "the tool says {said}"
     );
-    let status = train.wait().expect("armarl train ends");
-    let mut err = String::new();
-    let _ = std::io::Read::read_to_string(&mut train.stderr.take().expect("piped"), &mut err);
-    assert!(
-        status.success(),
-        "the run did not go on after the swap:\n{err}"
-    );
+    across.finish("the run did not go on after the swap");
     // The replacement ran where agent 2's host is, and the run went on from the swap.
     let log = read(&out.join("logs").join("agent-2.1.log"));
     assert!(log.contains("agent joined agent=2 kind=\"mlp\""), "{log}");
@@ -323,9 +315,6 @@ fn an_agent_is_swapped_across_hosts_by_a_tool_that_connects_to_the_launcher() {
         epochs_before(&shm),
         "the epoch before the swap differs from the shared-memory run's"
     );
-    let mut relay = relay;
-    let _ = relay.kill();
-    let _ = relay.wait();
 }
 
 #[test]

@@ -14,6 +14,7 @@
 mod census;
 mod comm;
 pub mod envelope;
+mod link;
 mod mailbox;
 #[cfg(feature = "zenoh")]
 pub mod relay;

@@ -26,7 +26,7 @@
 //! never sees a message.
 
 use std::collections::{BTreeSet, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicUsize};
 use std::sync::{Condvar, Mutex, mpsc};
 
@@ -37,33 +37,11 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use super::envelope::{self, Plain};
+pub use super::link::{CONNECT_TIMEOUT, Link, RelaySpec};
 use super::*;
 
-/// How long a connecting process keeps trying to reach the listener before it fails (a
-/// cut link may come back; a refused handshake is retried too, then reported).
-pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long a wire that ends cleanly waits to see its `closing` token go out.
 const CLOSING_ECHO: Duration = Duration::from_secs(2);
-
-/// Which side of the cross-host link a process is.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Link {
-    /// A Zenoh router listening on this endpoint (`tcp/ADDRESS:PORT`).
-    Listen(String),
-    /// A Zenoh client of the router at this endpoint.
-    Connect(String),
-}
-
-/// How a process joins the cross-host link.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RelaySpec {
-    pub link: Link,
-    /// A file of `user:password` lines: the listener admits those; a connecting process
-    /// proves the first. Without it the link is open to anyone who can reach it.
-    pub credentials: Option<PathBuf>,
-    /// How long a connecting process tries to reach the listener.
-    pub connect_timeout: Duration,
-}
 
 /// A user and password from a credentials file.
 #[derive(Clone, PartialEq, Eq)]
@@ -573,6 +551,8 @@ impl Drop for Remote {
 
 #[cfg(test)]
 mod tests {
+    use std::path::PathBuf;
+
     use super::*;
     use crate::wire::{Shape, Stamp};
 

@@ -3,22 +3,7 @@
 
 use super::*;
 
-pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
-
-/// Which side of the cross-host link a process is.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Link {
-    Listen(String),
-    Connect(String),
-}
-
-/// How a process joins the cross-host link.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RelaySpec {
-    pub link: Link,
-    pub credentials: Option<std::path::PathBuf>,
-    pub connect_timeout: Duration,
-}
+pub use super::link::{CONNECT_TIMEOUT, Link, RelaySpec};
 
 /// Never made in this build.
 #[derive(Debug)]
