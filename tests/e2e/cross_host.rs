@@ -390,3 +390,35 @@ fn without_a_launcher_the_bs_names_an_agent_killed_on_the_other_host_long_before
         let _ = child.wait();
     }
 }
+
+#[test]
+fn a_killed_launcher_of_a_run_across_hosts_is_resumed_with_its_hosts_to_identical_metrics() {
+    let c = SmallConfig {
+        epochs: 5,
+        ..SmallConfig::default()
+    };
+    let (dir, config) = setup("xhost-resume", &c);
+    let shm = shared_memory_run(&dir, &config);
+    let ns = Namespaces::new(6);
+    let mut across = Across::start(&ns, &dir, &config, 20);
+    let out = across.out.clone();
+    wait_until("two epochs", Duration::from_secs(120), || rows(&out) >= 2);
+    // `ip netns exec` execs armarl: this is the launcher itself.
+    across.train.kill().expect("SIGKILL the launcher");
+    let _ = across.train.wait();
+    // Its roles, on both sides, stop on their parent-death signal; the resume waits for
+    // them to be gone, listens again and starts each on its host.
+    let hosts = dir.path().join("hosts.toml");
+    run(ns
+        .exec(&ns.ground)
+        .arg(armarl_bin())
+        .args(["train", "--quiet", "--resume"])
+        .arg(&out)
+        .arg("--hosts")
+        .arg(&hosts));
+    assert_same_numbers(&out, &shm, "resumed across hosts");
+    let events = read(&out.join("events.log"));
+    assert!(events.contains("resumed after epoch"), "{events}");
+    let _ = across.relay.kill();
+    let _ = across.relay.wait();
+}
