@@ -9,10 +9,10 @@
 //! `netem`).
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
-use armarl_tests::netns::{Namespaces, RELAY_PORT, run};
+use armarl_tests::netns::{Background, Namespaces, RELAY_PORT, run};
 use armarl_tests::{SmallConfig, TempDir, armarl_bin};
 
 use crate::faults::{restarts, rows, wait_until};
@@ -75,8 +75,9 @@ fn setup(name: &str, c: &SmallConfig) -> (TempDir, PathBuf) {
 /// relay of `delay_ms`; [`Across::finish`] waits for it to succeed.
 struct Across {
     out: PathBuf,
-    train: Child,
-    relay: Child,
+    train: Background,
+    /// Held for the run: dropping it stops the relay.
+    _relay: Background,
 }
 
 impl Across {
@@ -85,16 +86,21 @@ impl Across {
         let relay = ns.delay_relay(Path::new(RELAY), delay_ms, None);
         let hosts = ns.hosts_file(dir, "hosts.toml", &format!("tcp/127.0.0.1:{RELAY_PORT}"));
         let out = dir.path().join("across");
-        let train = ns
-            .train(config, &hosts, &out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("armarl train starts");
+        let train = Background::new(
+            ns.train(config, &hosts, &out)
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("armarl train starts"),
+        );
         wait_until("the first epoch", Duration::from_secs(120), || {
             rows(&out) >= 1
         });
-        Self { out, train, relay }
+        Self {
+            out,
+            train,
+            _relay: relay,
+        }
     }
 
     /// Waits for the run; fails with its stderr unless it succeeded.
@@ -104,8 +110,7 @@ impl Across {
         let _ =
             std::io::Read::read_to_string(&mut self.train.stderr.take().expect("piped"), &mut err);
         assert!(status.success(), "{what}:\n{err}");
-        let _ = self.relay.kill();
-        let _ = self.relay.wait();
+        // The relay goes with `self`.
         self.out
     }
 }
@@ -138,10 +143,7 @@ fn a_run_across_namespaces_equals_the_shared_memory_run_at_0_5_and_20_ms_of_dela
             crossed >= sent,
             "{case}: {crossed} bytes left the uavs namespace, less than the {sent} the agents sent"
         );
-        if let Some(mut r) = relay {
-            let _ = r.kill();
-            let _ = r.wait();
-        }
+        drop(relay);
     }
 }
 
@@ -350,12 +352,13 @@ fn without_a_launcher_the_bs_names_an_agent_killed_on_the_other_host_long_before
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
+            .map(Background::new)
             .expect("a role starts")
     };
     let endpoint = ns.ground_endpoint();
     let bs = role(&ns.ground, &["bs"], &["--listen", &endpoint]);
     let world = role(&ns.ground, &["world"], &["--connect", &endpoint]);
-    let agents: Vec<Child> = (0..5)
+    let agents: Vec<Background> = (0..5)
         .map(|k| {
             let k = k.to_string();
             role(
@@ -371,7 +374,7 @@ fn without_a_launcher_the_bs_names_an_agent_killed_on_the_other_host_long_before
     let victim = agents[3].id();
     let killed_at = std::time::Instant::now();
     run(Command::new("kill").args(["-KILL", &victim.to_string()]));
-    let bs_out = bs.wait_with_output().expect("the BS ends");
+    let bs_out = bs.wait_with_output();
     let noticed = killed_at.elapsed();
     let said = String::from_utf8_lossy(&bs_out.stderr);
     assert!(!bs_out.status.success(), "the BS went on without agent 3");
@@ -385,10 +388,8 @@ fn without_a_launcher_the_bs_names_an_agent_killed_on_the_other_host_long_before
         noticed < Duration::from_secs(60),
         "the BS took {noticed:?}, as long as waiting out its peer timeout"
     );
-    for mut child in agents.into_iter().chain([world]) {
-        let _ = child.kill();
-        let _ = child.wait();
-    }
+    // The world and the other agents are stopped as they go out of scope.
+    drop((agents, world));
 }
 
 #[test]
@@ -419,6 +420,4 @@ fn a_killed_launcher_of_a_run_across_hosts_is_resumed_with_its_hosts_to_identica
     assert_same_numbers(&out, &shm, "resumed across hosts");
     let events = read(&out.join("events.log"));
     assert!(events.contains("resumed after epoch"), "{events}");
-    let _ = across.relay.kill();
-    let _ = across.relay.wait();
 }

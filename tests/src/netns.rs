@@ -13,6 +13,47 @@ pub const PORT: u16 = 7447;
 /// The port of a delay relay, on the uavs namespace's loopback.
 pub const RELAY_PORT: u16 = 7448;
 
+/// A process a test started, killed when the test ends — also when it fails, so that no
+/// relay or role outlives its namespaces.
+pub struct Background(Option<Child>);
+
+impl Background {
+    pub fn new(child: Child) -> Self {
+        Self(Some(child))
+    }
+
+    /// Waits for the process to end and collects what it printed (its pipes).
+    pub fn wait_with_output(mut self) -> Output {
+        self.0
+            .take()
+            .expect("still held")
+            .wait_with_output()
+            .expect("the process can be waited for")
+    }
+}
+
+impl std::ops::Deref for Background {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        self.0.as_ref().expect("still held")
+    }
+}
+
+impl std::ops::DerefMut for Background {
+    fn deref_mut(&mut self) -> &mut Child {
+        self.0.as_mut().expect("still held")
+    }
+}
+
+impl Drop for Background {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 /// Runs `cmd` and fails, with its stderr, unless it succeeds.
 pub fn run(cmd: &mut Command) -> Output {
     let out = cmd.output().expect("the command starts");
@@ -120,7 +161,7 @@ impl Namespaces {
 
     /// Starts `relay` (the `delay-relay` binary) in the uavs namespace on its loopback,
     /// to the launcher; its byte counts go to `log` if given.
-    pub fn delay_relay(&self, relay: &Path, delay_ms: u64, log: Option<&Path>) -> Child {
+    pub fn delay_relay(&self, relay: &Path, delay_ms: u64, log: Option<&Path>) -> Background {
         let stderr = match log {
             Some(p) => Stdio::from(std::fs::File::create(p).expect("the relay's log")),
             None => Stdio::null(),
@@ -142,7 +183,7 @@ impl Namespaces {
             .read_line(&mut line)
             .expect("the relay prints");
         assert_eq!(line.trim(), "listening");
-        child
+        Background::new(child)
     }
 
     /// A hosts file: bs and world on the ground, the agents in the uavs namespace, which
