@@ -166,11 +166,7 @@ pub fn run_role<S: Transport>(
         error: error.context(format!("{} failed", role.name())),
         disposition,
     };
-    let wire = match relay {
-        Some(r) => Wire::<S>::open_relayed(run, &role.name(), shutdown, r),
-        None => Wire::<S>::open_as(run, &role.name(), shutdown),
-    }
-    .map_err(|e| {
+    let wire = Wire::<S>::open_relayed(run, &role.name(), shutdown, relay).map_err(|e| {
         let d = e.disposition();
         failed(e.into(), d)
     })?;

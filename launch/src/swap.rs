@@ -91,10 +91,7 @@ fn ask_launcher<S: Transport>(
     relay: Option<&std::sync::Arc<Relay>>,
 ) -> anyhow::Result<SwapOutcome> {
     let shutdown = Shutdown::new();
-    let wire = match relay {
-        Some(r) => Wire::<S>::open_relayed(run, names::SWAP_NODE, shutdown.clone(), r)?,
-        None => Wire::<S>::open_as(run, names::SWAP_NODE, shutdown.clone())?,
-    };
+    let wire = Wire::<S>::open_relayed(run, names::SWAP_NODE, shutdown.clone(), relay)?;
     // A launcher killed while the swap is in flight fails the wait at once.
     wire.watch(Watch::Named(vec!["launcher".into()]));
     let requests =

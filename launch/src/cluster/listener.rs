@@ -27,10 +27,7 @@ pub(super) fn listen<S: Transport>(
     answers: &std::sync::mpsc::Receiver<Answer>,
     relay: Option<std::sync::Arc<Relay>>,
 ) -> anyhow::Result<()> {
-    let wire = match &relay {
-        Some(r) => Wire::<S>::open_relayed(run, "launcher", shutdown.clone(), r)?,
-        None => Wire::<S>::open_as(run, "launcher", shutdown.clone())?,
-    };
+    let wire = Wire::<S>::open_relayed(run, "launcher", shutdown.clone(), relay.as_ref())?;
     let progress = wire.inbox::<u8, Progress>(&names::progress(run))?;
     let requests = wire.inbox::<u8, SwapRequest>(&names::swap_request(run))?;
     let replies =

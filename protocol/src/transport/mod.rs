@@ -197,18 +197,21 @@ impl<S: Service> Wire<S> {
         })
     }
 
-    /// Opens a node named `name` whose services cross hosts through `relay`: what it sends
-    /// goes out over the link, what it receives comes in from it, and its waits watch the
-    /// run's peers on the link ([`relay`]). Meant for the in-process service type (`Local`),
-    /// so that the process's own services are its role's alone.
+    /// Opens a node named `name` ([`Self::open_as`]); with a `relay`, its services cross
+    /// hosts: what it sends goes out over the link, what it receives comes in from it, and
+    /// its waits watch the run's peers on the link ([`relay`]). A relayed wire is meant for
+    /// the in-process service type (`Local`), so that the process's own services are its
+    /// role's alone.
     pub fn open_relayed(
         run: RunId,
         name: &str,
         shutdown: Shutdown,
-        relay: &Arc<Relay>,
+        relay: Option<&Arc<Relay>>,
     ) -> Result<Self, TransportError> {
         let mut wire = Self::open_as(run, name, shutdown)?;
-        wire.remote = Some(relay::Remote::join(relay, run, name)?);
+        if let Some(relay) = relay {
+            wire.remote = Some(relay::Remote::join(relay, run, name)?);
+        }
         Ok(wire)
     }
 

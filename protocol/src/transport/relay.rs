@@ -593,8 +593,9 @@ mod tests {
     fn a_message_crosses_the_link_whole_and_bytes_of_another_layout_are_refused() {
         let (router, client, _) = pair();
         let run = RunId::fresh();
-        let sender = Wire::<Local>::open_relayed(run, "a", Shutdown::new(), &router).unwrap();
-        let receiver = Wire::<Local>::open_relayed(run, "b", Shutdown::new(), &client).unwrap();
+        let sender = Wire::<Local>::open_relayed(run, "a", Shutdown::new(), Some(&router)).unwrap();
+        let receiver =
+            Wire::<Local>::open_relayed(run, "b", Shutdown::new(), Some(&client)).unwrap();
         let inbox = receiver.inbox::<f32, Stamp>(&endpoint(run)).unwrap();
         let outbox = sender
             .outbox::<f32, Stamp>(&endpoint(run), 8, "a", "b")
@@ -652,15 +653,18 @@ mod tests {
     fn a_peer_that_ends_cleanly_is_not_taken_for_dead_and_one_that_vanishes_is() {
         let (router, client, _) = pair();
         let run = RunId::fresh();
-        let watcher = Wire::<Local>::open_relayed(run, "bs", Shutdown::new(), &router).unwrap();
+        let watcher =
+            Wire::<Local>::open_relayed(run, "bs", Shutdown::new(), Some(&router)).unwrap();
         watcher.watch(Watch::Everyone);
-        let peer = Wire::<Local>::open_relayed(run, "agent-1", Shutdown::new(), &client).unwrap();
+        let peer =
+            Wire::<Local>::open_relayed(run, "agent-1", Shutdown::new(), Some(&client)).unwrap();
         drop(peer);
         std::thread::sleep(Duration::from_millis(300));
         watcher.check_peers().unwrap();
 
         // One whose session goes without a clean end (as a killed process's does) is dead.
-        let doomed = Wire::<Local>::open_relayed(run, "agent-2", Shutdown::new(), &client).unwrap();
+        let doomed =
+            Wire::<Local>::open_relayed(run, "agent-2", Shutdown::new(), Some(&client)).unwrap();
         std::mem::forget(doomed);
         client.session.close().wait().unwrap();
         let start = Instant::now();
