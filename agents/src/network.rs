@@ -102,10 +102,49 @@ pub use armarl_sim_world::argmax;
 /// port's samples; with one output per port, each port's value must be learned from its
 /// own few samples of the shared reward (and port identities carry no information).
 /// The output rows `M + 1 ..` are then unused.
+///
+/// With a level term (`learning.port_level`) the scorer also prefers a received level:
+/// `Q_port(n) = out[M] + α · g_n + out[M+1] · ℓ_n + β · ℓ_n²`, with `ℓ_n` port n's absolute
+/// gain on the observation's level scale, `(|g(n)|²_dB + 100)/10`, rebuilt from its relative
+/// gain and the mean level that follows the gains. With `β < 0` the best port is the one
+/// nearest a level set by `α`, `β` and the χ-dependent `out[M+1]`; with `β = 0` it is
+/// still the strongest port. A linear score can only rank ports by their own gain, so every
+/// UAV takes its strongest port and drowns the weaker UAVs' reports in interference; a
+/// level lets each UAV give up power it does not need (uplink power control learned from
+/// the shared reward).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PortGain<T> {
     pub offset: usize,
+    /// N: the relative gains are `x[offset..offset + N]`, their mean level `x[offset + N]`.
+    pub ports: usize,
     pub alpha: Param<T>,
+    /// `β` of the level term, when there is one.
+    pub beta: Option<Param<T>>,
+}
+
+/// `ℓ = rel · LEVEL_PER_CONTRAST + mean`: a relative port gain `(g_dB − mean_dB)/6` and the
+/// mean level `(mean_dB + 100)/10` give the port's level `(g_dB + 100)/10`.
+const LEVEL_PER_CONTRAST: f64 = armarl_protocol::contract::observation::PORT_CONTRAST_DB
+    / armarl_protocol::contract::observation::GAIN_SCALE_DB;
+
+impl<T: Real> PortGain<T> {
+    /// Port n's level `ℓ_n` in observation row `x`.
+    fn level(&self, x: &[T], n: usize) -> T {
+        x[self.offset + n] * T::of(LEVEL_PER_CONTRAST) + x[self.offset + self.ports]
+    }
+
+    /// What port n adds to the shared value: `α g_n`, and with the level term
+    /// `c ℓ_n + β ℓ_n²` (`c` the χ-dependent output `out[M+1]`).
+    fn skip(&self, x: &[T], n: usize, c: T) -> T {
+        let linear = self.alpha.value[0] * x[self.offset + n];
+        match &self.beta {
+            Some(beta) => {
+                let l = self.level(x, n);
+                linear + c * l + beta.value[0] * l * l
+            }
+            None => linear,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -179,28 +218,31 @@ impl<T: Real> QNet<T> {
     }
 
     /// Adds the port-gain skip connection (a factorised head only; the port gains start at
-    /// `offset` of the observation).
-    pub fn with_port_gain(mut self, offset: usize) -> Self {
+    /// `offset` of the observation, and their mean level follows them); with `level`, also
+    /// the level term of [`PortGain`] (two ports at least, since it uses output row `M+1`).
+    pub fn with_port_gain(mut self, offset: usize, level: bool) -> Self {
         if let Head::Factorised { ports, .. } = self.head {
             assert!(
-                offset + ports <= self.obs_dim,
-                "port gains lie inside the observation"
+                offset + ports < self.obs_dim,
+                "port gains and their mean level lie inside the observation"
             );
             self.port_gain = Some(PortGain {
                 offset,
+                ports,
                 alpha: Param::zeros("agent.port_gain", &[1]),
+                beta: (level && ports >= 2).then(|| Param::zeros("agent.port_level", &[1])),
             });
         }
         self
     }
 
     /// With the shared port scorer, rewrites the port outputs of one row `q` as
-    /// `out[M] + α · g_n` for observation row `x`.
+    /// [`PortGain`]'s `Q_port(n)` for observation row `x`.
     fn add_port_gain(&self, x: &[T], q: &mut [T]) {
         if let (Some(pg), Head::Factorised { movements, ports }) = (&self.port_gain, self.head) {
-            let (alpha, shared) = (pg.alpha.value[0], q[movements]);
+            let (shared, level) = (q[movements], q[movements + 1]);
             for n in 0..ports {
-                q[movements + n] = shared + alpha * x[pg.offset + n];
+                q[movements + n] = shared + pg.skip(x, n, level);
             }
         }
     }
@@ -329,7 +371,12 @@ impl<T: Real> QNet<T> {
             (r, Some(p)) => {
                 let skip = match (&self.port_gain, self.head) {
                     (Some(pg), Head::Factorised { movements, .. }) => {
-                        pg.alpha.value[0] * x[pg.offset + p - movements]
+                        let c = if pg.beta.is_some() {
+                            row(movements + 1)
+                        } else {
+                            T::zero()
+                        };
+                        pg.skip(x, p - movements, c)
                     }
                     _ => T::zero(),
                 };
@@ -353,13 +400,23 @@ impl<T: Real> QNet<T> {
             }
             let chi = &u.chi[(b + r) * h..(b + r + 1) * h];
             let (a1, a2) = self.head.rows(taken[r]);
+            // The level term's χ-dependent coefficient `out[M+1]` enters with weight ℓ_p.
+            let mut level_row = None;
             if let (Some(pg), Some(p), Head::Factorised { movements, .. }) =
                 (&mut self.port_gain, a2, self.head)
             {
-                pg.alpha.grad[0] += g * u.x[r * self.obs_dim + pg.offset + p - movements];
+                let x = &u.x[r * self.obs_dim..(r + 1) * self.obs_dim];
+                let n = p - movements;
+                pg.alpha.grad[0] += g * x[pg.offset + n];
+                let l = pg.level(x, n);
+                if let Some(beta) = &mut pg.beta {
+                    beta.grad[0] += g * l * l;
+                    level_row = Some((movements + 1, g * l));
+                }
             }
             let a2 = a2.map(|p| self.port_source(p));
-            for a in std::iter::once(a1).chain(a2) {
+            let rows_in = std::iter::once(a1).chain(a2).map(|a| (a, g));
+            for (a, g) in rows_in.chain(level_row) {
                 self.out.bias.grad[a] += g;
                 for j in 0..h {
                     self.out.weight.grad[a * h + j] += g * chi[j];
@@ -431,6 +488,9 @@ impl<T: Real> Module<T> for QNet<T> {
         self.out.visit(f);
         if let Some(pg) = &self.port_gain {
             f(&pg.alpha);
+            if let Some(beta) = &pg.beta {
+                f(beta);
+            }
         }
     }
 
@@ -445,6 +505,9 @@ impl<T: Real> Module<T> for QNet<T> {
         self.out.visit_mut(f);
         if let Some(pg) = &mut self.port_gain {
             f(&mut pg.alpha);
+            if let Some(beta) = &mut pg.beta {
+                f(beta);
+            }
         }
     }
 }

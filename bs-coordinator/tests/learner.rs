@@ -288,8 +288,19 @@ fn the_split_is_exact() {
 #[test]
 fn the_shared_port_scorer_is_differentiated_exactly() {
     // `ports` observations: each passive agent's factorised head adds α·g_n to port n.
+    shared_port_scorer_gradients(false);
+}
+
+#[test]
+fn the_port_level_term_is_differentiated_exactly() {
+    // ... and with `learning.port_level`, c(χ)·ℓ_n + β·ℓ_n² as well.
+    shared_port_scorer_gradients(true);
+}
+
+fn shared_port_scorer_gradients(level: bool) {
     let mut c = tiny(Algo::Ar);
     c.fas.csi = Csi::Ports;
+    c.learning.port_level = level;
     let (mut agents, mut bs, ids, rewards) = setup_with(c);
     for a in agents.iter_mut().skip(1) {
         let pg = a
@@ -298,6 +309,14 @@ fn the_shared_port_scorer_is_differentiated_exactly() {
             .as_mut()
             .expect("passive agents carry the skip");
         pg.alpha.value[0] = 0.3;
+        assert_eq!(
+            pg.beta.is_some(),
+            level,
+            "the level term is there iff asked for"
+        );
+        if let Some(beta) = &mut pg.beta {
+            beta.value[0] = -0.2;
+        }
     }
     assert!(
         agents[0].online.port_gain.is_none(),
@@ -316,8 +335,14 @@ fn the_shared_port_scorer_is_differentiated_exactly() {
         });
         let e = max_rel(&analytic, &numeric, scale_floor(&numeric));
         assert!(e < 1e-5, "agent {k}: relative error {e}");
-        let alpha_grad = *analytic.last().unwrap();
+        let n = analytic.len();
+        let (alpha_grad, beta_grad) = if level {
+            (analytic[n - 2], Some(analytic[n - 1]))
+        } else {
+            (analytic[n - 1], None)
+        };
         assert!(alpha_grad != 0.0, "agent {k}: α gets a gradient");
+        assert!(beta_grad != Some(0.0), "agent {k}: β gets a gradient");
     }
 }
 

@@ -25,6 +25,8 @@ pub struct AgentConfig {
     /// Where the port gains start in the observation, when the factorised head adds each
     /// port's own gain to its value (`learning.shared_port_scorer`).
     pub port_gain: Option<usize>,
+    /// With the shared port scorer, also its learned level term (`learning.port_level`).
+    pub port_level: bool,
     pub hidden: usize,
     pub slots: usize,
     pub lr: f64,
@@ -90,6 +92,7 @@ impl AgentConfig {
                 Head::Factorised { .. } if l.shared_port_scorer => layout.port_gains_offset(),
                 _ => None,
             },
+            port_level: l.port_level,
             hidden: l.hidden,
             slots: c.motion.episode_slots,
             lr: l.lr,

@@ -160,7 +160,7 @@ impl<T: Real> Agent<T> {
             &mut init,
         );
         if let Some(offset) = config.port_gain {
-            online = online.with_port_gain(offset);
+            online = online.with_port_gain(offset, config.port_level);
         }
         let target = online.clone();
         let adam = Adam::new(&online, config.lr);

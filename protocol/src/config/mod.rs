@@ -398,6 +398,11 @@ pub struct Learning {
     /// shared by all ports, `Q_port(n) = v(χ) + α·g_n` from its own observed gain `g_n`,
     /// instead of one output per port.
     pub shared_port_scorer: bool,
+    /// With the shared port scorer: the port's score also holds a learned preference for a
+    /// received level, `+ c(χ)·ℓ_n + β·ℓ_n²` with `ℓ_n` the port's absolute gain, so that a
+    /// UAV can give up power it does not need instead of always taking its strongest port
+    /// and drowning the weaker UAVs' reports (all four report in one band).
+    pub port_level: bool,
     /// Every agent's observation (active and passive) ends with the BS's latest estimate
     /// of the target relative to the UAV, `(û − q)/box size` (3 values), which the BS
     /// broadcasts after each slot. The paper's state has nothing of the target.

@@ -106,6 +106,10 @@ impl RunConfig {
                 algo: Algo::Ar,
                 q_head: QHead::Factorised,
                 shared_port_scorer: true,
+                // Issue #9's note: with every UAV on its strongest port 3.9 % of reports
+                // drown in the others' interference; a UAV that can learn a level gives up
+                // power it does not need.
+                port_level: true,
                 // A trajectory toward the target needs to know where it is (issue #9's
                 // note); the paper preset keeps the paper's state.
                 observe_estimate: true,
@@ -165,6 +169,7 @@ impl RunConfig {
         c.preset = Preset::Paper;
         let l = &mut c.learning;
         l.shared_port_scorer = false;
+        l.port_level = false;
         l.observe_estimate = false;
         l.hidden = 64;
         l.coordinator_dim = 64;
