@@ -95,6 +95,8 @@ impl Head {
 
 pub use armarl_sim_world::argmax;
 
+use armarl_protocol::contract::observation::{GAIN_REF_DB, GAIN_SCALE_DB, PORT_CONTRAST_DB};
+
 /// A factorised head's port scorer shared by all ports: `Q_port(n) = out[M] + α · g_n`,
 /// with `g_n` the observation's relative gain of port n (at `offset`), `out[M]` one
 /// χ-dependent value common to every port and α one learned weight, starting at 0. Ports
@@ -122,10 +124,17 @@ pub struct PortGain<T> {
     pub beta: Option<Param<T>>,
 }
 
+/// Where a port scorer's level term starts: the received level it prefers (dB) and how
+/// strongly (`−β`; 0 starts neutral, so that the strongest port wins).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LevelStart {
+    pub level_db: f64,
+    pub weight: f64,
+}
+
 /// `ℓ = rel · LEVEL_PER_CONTRAST + mean`: a relative port gain `(g_dB − mean_dB)/6` and the
 /// mean level `(mean_dB + 100)/10` give the port's level `(g_dB + 100)/10`.
-const LEVEL_PER_CONTRAST: f64 = armarl_protocol::contract::observation::PORT_CONTRAST_DB
-    / armarl_protocol::contract::observation::GAIN_SCALE_DB;
+const LEVEL_PER_CONTRAST: f64 = PORT_CONTRAST_DB / GAIN_SCALE_DB;
 
 impl<T: Real> PortGain<T> {
     /// Port n's level `ℓ_n` in observation row `x`.
@@ -219,18 +228,31 @@ impl<T: Real> QNet<T> {
 
     /// Adds the port-gain skip connection (a factorised head only; the port gains start at
     /// `offset` of the observation, and their mean level follows them); with `level`, also
-    /// the level term of [`PortGain`] (two ports at least, since it uses output row `M+1`).
-    pub fn with_port_gain(mut self, offset: usize, level: bool) -> Self {
-        if let Head::Factorised { ports, .. } = self.head {
+    /// the level term of [`PortGain`] (two ports at least, since it uses output row `M+1`),
+    /// started as [`LevelStart`] says.
+    pub fn with_port_gain(mut self, offset: usize, level: Option<LevelStart>) -> Self {
+        if let Head::Factorised { movements, ports } = self.head {
             assert!(
                 offset + ports < self.obs_dim,
                 "port gains and their mean level lie inside the observation"
             );
+            let beta = level.filter(|_| ports >= 2).map(|start| {
+                // β = −w and c(χ) = 2wℓ₀ (row M+1's weights 0, its bias 2wℓ₀): the score
+                // −w(ℓ − ℓ₀)² + const, highest at ℓ₀.
+                let l0 = (start.level_db + GAIN_REF_DB) / GAIN_SCALE_DB;
+                let row = movements + 1;
+                let h = self.hidden;
+                self.out.weight.value[row * h..(row + 1) * h].fill(T::zero());
+                self.out.bias.value[row] = T::of(2.0 * start.weight * l0);
+                let mut beta = Param::zeros("agent.port_level", &[1]);
+                beta.value[0] = T::of(-start.weight);
+                beta
+            });
             self.port_gain = Some(PortGain {
                 offset,
                 ports,
                 alpha: Param::zeros("agent.port_gain", &[1]),
-                beta: (level && ports >= 2).then(|| Param::zeros("agent.port_level", &[1])),
+                beta,
             });
         }
         self

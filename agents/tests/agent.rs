@@ -237,3 +237,58 @@ fn the_values_kept_while_acting_are_the_update_forward_pass_of_the_same_networks
         }
     }
 }
+
+/// `learning.port_level`: a fresh passive agent prefers the port whose received level is
+/// nearest `port_level_start_db`, not its strongest, on the world's own observations.
+#[test]
+fn a_fresh_port_scorer_prefers_the_port_nearest_its_start_level() {
+    use armarl_protocol::config::MovementMode;
+    use armarl_sim_world::observe::gain_db;
+    use armarl_sim_world::{World, WorldParams};
+    let mut c = RunConfig::default_preset();
+    c.learning.movement = MovementMode::Straight;
+    assert!(c.learning.port_level);
+    let params = WorldParams::new(&c).unwrap();
+    let mut world = World::for_episode(params, &c.seeds, EpisodeId::eval(0));
+    let mut agents: Vec<Agent<f32>> = (0..5)
+        .map(|k| Agent::new(AgentConfig::from_run(&c, k)))
+        .collect();
+    for a in &mut agents {
+        a.begin_episode(EpisodeId::eval(0), false);
+    }
+    let (mut nearest_taken, mut strongest_differs) = (0, 0);
+    while !world.is_done() {
+        let obs = world.observations();
+        let actions: Vec<u64> = agents
+            .iter_mut()
+            .zip(&obs)
+            .map(|(a, o)| a.act(o).unwrap())
+            .collect();
+        for (k, &action) in actions.iter().enumerate().skip(1) {
+            let port = world
+                .params()
+                .actions
+                .decode(k, action)
+                .unwrap()
+                .port
+                .unwrap();
+            let gains = &world.state().channels[k - 1].port_gain;
+            let off = |n: usize| (gain_db(gains[n]) - c.learning.port_level_start_db).abs();
+            let nearest = (0..gains.len())
+                .min_by(|&a, &b| off(a).total_cmp(&off(b)))
+                .unwrap();
+            nearest_taken += usize::from(port == nearest);
+            strongest_differs += usize::from(port != world.state().channels[k - 1].best_port());
+        }
+        world.step(&actions).unwrap();
+    }
+    let slots = 4 * c.motion.episode_slots;
+    assert_eq!(
+        nearest_taken, slots,
+        "every greedy port is the one nearest the level"
+    );
+    assert!(
+        strongest_differs > slots / 2,
+        "and mostly not the strongest: {strongest_differs}"
+    );
+}

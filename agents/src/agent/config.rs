@@ -5,7 +5,7 @@ use armarl_protocol::config::{Algo, MovementMode, QHead, Split};
 use armarl_protocol::contract::actions::{Action, ActionSpace};
 use armarl_protocol::contract::observation::ObservationLayout;
 
-use crate::network::{Head, NetKind};
+use crate::network::{Head, LevelStart, NetKind};
 
 /// Everything an agent needs to know, derived from the run config and its index.
 #[derive(Debug, Clone, PartialEq)]
@@ -25,8 +25,9 @@ pub struct AgentConfig {
     /// Where the port gains start in the observation, when the factorised head adds each
     /// port's own gain to its value (`learning.shared_port_scorer`).
     pub port_gain: Option<usize>,
-    /// With the shared port scorer, also its learned level term (`learning.port_level`).
-    pub port_level: bool,
+    /// With the shared port scorer, also its learned level term (`learning.port_level`),
+    /// started as `learning.port_level_start_db` and `_weight` say.
+    pub port_level: Option<LevelStart>,
     pub hidden: usize,
     pub slots: usize,
     pub lr: f64,
@@ -92,7 +93,10 @@ impl AgentConfig {
                 Head::Factorised { .. } if l.shared_port_scorer => layout.port_gains_offset(),
                 _ => None,
             },
-            port_level: l.port_level,
+            port_level: l.port_level.then_some(LevelStart {
+                level_db: l.port_level_start_db,
+                weight: l.port_level_start_weight,
+            }),
             hidden: l.hidden,
             slots: c.motion.episode_slots,
             lr: l.lr,

@@ -255,6 +255,14 @@ pub enum Shaping {
     /// fading that decides which reports arrive — a dense, low-noise signal for the
     /// movement; the objective now weighs the geometry beside the error.
     Geometry,
+    /// `−P_t/scale` added as with `geometry`, but `P_t` is the predicted MSE of the
+    /// reports that ARRIVED, and the oracle planner's lost-slot cost (1000 m²) when fewer
+    /// than three did: the figure the oracle minimises. It sees the ports as well as the
+    /// movement — a report drowned in another UAV's interference raises it — and still not
+    /// the ranging noise. A lost slot, where the BS can only extrapolate, is what sets the
+    /// MSE (one such slot in a hundred carries about half of it), and an error clipped at
+    /// `xi_clip_m` sees it as a few ordinary slots.
+    Delivered,
 }
 
 /// The predicted MSE above which the shaping potential no longer grows (m²): a degenerate
@@ -403,6 +411,13 @@ pub struct Learning {
     /// UAV can give up power it does not need instead of always taking its strongest port
     /// and drowning the weaker UAVs' reports (all four report in one band).
     pub port_level: bool,
+    /// With `port_level`: the received level (dB) the level term starts out preferring,
+    /// and how strongly (`β` starts at `−port_level_start_weight`; 0 starts neutral, at the
+    /// strongest port). Every UAV on its strongest port and every UAV near one level are
+    /// both stable: one UAV that leaves either alone makes the MSE worse (issue #9's note),
+    /// so learners that start at the strongest port stay there.
+    pub port_level_start_db: f64,
+    pub port_level_start_weight: f64,
     /// Every agent's observation (active and passive) ends with the BS's latest estimate
     /// of the target relative to the UAV, `(û − q)/box size` (3 values), which the BS
     /// broadcasts after each slot. The paper's state has nothing of the target.

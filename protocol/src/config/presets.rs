@@ -110,6 +110,10 @@ impl RunConfig {
                 // drown in the others' interference; a UAV that can learn a level gives up
                 // power it does not need.
                 port_level: true,
+                // The level of the fixed-level rule that reaches the oracle's misses in
+                // `examples/coordination_gap.rs` on tuning seed 1 (−105 and −110 dB do).
+                port_level_start_db: -110.0,
+                port_level_start_weight: 1.0,
                 // A trajectory toward the target needs to know where it is (issue #9's
                 // note); the paper preset keeps the paper's state.
                 observe_estimate: true,

@@ -213,6 +213,12 @@ pub const LIMITS: &[Limit] = &[
         c.learning.update_every as f64
     }),
     limit("learning.lr", Positive, |c| c.learning.lr),
+    limit("learning.port_level_start_db", Range(-300.0, 100.0), |c| {
+        c.learning.port_level_start_db
+    }),
+    limit("learning.port_level_start_weight", Range(0.0, 1e3), |c| {
+        c.learning.port_level_start_weight
+    }),
     limit("learning.grad_clip", Positive, |c| c.learning.grad_clip),
     limit("learning.target_sync_updates", Count(1, usize::MAX), |c| {
         c.learning.target_sync_updates as f64
