@@ -9,7 +9,8 @@ use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
 use armarl_sim_world::StepError;
-use armarl_sim_world::planner::{Planner, PlannerOptions};
+use armarl_sim_world::geometry::predicted_mse;
+use armarl_sim_world::planner::{LOST_SLOT_MSE_M2, Planner, PlannerOptions};
 use armarl_sim_world::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
 use armarl_sim_world::world::WorldConfigError;
 
@@ -70,8 +71,19 @@ impl EpisodeScore {
         let estimate = self.positioner.estimate(f.active, f.delivered).position;
         let xi = (estimate - f.truth).norm();
         let slot = self.rewards.len();
-        let r = (reward(&self.reward_config, xi, f.violations)
-            + self.shaping.term(slot, f.geometry.predicted_mse_m2)) as f32;
+        let predicted = match self.shaping.kind {
+            ShapingKind::Delivered => Some(
+                predicted_mse(
+                    f.active,
+                    f.delivered.iter().map(|r| (r.position, r.sigma_m)),
+                    f.truth,
+                )
+                .unwrap_or(LOST_SLOT_MSE_M2),
+            ),
+            _ => f.geometry.predicted_mse_m2,
+        };
+        let r = (reward(&self.reward_config, xi, f.violations) + self.shaping.term(slot, predicted))
+            as f32;
         let t = &mut self.totals;
         t.error_sum_m += xi;
         t.sq_error_sum_m2 += xi * xi;
@@ -134,7 +146,7 @@ impl Shaping {
             .map(|p| -p.min(SHAPING_CAP_M2) / self.scale_m2)
             .unwrap_or(self.previous);
         let term = match self.kind {
-            ShapingKind::Geometry => phi,
+            ShapingKind::Geometry | ShapingKind::Delivered => phi,
             _ if slot + 1 >= self.slots => -self.previous,
             _ => self.gamma * phi - self.previous,
         };
@@ -163,17 +175,30 @@ pub fn play_advised(
     mut planner: Option<&mut Planner>,
     mut choose: impl FnMut(usize, &[f32], Vec3, Option<u64>) -> u64,
 ) -> Result<EpisodeScore, StepError> {
-    let mut world = World::for_episode(params.clone(), &c.seeds, id);
-    let mut score = EpisodeScore::new(c, world.passive_centroid());
-    while !world.is_done() {
-        let obs = world.observations();
-        let estimate = score.estimate();
-        let plan = planner.as_mut().map(|p| p.plan(&world));
-        let actions: Vec<u64> = obs
+    play_joint(c, params, id, |world, estimate| {
+        let plan = planner.as_mut().map(|p| p.plan(world));
+        world
+            .observations()
             .iter()
             .enumerate()
             .map(|(k, o)| choose(k, o, estimate, plan.as_ref().map(|p| p[k])))
-            .collect();
+            .collect()
+    })
+}
+
+/// Plays one episode with `act(world, û)` choosing every UAV's action of the slot from the
+/// whole world: for reference policies that read the truth (the oracles, and the probes
+/// of `examples/coordination_gap.rs`), scored as [`play`] scores.
+pub fn play_joint(
+    c: &RunConfig,
+    params: &WorldParams,
+    id: EpisodeId,
+    mut act: impl FnMut(&World, Vec3) -> Vec<u64>,
+) -> Result<EpisodeScore, StepError> {
+    let mut world = World::for_episode(params.clone(), &c.seeds, id);
+    let mut score = EpisodeScore::new(c, world.passive_centroid());
+    while !world.is_done() {
+        let actions = act(&world, score.estimate());
         let out = world.step(&actions)?;
         let delivered: Vec<RangeReport> = out
             .delivered()
@@ -375,6 +400,64 @@ mod tests {
         c.reward.shaping = ShapingKind::None;
         let mut off = super::Shaping::new(&c);
         assert!((0..6).all(|t| off.term(t, predicted[t]) == 0.0));
+    }
+
+    #[test]
+    fn the_delivered_shaping_charges_a_drowned_report_and_a_lost_slot() {
+        // Exact ranges, so ξ = 0 and only the shaping term differs between the slots.
+        let mut c = RunConfig::default_preset();
+        c.reward.shaping = ShapingKind::Delivered;
+        c.reward.shaping_scale_m2 = 10.0;
+        let truth = Vec3::new(500.0, 600.0, 500.0);
+        let active = Vec3::from(c.geometry.active_start);
+        let reports: Vec<RangeReport> = c
+            .geometry
+            .passive_start
+            .iter()
+            .map(|p| {
+                let q = Vec3::from(*p);
+                RangeReport {
+                    position: q,
+                    range_m: (truth - active).norm() + (truth - q).norm(),
+                    sigma_m: 2.0,
+                }
+            })
+            .collect();
+        let geometry = SlotGeometry {
+            predicted_mse_m2: Some(10.0),
+            active_to_target_m: 300.0,
+            passive_to_target_m: 200.0,
+            passive_to_bs_m: 900.0,
+            shannon_bps_hz: 1.5,
+            cellular_bps_hz: 0.6,
+        };
+        let mut s = EpisodeScore::new(&c, truth);
+        for n in [4usize, 3, 2] {
+            s.slot(&SlotFacts {
+                active,
+                delivered: &reports[..n],
+                truth,
+                sent: 4,
+                missed: 0,
+                violations: 0,
+                geometry,
+            });
+        }
+        let p = |n: usize| {
+            predicted_mse(
+                active,
+                reports[..n].iter().map(|r| (r.position, r.sigma_m)),
+                truth,
+            )
+            .unwrap()
+        };
+        assert!(p(3) > p(4), "a missing report worsens the geometry");
+        // Not the world's all-reports geometry (10 m²): the delivered set's, and the
+        // lost-slot cost with two reports. The third slot's ξ is the BS's extrapolation.
+        let r = &s.rewards;
+        assert!((f64::from(r[0]) + p(4) / 10.0).abs() < 1e-4, "{r:?}");
+        assert!((f64::from(r[1]) + p(3) / 10.0).abs() < 1e-4, "{r:?}");
+        assert!(f64::from(r[2]) <= -LOST_SLOT_MSE_M2 / 10.0, "{r:?}");
     }
 
     #[test]
