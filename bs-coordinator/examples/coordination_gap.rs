@@ -1,18 +1,24 @@
 //! Where the oracle's gain over flying each UAV alone comes from: movement or ports.
 //!
 //! Plays the run's final-evaluation episodes with every combination of
-//! - a movement: straight and level; the formation heuristic's; each UAV's own plan (`oracle_independent`'s); the
-//!   joint plan (`oracle`'s);
+//! - a movement: straight and level; the formation heuristic's; each UAV's own plan
+//!   (`oracle_independent`'s); the joint plan (`oracle`'s);
 //! - a port rule: each UAV its strongest port; the oracle's joint choice on the slot's
 //!   channel; the port whose gain is nearest a level — 6 dB above the weakest passive UAV's
 //!   mean port gain (one number the BS could broadcast), or a fixed −110 dB (what a UAV can
 //!   do alone from its own observation),
 //!
-//! and prints each one's MSE, misses and score against the run's own straight flight and
-//! oracle. The oracle's planners see the truth, as in `armarl train`'s references.
+//! and prints each one's MSE, misses and score against straight flight on the strongest
+//! ports (0) and the joint plan on joint ports (1). The planners see the truth, as in
+//! `armarl train`'s references.
+//!
+//! With `--equilibria`, on straight flight instead: every fixed level from −120 to −90 dB,
+//! and for each passive UAV the MSE when it alone follows the −110 dB level (the others on
+//! their strongest ports) and when it alone takes its strongest port (the others at the
+//! level) — whether either convention is worth leaving for one UAV.
 //!
 //! `cargo run --release -p armarl-bs-coordinator --example coordination_gap -- [CONFIG]
-//! [--seed S]`
+//! [--seed S] [--equilibria]`
 
 use armarl_bs_coordinator::episode::{Totals, final_ids, play_joint, score};
 use armarl_protocol::RunConfig;
@@ -23,7 +29,7 @@ use armarl_sim_world::planner::{Planner, PlannerOptions};
 use armarl_sim_world::policy::HeuristicPolicy;
 use armarl_sim_world::{World, WorldParams};
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, PartialEq)]
 enum Movement {
     Straight,
     Heuristic,
@@ -37,6 +43,10 @@ enum Ports {
     Joint,
     AboveWeakest(f64),
     Fixed(f64),
+    /// Passive UAV `.0` (1-based agent index) near level `.1`, the others strongest.
+    OnlyAt(usize, f64),
+    /// Passive UAV `.0` strongest, the others near level `.1`.
+    AllButAt(usize, f64),
 }
 
 fn mean_db(ch: &SlotChannel) -> f64 {
@@ -50,12 +60,82 @@ fn nearest(ch: &SlotChannel, level_db: f64) -> usize {
         .expect("a channel has ports")
 }
 
+/// The run's final episodes under one movement and one port rule.
+fn play(
+    c: &RunConfig,
+    params: &WorldParams,
+    movement: Movement,
+    rule: Ports,
+) -> Result<Totals, Box<dyn std::error::Error>> {
+    let space = &params.actions;
+    let (level_h, level_c) = space.closest_to_level();
+    let planner = |coordinated| {
+        Planner::new(
+            params,
+            PlannerOptions::new(&c.planner, coordinated),
+            c.seeds.seed,
+        )
+    };
+    let (mut joint, mut own) = (planner(true), planner(false));
+    let mut heuristic: Vec<HeuristicPolicy> = (0..c.uav_count())
+        .map(|k| HeuristicPolicy::new(c, k))
+        .collect();
+    let mut totals = Totals::default();
+    for id in final_ids(c) {
+        let episode = play_joint(c, params, id, |world: &World, estimate| {
+            let st = world.state();
+            let joint_plan = joint.plan(world);
+            let own_plan = (movement == Movement::Own).then(|| own.plan(world));
+            let obs = world.observations();
+            let weakest = st
+                .channels
+                .iter()
+                .map(mean_db)
+                .fold(f64::INFINITY, f64::min);
+            (0..params.uav_count())
+                .map(|k| {
+                    let decode = |a: u64| space.decode(k, a).expect("a reference's action");
+                    let moved = match movement {
+                        Movement::Straight => None,
+                        Movement::Heuristic => Some(decode(heuristic[k].act(&obs[k], estimate))),
+                        Movement::Own => own_plan.as_ref().map(|p| decode(p[k])),
+                        Movement::Joint => Some(decode(joint_plan[k])),
+                    };
+                    let (heading_change, climb) =
+                        moved.map_or((level_h, level_c), |a| (a.heading_change, a.climb));
+                    let port = (k > 0).then(|| {
+                        let ch = &st.channels[k - 1];
+                        match rule {
+                            Ports::Strongest => ch.best_port(),
+                            Ports::Joint => decode(joint_plan[k]).port.expect("a passive port"),
+                            Ports::AboveWeakest(db) => nearest(ch, weakest + db),
+                            Ports::Fixed(db) => nearest(ch, db),
+                            Ports::OnlyAt(j, db) if j == k => nearest(ch, db),
+                            Ports::OnlyAt(..) => ch.best_port(),
+                            Ports::AllButAt(j, _) if j == k => ch.best_port(),
+                            Ports::AllButAt(_, db) => nearest(ch, db),
+                        }
+                    });
+                    space.encode(Action {
+                        heading_change,
+                        climb,
+                        port,
+                    })
+                })
+                .collect()
+        })?;
+        totals.add(&episode.totals);
+    }
+    Ok(totals)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let (mut file, mut seed) = (None, None);
+    let (mut file, mut seed, mut equilibria) = (None, None, false);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--seed" => seed = Some(args.next().ok_or("--seed needs a value")?.parse()?),
+            "--equilibria" => equilibria = true,
             _ => file = Some(a),
         }
     }
@@ -67,15 +147,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         c.seeds.seed = s;
     }
     let params = WorldParams::new(&c).map_err(|e| format!("{e:?}"))?;
-    let space = params.actions.clone();
-    let (level_h, level_c) = space.closest_to_level();
-    let planner = |coordinated| {
-        Planner::new(
-            &params,
-            PlannerOptions::new(&c.planner, coordinated),
-            c.seeds.seed,
-        )
-    };
+    println!(
+        "{} final episodes, seed {}",
+        c.epochs.final_episodes, c.seeds.seed
+    );
+    if equilibria {
+        println!("straight flight; MSE (m²), misses");
+        for db in [-120.0, -115.0, -110.0, -105.0, -100.0, -95.0, -90.0] {
+            let t = play(&c, &params, Movement::Straight, Ports::Fixed(db))?;
+            println!(
+                "every UAV near {db} dB: {:.2}, {:.2} %",
+                t.mse_m2(),
+                100.0 * t.miss_rate()
+            );
+        }
+        for k in 1..params.uav_count() {
+            let only = play(&c, &params, Movement::Straight, Ports::OnlyAt(k, -110.0))?;
+            let but = play(&c, &params, Movement::Straight, Ports::AllButAt(k, -110.0))?;
+            println!(
+                "UAV {k} alone near -110 dB: {:.2}, {:.2} %; UAV {k} alone on its strongest port: {:.2}, {:.2} %",
+                only.mse_m2(),
+                100.0 * only.miss_rate(),
+                but.mse_m2(),
+                100.0 * but.miss_rate()
+            );
+        }
+        return Ok(());
+    }
     let movements = [
         (Movement::Straight, "straight"),
         (Movement::Heuristic, "heuristic"),
@@ -83,73 +181,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (Movement::Joint, "joint plan"),
     ];
     let rules = [
-        (Ports::Strongest, "strongest".to_string()),
-        (Ports::Joint, "joint".to_string()),
-        (Ports::AboveWeakest(6.0), "weakest + 6 dB".to_string()),
-        (Ports::Fixed(-110.0), "fixed -110 dB".to_string()),
+        (Ports::Strongest, "strongest"),
+        (Ports::Joint, "joint"),
+        (Ports::AboveWeakest(6.0), "weakest + 6 dB"),
+        (Ports::Fixed(-110.0), "fixed -110 dB"),
     ];
     let mut rows = Vec::new();
     for &(movement, m_name) in &movements {
-        for (rule, p_name) in &rules {
-            let (mut joint, mut own) = (planner(true), planner(false));
-            let mut heuristic: Vec<HeuristicPolicy> = (0..c.uav_count())
-                .map(|k| HeuristicPolicy::new(&c, k))
-                .collect();
-            let mut totals = Totals::default();
-            for id in final_ids(&c) {
-                let episode = play_joint(&c, &params, id, |world: &World, estimate| {
-                    let st = world.state();
-                    let joint_plan = joint.plan(world);
-                    let own_plan = matches!(movement, Movement::Own).then(|| own.plan(world));
-                    let obs = world.observations();
-                    let weakest = st
-                        .channels
-                        .iter()
-                        .map(mean_db)
-                        .fold(f64::INFINITY, f64::min);
-                    (0..params.uav_count())
-                        .map(|k| {
-                            let decode =
-                                |plan: &[u64]| space.decode(k, plan[k]).expect("a plan's action");
-                            let (heading_change, climb) = match movement {
-                                Movement::Straight => (level_h, level_c),
-                                Movement::Heuristic => {
-                                    let a = heuristic[k].act(&obs[k], estimate);
-                                    let a = space.decode(k, a).expect("the heuristic's action");
-                                    (a.heading_change, a.climb)
-                                }
-                                Movement::Own => {
-                                    let a = decode(own_plan.as_deref().expect("planned"));
-                                    (a.heading_change, a.climb)
-                                }
-                                Movement::Joint => {
-                                    let a = decode(&joint_plan);
-                                    (a.heading_change, a.climb)
-                                }
-                            };
-                            let port = (k > 0).then(|| {
-                                let ch = &st.channels[k - 1];
-                                match *rule {
-                                    Ports::Strongest => ch.best_port(),
-                                    Ports::Joint => {
-                                        decode(&joint_plan).port.expect("a passive UAV's port")
-                                    }
-                                    Ports::AboveWeakest(db) => nearest(ch, weakest + db),
-                                    Ports::Fixed(db) => nearest(ch, db),
-                                }
-                            });
-                            space.encode(Action {
-                                heading_change,
-                                climb,
-                                port,
-                            })
-                        })
-                        .collect()
-                })?;
-                totals.add(&episode.totals);
-            }
-            eprintln!("{m_name} / {p_name}: {:.2} m²", totals.mse_m2());
-            rows.push((m_name, p_name.clone(), totals));
+        for &(rule, p_name) in &rules {
+            let t = play(&c, &params, movement, rule)?;
+            eprintln!("{m_name} / {p_name}: {:.2} m²", t.mse_m2());
+            rows.push((m_name, p_name, t));
         }
     }
     let mse = |m: &str, p: &str| {
@@ -159,10 +201,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .expect("every combination was played")
     };
     let (zero, one) = (mse("straight", "strongest"), mse("joint plan", "joint"));
-    println!(
-        "{} final episodes, seed {}; score 0 = straight on the strongest ports, 1 = the joint plan on joint ports",
-        c.epochs.final_episodes, c.seeds.seed
-    );
+    println!("score 0 = straight on the strongest ports, 1 = the joint plan on joint ports");
     println!(
         "{:<12} {:<16} {:>9} {:>8} {:>7}",
         "movement", "ports", "MSE (m²)", "misses", "score"

@@ -97,8 +97,10 @@ fn resolved_config_round_trips() {
 fn the_learnable_movement_keys_print_in_both_presets_and_are_read_from_a_file() {
     // The default preset's state and reward let a movement be learned; the paper preset
     // keeps the paper's (issue #9).
-    for (preset, observe, shaping) in [("default", "true", "geometry"), ("paper", "false", "none")]
-    {
+    for (preset, observe, shaping, level) in [
+        ("default", "true", "geometry", "true"),
+        ("paper", "false", "none", "false"),
+    ] {
         let out = armarl(&["config", "--preset", preset]);
         assert!(out.status.success());
         let text = String::from_utf8_lossy(&out.stdout);
@@ -119,6 +121,14 @@ fn the_learnable_movement_keys_print_in_both_presets_and_are_read_from_a_file() 
             has(&learning, "movement = \"learned\""),
             "{preset}: {learning}"
         );
+        assert!(
+            has(&learning, &format!("port_level = {level}")),
+            "{preset}: {learning}"
+        );
+        assert!(
+            has(&learning, "port_level_start_db = -110.0"),
+            "{preset}: {learning}"
+        );
         let reward = table("reward");
         assert!(
             has(&reward, &format!("shaping = \"{shaping}\"")),
@@ -128,7 +138,7 @@ fn the_learnable_movement_keys_print_in_both_presets_and_are_read_from_a_file() 
     let dir = TempDir::new("observe-estimate");
     let path = dir.write(
         "off.toml",
-        "[learning]\nobserve_estimate = false\nmovement = \"straight\"\n",
+        "[learning]\nobserve_estimate = false\nmovement = \"straight\"\nport_level_start_weight = 0.0\n[reward]\nshaping = \"delivered\"\n",
     );
     let out = armarl(&["config", "--config", path.to_str().unwrap()]);
     assert!(
@@ -139,4 +149,6 @@ fn the_learnable_movement_keys_print_in_both_presets_and_are_read_from_a_file() 
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("observe_estimate = false"), "{text}");
     assert!(text.contains("movement = \"straight\""), "{text}");
+    assert!(text.contains("port_level_start_weight = 0.0"), "{text}");
+    assert!(text.contains("shaping = \"delivered\""), "{text}");
 }

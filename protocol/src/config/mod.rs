@@ -844,10 +844,19 @@ mod tests {
         assert!(message.contains("`straight`"), "{message}");
         let c = RunConfig::from_toml_str("[learning]\nmovement = \"straight\"\n").unwrap();
         assert_eq!(c.learning.movement, MovementMode::Straight);
+        let c = RunConfig::from_toml_str("[reward]\nshaping = \"delivered\"\n").unwrap();
+        assert_eq!(c.reward.shaping, Shaping::Delivered);
+        let v = violations("[learning]\nport_level_start_weight = -1.0\n");
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].key, "learning.port_level_start_weight");
+        let v = violations("[learning]\nport_level_start_db = nan\n");
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].key, "learning.port_level_start_db");
         // The paper's reward and state: no geometry term, no estimate.
         let p = RunConfig::paper_preset();
         assert_eq!(p.reward.shaping, Shaping::None);
         assert!(!p.learning.observe_estimate);
+        assert!(!p.learning.port_level);
     }
 
     #[test]
