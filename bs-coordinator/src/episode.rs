@@ -402,12 +402,9 @@ mod tests {
         assert!((0..6).all(|t| off.term(t, predicted[t]) == 0.0));
     }
 
-    #[test]
-    fn the_delivered_shaping_charges_a_drowned_report_and_a_lost_slot() {
-        // Exact ranges, so ξ = 0 and only the shaping term differs between the slots.
-        let mut c = RunConfig::default_preset();
-        c.reward.shaping = ShapingKind::Delivered;
-        c.reward.shaping_scale_m2 = 10.0;
+    /// A slot at the config's starting positions with exact ranges (σ 2 m) to a target at
+    /// (500, 600, 500), and a world geometry of made-up values.
+    fn exact_slot(c: &RunConfig) -> (Vec3, Vec3, Vec<RangeReport>, SlotGeometry) {
         let truth = Vec3::new(500.0, 600.0, 500.0);
         let active = Vec3::from(c.geometry.active_start);
         let reports: Vec<RangeReport> = c
@@ -431,6 +428,16 @@ mod tests {
             shannon_bps_hz: 1.5,
             cellular_bps_hz: 0.6,
         };
+        (truth, active, reports, geometry)
+    }
+
+    #[test]
+    fn the_delivered_shaping_charges_a_drowned_report_and_a_lost_slot() {
+        // Exact ranges, so ξ = 0 and only the shaping term differs between the slots.
+        let mut c = RunConfig::default_preset();
+        c.reward.shaping = ShapingKind::Delivered;
+        c.reward.shaping_scale_m2 = 10.0;
+        let (truth, active, reports, geometry) = exact_slot(&c);
         let mut s = EpisodeScore::new(&c, truth);
         for n in [4usize, 3, 2] {
             s.slot(&SlotFacts {
@@ -525,29 +532,7 @@ mod tests {
     fn diagnostics_split_the_mse_by_the_reports_that_arrived() {
         let c = RunConfig::default_preset();
         let mut s = EpisodeScore::new(&c, Vec3::new(500.0, 600.0, 500.0));
-        let truth = Vec3::new(500.0, 600.0, 500.0);
-        let active = Vec3::from(c.geometry.active_start);
-        let reports: Vec<RangeReport> = c
-            .geometry
-            .passive_start
-            .iter()
-            .map(|p| {
-                let q = Vec3::from(*p);
-                RangeReport {
-                    position: q,
-                    range_m: (truth - active).norm() + (truth - q).norm(),
-                    sigma_m: 2.0,
-                }
-            })
-            .collect();
-        let geometry = SlotGeometry {
-            predicted_mse_m2: Some(10.0),
-            active_to_target_m: 300.0,
-            passive_to_target_m: 200.0,
-            passive_to_bs_m: 900.0,
-            shannon_bps_hz: 1.5,
-            cellular_bps_hz: 0.6,
-        };
+        let (truth, active, reports, geometry) = exact_slot(&c);
         for n in [4usize, 3, 1] {
             s.slot(&SlotFacts {
                 active,
