@@ -104,6 +104,34 @@ fn csv_row<'a>(csv: &'a str, first: &str) -> Vec<&'a str> {
         .split_off(1)
 }
 
+/// Every value of `metrics.csv` is finite, but the MSE of a class of slots (4+, 3, 2 or
+/// fewer reports) that no slot fell in, which is NaN: an empty class has no mean.
+fn assert_finite_metrics(metrics: &str) {
+    let mut lines = metrics.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let classes = [
+        ("mse_4plus_m2", "share_4plus"),
+        ("mse_3_m2", "share_3"),
+        ("mse_2minus_m2", "share_2minus"),
+    ];
+    for line in lines {
+        let v: Vec<&str> = line.split(',').collect();
+        for (i, value) in v.iter().enumerate() {
+            let x: f64 = value
+                .parse()
+                .unwrap_or_else(|_| panic!("{value} in\n{metrics}"));
+            if x.is_finite() {
+                continue;
+            }
+            let empty = classes
+                .iter()
+                .any(|(mse, share)| i == column(mse) && x.is_nan() && v[column(share)] == "0");
+            assert!(empty, "{} = {value} in\n{metrics}", header[i]);
+        }
+    }
+}
+
 /// A service's messages and header, payload and total bytes in `comm.csv`.
 pub(crate) fn comm_counts(comm: &str, service: &str) -> Vec<u64> {
     csv_row(comm, service)[2..6]
@@ -382,7 +410,7 @@ fn the_split_at_bf16_and_int8_sends_the_bytes_of_its_precision_and_learns_on() {
         assert!(expected.contains(&ratio), "{name}: {ratio}");
         // The run learns on the rounded values: finite, and not the f32 run's numbers.
         let m = metrics(&run);
-        assert!(!m.contains("NaN") && !m.contains("inf"), "{m}");
+        assert_finite_metrics(&m);
         assert_ne!(m, metrics(&f32_run), "{name}");
         // The same episodes and updates.
         assert_eq!(csv_row(&m, "1")[..2], csv_row(&metrics(&f32_run), "1")[..2]);
