@@ -9,8 +9,7 @@ use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
 
 use armarl_sim_world::StepError;
-use armarl_sim_world::geometry::predicted_mse;
-use armarl_sim_world::planner::{LOST_SLOT_MSE_M2, Planner, PlannerOptions};
+use armarl_sim_world::planner::{Planner, PlannerOptions, reports_mse};
 use armarl_sim_world::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
 use armarl_sim_world::world::WorldConfigError;
 
@@ -72,14 +71,11 @@ impl EpisodeScore {
         let xi = (estimate - f.truth).norm();
         let slot = self.rewards.len();
         let predicted = match self.shaping.kind {
-            ShapingKind::Delivered => Some(
-                predicted_mse(
-                    f.active,
-                    f.delivered.iter().map(|r| (r.position, r.sigma_m)),
-                    f.truth,
-                )
-                .unwrap_or(LOST_SLOT_MSE_M2),
-            ),
+            ShapingKind::Delivered => Some(reports_mse(
+                f.active,
+                f.delivered.iter().map(|r| (r.position, r.sigma_m)),
+                f.truth,
+            )),
             _ => f.geometry.predicted_mse_m2,
         };
         let r = (reward(&self.reward_config, xi, f.violations) + self.shaping.term(slot, predicted))
@@ -369,6 +365,8 @@ pub fn evaluation(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use armarl_sim_world::geometry::predicted_mse;
+    use armarl_sim_world::planner::LOST_SLOT_MSE_M2;
 
     #[test]
     fn shaping_terms_telescope_to_zero_over_an_episode() {

@@ -193,12 +193,21 @@ pub fn straight_actions(world: &World) -> Vec<u64> {
 /// [`LOST_SLOT_MSE_M2`] with fewer than three (or a degenerate set): the figure the
 /// planner minimises, measured on what the world actually delivered.
 pub fn delivered_mse(outcome: &SlotOutcome) -> f64 {
-    crate::geometry::predicted_mse(
+    reports_mse(
         outcome.active_position,
         outcome.delivered().map(|r| (r.position, r.sigma_m)),
         outcome.truth,
     )
-    .unwrap_or(LOST_SLOT_MSE_M2)
+}
+
+/// The predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` (m²) at `target` of the reports `(q_k, σ_k)` that
+/// arrived, or [`LOST_SLOT_MSE_M2`] with fewer than three (or a degenerate set).
+pub fn reports_mse(
+    active: Vec3,
+    reports: impl IntoIterator<Item = (Vec3, f64)>,
+    target: Vec3,
+) -> f64 {
+    crate::geometry::predicted_mse(active, reports, target).unwrap_or(LOST_SLOT_MSE_M2)
 }
 
 /// The oracle planner; see the module doc.
