@@ -137,6 +137,12 @@ pub struct LevelStart {
 const LEVEL_PER_CONTRAST: f64 = PORT_CONTRAST_DB / GAIN_SCALE_DB;
 
 impl<T: Real> PortGain<T> {
+    /// The output row of the level term's χ-dependent coefficient `c` (`M+1`, after the
+    /// shared row `M`), when there is a level term.
+    fn level_row(&self, movements: usize) -> Option<usize> {
+        self.beta.as_ref().map(|_| movements + 1)
+    }
+
     /// Port n's level `ℓ_n` in observation row `x`.
     fn level(&self, x: &[T], n: usize) -> T {
         x[self.offset + n] * T::of(LEVEL_PER_CONTRAST) + x[self.offset + self.ports]
@@ -262,7 +268,8 @@ impl<T: Real> QNet<T> {
     /// [`PortGain`]'s `Q_port(n)` for observation row `x`.
     fn add_port_gain(&self, x: &[T], q: &mut [T]) {
         if let (Some(pg), Head::Factorised { movements, ports }) = (&self.port_gain, self.head) {
-            let (shared, level) = (q[movements], q[movements + 1]);
+            let shared = q[movements];
+            let level = pg.level_row(movements).map_or(T::zero(), |r| q[r]);
             for n in 0..ports {
                 q[movements + n] = shared + pg.skip(x, n, level);
             }
@@ -393,11 +400,7 @@ impl<T: Real> QNet<T> {
             (r, Some(p)) => {
                 let skip = match (&self.port_gain, self.head) {
                     (Some(pg), Head::Factorised { movements, .. }) => {
-                        let c = if pg.beta.is_some() {
-                            row(movements + 1)
-                        } else {
-                            T::zero()
-                        };
+                        let c = pg.level_row(movements).map_or(T::zero(), row);
                         pg.skip(x, p - movements, c)
                     }
                     _ => T::zero(),
@@ -430,10 +433,10 @@ impl<T: Real> QNet<T> {
                 let x = &u.x[r * self.obs_dim..(r + 1) * self.obs_dim];
                 let n = p - movements;
                 pg.alpha.grad[0] += g * x[pg.offset + n];
-                let l = pg.level(x, n);
-                if let Some(beta) = &mut pg.beta {
+                let (l, row) = (pg.level(x, n), pg.level_row(movements));
+                if let (Some(row), Some(beta)) = (row, &mut pg.beta) {
                     beta.grad[0] += g * l * l;
-                    level_row = Some((movements + 1, g * l));
+                    level_row = Some((row, g * l));
                 }
             }
             let a2 = a2.map(|p| self.port_source(p));
