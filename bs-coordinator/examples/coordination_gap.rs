@@ -84,9 +84,12 @@ fn play(
     for id in final_ids(c) {
         let episode = play_joint(c, params, id, |world: &World, estimate| {
             let st = world.state();
-            let joint_plan = joint.plan(world);
+            // Each plan only where it is used: a plan is a pure function of the world and
+            // the planner's seed, so skipping one changes no other.
+            let joint_plan = (movement == Movement::Joint || matches!(rule, Ports::Joint))
+                .then(|| joint.plan(world));
             let own_plan = (movement == Movement::Own).then(|| own.plan(world));
-            let obs = world.observations();
+            let obs = (movement == Movement::Heuristic).then(|| world.observations());
             let weakest = st
                 .channels
                 .iter()
@@ -97,9 +100,12 @@ fn play(
                     let decode = |a: u64| space.decode(k, a).expect("a reference's action");
                     let moved = match movement {
                         Movement::Straight => None,
-                        Movement::Heuristic => Some(decode(heuristic[k].act(&obs[k], estimate))),
+                        Movement::Heuristic => {
+                            let o = &obs.as_ref().expect("observed for the heuristic")[k];
+                            Some(decode(heuristic[k].act(o, estimate)))
+                        }
                         Movement::Own => own_plan.as_ref().map(|p| decode(p[k])),
-                        Movement::Joint => Some(decode(joint_plan[k])),
+                        Movement::Joint => joint_plan.as_ref().map(|p| decode(p[k])),
                     };
                     let (heading_change, climb) =
                         moved.map_or((level_h, level_c), |a| (a.heading_change, a.climb));
@@ -107,7 +113,10 @@ fn play(
                         let ch = &st.channels[k - 1];
                         match rule {
                             Ports::Strongest => ch.best_port(),
-                            Ports::Joint => decode(joint_plan[k]).port.expect("a passive port"),
+                            Ports::Joint => {
+                                let plan = joint_plan.as_ref().expect("planned for its ports");
+                                decode(plan[k]).port.expect("a passive port")
+                            }
                             Ports::AboveWeakest(db) => nearest(ch, weakest + db),
                             Ports::Fixed(db) => nearest(ch, db),
                             Ports::OnlyAt(j, db) if j == k => nearest(ch, db),
