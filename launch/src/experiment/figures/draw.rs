@@ -186,6 +186,11 @@ impl Figure for ExperimentFigure<'_> {
             .configure_mesh()
             .x_desc(self.x_label())
             .y_desc(format!("{} (log scale)", spec.y_label))
+            // The log axis' minor lines crowd into a grey band below a decade the range
+            // does not reach; the labelled lines are grid enough.
+            .y_max_light_lines(0)
+            // `10`, not `10.0`: epochs, ports and speeds are whole; uncertainty keeps `0.1`.
+            .x_label_formatter(&|x| format!("{}", (x * 1e6).round() / 1e6))
             .y_label_formatter(&|y| {
                 if *y >= 1e4 {
                     format!("{y:.0e}")
