@@ -20,6 +20,11 @@
 //! `cargo run --release -p armarl-bs-coordinator --example coordination_gap -- [CONFIG]
 //! [--seed S] [--equilibria]`
 
+// Of the tests' glue this example takes only the argument reader.
+#[allow(dead_code)]
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use armarl_bs_coordinator::episode::{Totals, final_ids, play_joint, score};
 use armarl_protocol::RunConfig;
 use armarl_sim_world::link::SlotChannel;
@@ -139,22 +144,11 @@ fn play(
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut args = std::env::args().skip(1);
-    let (mut file, mut seed, mut equilibria) = (None, None, false);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--seed" => seed = Some(args.next().ok_or("--seed needs a value")?.parse()?),
-            "--equilibria" => equilibria = true,
-            _ => file = Some(a),
-        }
-    }
-    let mut c = match file {
-        Some(f) => RunConfig::load(std::path::Path::new(&f))?,
-        None => RunConfig::default_preset(),
-    };
-    if let Some(s) = seed {
-        c.seeds.seed = s;
-    }
+    let mut equilibria = false;
+    let c = common::config_from_args(|a, _| {
+        equilibria |= a == "--equilibria";
+        Ok(a == "--equilibria")
+    })?;
     let params = WorldParams::new(&c).map_err(|e| format!("{e:?}"))?;
     println!(
         "{} final episodes, seed {}",

@@ -21,28 +21,19 @@ use armarl_agents::{Agent, AgentConfig};
 use armarl_bs_coordinator::episode::play;
 use armarl_bs_coordinator::learner::{AgentBatch, BsConfig, BsLearner};
 use armarl_nn::Module;
-use armarl_protocol::RunConfig;
 use armarl_protocol::config::Split;
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::WorldParams;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut args = std::env::args().skip(1);
-    let (mut file, mut seed, mut every) = (None, None, 25u64);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--seed" => seed = Some(args.next().ok_or("--seed needs a value")?.parse()?),
-            "--every" => every = args.next().ok_or("--every needs a value")?.parse()?,
-            _ => file = Some(a),
+    let mut every = 25u64;
+    let mut c = common::config_from_args(|a, args| {
+        if a == "--every" {
+            every = args.next().ok_or("--every needs a value")?.parse()?;
+            return Ok(true);
         }
-    }
-    let mut c = match file {
-        Some(f) => RunConfig::load(std::path::Path::new(&f))?,
-        None => RunConfig::default_preset(),
-    };
-    if let Some(s) = seed {
-        c.seeds.seed = s;
-    }
+        Ok(false)
+    })?;
     c.learning.split = Split::Acting;
     c.validate().map_err(|v| format!("{v:?}"))?;
     let every = every.max(1);

@@ -37,3 +37,37 @@ pub fn observe(
         o
     }
 }
+
+/// An example's config from its arguments: `[CONFIG] [--seed S]`, the default preset
+/// without a file; `flag` takes every other `--` argument (and any value after it from the
+/// iterator) and says whether it knew it.
+// Only the examples read arguments.
+#[allow(dead_code)]
+pub fn config_from_args(
+    mut flag: impl FnMut(
+        &str,
+        &mut dyn Iterator<Item = String>,
+    ) -> Result<bool, Box<dyn std::error::Error>>,
+) -> Result<armarl_protocol::RunConfig, Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let (mut file, mut seed) = (None, None);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--seed" => seed = Some(args.next().ok_or("--seed needs a value")?.parse()?),
+            _ if a.starts_with("--") => {
+                if !flag(&a, &mut args)? {
+                    return Err(format!("unknown option {a}").into());
+                }
+            }
+            _ => file = Some(a),
+        }
+    }
+    let mut c = match file {
+        Some(f) => armarl_protocol::RunConfig::load(std::path::Path::new(&f))?,
+        None => armarl_protocol::RunConfig::default_preset(),
+    };
+    if let Some(s) = seed {
+        c.seeds.seed = s;
+    }
+    Ok(c)
+}
