@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use anyhow::anyhow;
 use plotters::coord::Shift;
+use plotters::coord::combinators::WithKeyPoints;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
@@ -24,7 +25,8 @@ type Points = Vec<(f64, f64, f64, f64)>;
 /// A point's reference lines: `(series, x, the LINES' values)`.
 type RefPoint = (usize, f64, [f64; 4]);
 
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, LogCoord<f64>>>;
+type Chart<'a, DB> =
+    ChartContext<'a, DB, Cartesian2d<RangedCoordf64, WithKeyPoints<LogCoord<f64>>>>;
 
 /// The reference policies in [`super::LINES`] order: legend name and dash length (px).
 const REFERENCE_STYLE: [(&str, u32); 4] = [
@@ -180,15 +182,22 @@ impl Figure for ExperimentFigure<'_> {
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(65)
-            .build_cartesian_2d(axes.x_min..axes.x_max, (axes.y_min..axes.y_max).log_scale())
+            .build_cartesian_2d(
+                axes.x_min..axes.x_max,
+                (axes.y_min..axes.y_max)
+                    .log_scale()
+                    .with_key_points(log_ticks(axes.y_min, axes.y_max, &[1.0, 2.0, 5.0]))
+                    .with_light_points(log_ticks(
+                        axes.y_min,
+                        axes.y_max,
+                        &[3.0, 4.0, 6.0, 7.0, 8.0, 9.0],
+                    )),
+            )
             .map_err(err)?;
         chart
             .configure_mesh()
             .x_desc(self.x_label())
             .y_desc(format!("{} (log scale)", spec.y_label))
-            // The log axis' minor lines crowd into a grey band below a decade the range
-            // does not reach; the labelled lines are grid enough.
-            .y_max_light_lines(0)
             // `10`, not `10.0`: epochs, ports and speeds are whole; uncertainty keeps `0.1`.
             .x_label_formatter(&|x| format!("{}", (x * 1e6).round() / 1e6))
             .y_label_formatter(&|y| {
@@ -216,6 +225,30 @@ impl Figure for ExperimentFigure<'_> {
         draw_legend(&mut chart, legend).map_err(err)?;
         area.present().map_err(err)?;
         Ok(())
+    }
+}
+
+/// The points `m·10^k` (`m` from `mantissas`) inside `[lo, hi]`: a log axis' lines at
+/// 1-2-5 (labelled) and the other digits (light), one of each per decade, where the plotting
+/// library's own light lines crowd into a grey band below a decade the range does not reach.
+/// A range within one decade gets a line at every digit, so that it has more than one.
+fn log_ticks(lo: f64, hi: f64, mantissas: &[f64]) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return Vec::new();
+    }
+    let in_range = |ms: &[f64]| -> Vec<f64> {
+        let (first, last) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        (first..=last)
+            .flat_map(|k| ms.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let ticks = in_range(mantissas);
+    let narrow = hi / lo < 10.0 && mantissas.contains(&1.0);
+    if narrow && ticks.len() < 3 {
+        in_range(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    } else {
+        ticks
     }
 }
 
@@ -344,4 +377,33 @@ fn draw_reference<DB: DrawingBackend>(
             .legend(move |(x, y)| dashed_legend((x, y), dash, gap, BLACK.to_rgba()));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_ticks;
+
+    #[test]
+    fn a_log_axis_is_labelled_at_1_2_5_of_every_decade_it_spans() {
+        assert_eq!(
+            log_ticks(6.0, 450.0, &[1.0, 2.0, 5.0]),
+            vec![10.0, 20.0, 50.0, 100.0, 200.0]
+        );
+        // The light lines: one per other digit, never a run of them between two labels.
+        let light = log_ticks(6.0, 450.0, &[3.0, 4.0, 6.0, 7.0, 8.0, 9.0]);
+        assert_eq!(
+            light.iter().filter(|v| (80.0..=110.0).contains(*v)).count(),
+            2
+        );
+    }
+
+    #[test]
+    fn a_range_within_a_decade_gets_a_label_at_every_digit() {
+        assert_eq!(
+            log_ticks(11.0, 45.0, &[1.0, 2.0, 5.0]),
+            vec![20.0, 30.0, 40.0]
+        );
+        assert!(log_ticks(0.0, 45.0, &[1.0]).is_empty());
+        assert!(log_ticks(f64::NAN, 45.0, &[1.0]).is_empty());
+    }
 }
