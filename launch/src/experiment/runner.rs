@@ -142,7 +142,7 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
     match spec.kind {
         Kind::Traffic => super::traffic::write(&spec, &name, &points, &dir)?,
         Kind::Curve | Kind::Sweep => {
-            let stats = super::figures::aggregate(&spec, &points, &dir)?;
+            let stats = super::figures::aggregate(&spec, &points, &dir, options.jobs)?;
             super::figures::write_all(&spec, &name, &dir, &stats)?;
         }
     }

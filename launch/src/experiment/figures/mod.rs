@@ -127,33 +127,31 @@ fn evaluate(spec: &Spec, p: &Point, r: Reference) -> anyhow::Result<Evaluated> {
 
 /// The references of `p`'s `(series, x)` with `p`'s own oracle; [`aggregate`] replaces the
 /// oracle by the mean over the point's seeds.
-fn references(spec: &Spec, p: &Point, oracle: Evaluated) -> anyhow::Result<References> {
+fn references(
+    p: &Point,
+    metric_is_mse: bool,
+    evaluated: impl Fn(Reference) -> Evaluated,
+) -> References {
+    let oracle = evaluated(Reference::Oracle);
     let mut values = [f64::NAN; 4];
     let mut lines = [f64::NAN; 4];
     let mut straight_mse = f64::NAN;
     for ((v, line), r) in values.iter_mut().zip(lines.iter_mut()).zip(LINES) {
-        let e = match r {
-            Reference::Oracle => oracle,
-            _ => evaluate(spec, p, r)?,
-        };
+        let e = evaluated(r);
         (*v, *line) = (e.value, e.line);
         if r == Reference::Straight {
             straight_mse = e.mse;
         }
     }
     let floor = floor_mse(&p.config).unwrap_or(f64::NAN);
-    Ok(References {
+    References {
         values,
         lines,
         straight_mse,
         oracle_mse: oracle.mse,
         // An error in metres: Theorem 1's error, the root of its MSE.
-        floor: if spec.metric == "mse_m2" {
-            floor
-        } else {
-            floor.sqrt()
-        },
-    })
+        floor: if metric_is_mse { floor } else { floor.sqrt() },
+    }
 }
 
 /// The busiest agent's cumulative uplink (MB) by the end of each epoch of the finished run
@@ -190,17 +188,88 @@ fn in_metric(spec: &Spec, mse: f64, mean_error: f64) -> f64 {
     }
 }
 
-/// Reads every finished run of the spec.
-pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<Stats> {
+/// Every reference evaluation [`aggregate`] needs, on `jobs` threads: each point's oracle
+/// (the score's one is each seed's own), and the other lines at the first point of each
+/// `(series, x)`. An evaluation draws only from its own config's seeds, so the threads
+/// change no number; `evaluated[i]` holds point `i`'s.
+fn evaluate_all(
+    spec: &Spec,
+    points: &[Point],
+    jobs: usize,
+) -> anyhow::Result<Vec<BTreeMap<usize, Evaluated>>> {
+    let mut first = std::collections::BTreeSet::new();
+    let work: Vec<(usize, usize)> = points
+        .iter()
+        .enumerate()
+        .flat_map(|(i, p)| {
+            let all = first.insert((p.series, p.x));
+            LINES
+                .iter()
+                .enumerate()
+                .filter(move |(_, r)| all || **r == Reference::Oracle)
+                .map(move |(l, _)| (i, l))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    eprintln!(
+        "evaluating the reference policies at {} points ({} evaluations, {jobs} thread(s))",
+        points.len(),
+        work.len()
+    );
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: Vec<anyhow::Result<Vec<(usize, Evaluated)>>> = std::thread::scope(|scope| {
+        let threads: Vec<_> = (0..jobs.max(1))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut out = Vec::new();
+                    loop {
+                        let w = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&(i, l)) = work.get(w) else {
+                            return Ok(out);
+                        };
+                        out.push((w, evaluate(spec, &points[i], LINES[l])?));
+                    }
+                })
+            })
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| {
+                t.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a reference evaluation panicked")))
+            })
+            .collect()
+    });
+    let mut evaluated = vec![BTreeMap::new(); points.len()];
+    for part in done {
+        for (w, e) in part? {
+            let (i, l) = work[w];
+            evaluated[i].insert(l, e);
+        }
+    }
+    Ok(evaluated)
+}
+
+/// Reads every finished run of the spec; evaluates the references on `jobs` threads.
+pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path, jobs: usize) -> anyhow::Result<Stats> {
     let mut stats = Stats::default();
     let mut curves: Vec<((usize, usize), f64)> = Vec::new();
     let mut oracles: BTreeMap<(usize, Option<usize>), Vec<Evaluated>> = BTreeMap::new();
-    for p in points {
+    let evaluated = evaluate_all(spec, points, jobs)?;
+    let oracle_at = LINES
+        .iter()
+        .position(|&r| r == Reference::Oracle)
+        .expect("the oracle is drawn");
+    for (p, at) in points.iter().zip(&evaluated) {
         let key = (p.series, p.x);
-        let oracle = evaluate(spec, p, Reference::Oracle)?;
+        let oracle = at[&oracle_at];
         oracles.entry(key).or_default().push(oracle);
         if let std::collections::btree_map::Entry::Vacant(e) = stats.references.entry(key) {
-            e.insert(references(spec, p, oracle)?);
+            let line = |r| {
+                let l = LINES.iter().position(|&x| x == r).expect("a drawn line");
+                at[&l]
+            };
+            e.insert(references(p, spec.metric == "mse_m2", line));
         }
         let run = dir.join(&p.hash);
         let metrics = run.join(armarl_protocol::run_dir::METRICS);
@@ -232,10 +301,6 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path) -> anyhow::Result<St
             );
         }
     }
-    let oracle_at = LINES
-        .iter()
-        .position(|&r| r == Reference::Oracle)
-        .expect("the oracle is drawn");
     for (key, seeds) in oracles {
         let mean = |f: fn(&Evaluated) -> f64| seeds.iter().map(f).sum::<f64>() / seeds.len() as f64;
         if let Some(r) = stats.references.get_mut(&key) {
