@@ -108,8 +108,14 @@ impl ExperimentFigure<'_> {
                 .chain(refs.iter().flat_map(|r| r.2))
                 .filter(positive)
         };
-        let y_max = all().fold(1e-9, f64::max) * 1.5;
-        let y_min = all().fold(f64::INFINITY, f64::min).min(y_max / 10.0) * 0.7;
+        let top = all().fold(1e-9, f64::max) * 1.3;
+        let y_min = all().fold(f64::INFINITY, f64::min).min(top / 10.0) * 0.7;
+        // Room above every line for the legend in the upper right: its rows' share of the
+        // plot's height (about 15 px a row of about 430), as decades of the log axis. A
+        // legend in a corner the data reach would hide the points there.
+        let rows = lines.len() + REFERENCE_STYLE.len();
+        let share = ((rows as f64 * 15.0 + 20.0) / 430.0).min(0.6);
+        let y_max = top * 10f64.powf(share * (top / y_min).log10() / (1.0 - share));
         let (x_min, x_max) = match spec.kind {
             Kind::Curve => {
                 let end = lines
@@ -217,12 +223,8 @@ impl Figure for ExperimentFigure<'_> {
         for pick in 0..REFERENCE_STYLE.len() {
             draw_reference(&mut chart, spec, &refs, pick, axes).map_err(err)?;
         }
-        // Sweeps rise to the right; the space under them is empty on the log axis.
-        let legend = match spec.kind {
-            Kind::Curve => SeriesLabelPosition::UpperRight,
-            Kind::Sweep | Kind::Traffic => SeriesLabelPosition::LowerRight,
-        };
-        draw_legend(&mut chart, legend).map_err(err)?;
+        // The axes leave room for it above the data.
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(err)?;
         area.present().map_err(err)?;
         Ok(())
     }
