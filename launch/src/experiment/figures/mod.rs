@@ -21,7 +21,7 @@ mod tables;
 
 pub use tables::write_all;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use crate::plot::metrics_column;
@@ -127,11 +127,7 @@ fn evaluate(spec: &Spec, p: &Point, r: Reference) -> anyhow::Result<Evaluated> {
 
 /// The references of `p`'s `(series, x)` with `p`'s own oracle; [`aggregate`] replaces the
 /// oracle by the mean over the point's seeds.
-fn references(
-    p: &Point,
-    metric_is_mse: bool,
-    evaluated: impl Fn(Reference) -> Evaluated,
-) -> References {
+fn references(spec: &Spec, p: &Point, evaluated: impl Fn(Reference) -> Evaluated) -> References {
     let oracle = evaluated(Reference::Oracle);
     let mut values = [f64::NAN; 4];
     let mut lines = [f64::NAN; 4];
@@ -150,7 +146,11 @@ fn references(
         straight_mse,
         oracle_mse: oracle.mse,
         // An error in metres: Theorem 1's error, the root of its MSE.
-        floor: if metric_is_mse { floor } else { floor.sqrt() },
+        floor: if spec.metric == "mse_m2" {
+            floor
+        } else {
+            floor.sqrt()
+        },
     }
 }
 
@@ -196,19 +196,17 @@ fn evaluate_all(
     spec: &Spec,
     points: &[Point],
     jobs: usize,
-) -> anyhow::Result<Vec<BTreeMap<usize, Evaluated>>> {
+) -> anyhow::Result<Vec<HashMap<Reference, Evaluated>>> {
     let mut first = std::collections::BTreeSet::new();
-    let work: Vec<(usize, usize)> = points
+    let work: Vec<(usize, Reference)> = points
         .iter()
         .enumerate()
         .flat_map(|(i, p)| {
             let all = first.insert((p.series, p.x));
             LINES
-                .iter()
-                .enumerate()
-                .filter(move |(_, r)| all || **r == Reference::Oracle)
-                .map(move |(l, _)| (i, l))
-                .collect::<Vec<_>>()
+                .into_iter()
+                .filter(move |&r| all || r == Reference::Oracle)
+                .map(move |r| (i, r))
         })
         .collect();
     eprintln!(
@@ -224,10 +222,10 @@ fn evaluate_all(
                     let mut out = Vec::new();
                     loop {
                         let w = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(&(i, l)) = work.get(w) else {
+                        let Some(&(i, r)) = work.get(w) else {
                             return Ok(out);
                         };
-                        out.push((w, evaluate(spec, &points[i], LINES[l])?));
+                        out.push((w, evaluate(spec, &points[i], r)?));
                     }
                 })
             })
@@ -240,11 +238,11 @@ fn evaluate_all(
             })
             .collect()
     });
-    let mut evaluated = vec![BTreeMap::new(); points.len()];
+    let mut evaluated = vec![HashMap::new(); points.len()];
     for part in done {
         for (w, e) in part? {
-            let (i, l) = work[w];
-            evaluated[i].insert(l, e);
+            let (i, r) = work[w];
+            evaluated[i].insert(r, e);
         }
     }
     Ok(evaluated)
@@ -256,20 +254,12 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path, jobs: usize) -> anyh
     let mut curves: Vec<((usize, usize), f64)> = Vec::new();
     let mut oracles: BTreeMap<(usize, Option<usize>), Vec<Evaluated>> = BTreeMap::new();
     let evaluated = evaluate_all(spec, points, jobs)?;
-    let oracle_at = LINES
-        .iter()
-        .position(|&r| r == Reference::Oracle)
-        .expect("the oracle is drawn");
     for (p, at) in points.iter().zip(&evaluated) {
         let key = (p.series, p.x);
-        let oracle = at[&oracle_at];
+        let oracle = at[&Reference::Oracle];
         oracles.entry(key).or_default().push(oracle);
         if let std::collections::btree_map::Entry::Vacant(e) = stats.references.entry(key) {
-            let line = |r| {
-                let l = LINES.iter().position(|&x| x == r).expect("a drawn line");
-                at[&l]
-            };
-            e.insert(references(p, spec.metric == "mse_m2", line));
+            e.insert(references(spec, p, |r| at[&r]));
         }
         let run = dir.join(&p.hash);
         let metrics = run.join(armarl_protocol::run_dir::METRICS);
@@ -301,6 +291,10 @@ pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path, jobs: usize) -> anyh
             );
         }
     }
+    let oracle_at = LINES
+        .iter()
+        .position(|&r| r == Reference::Oracle)
+        .expect("the oracle is drawn");
     for (key, seeds) in oracles {
         let mean = |f: fn(&Evaluated) -> f64| seeds.iter().map(f).sum::<f64>() / seeds.len() as f64;
         if let Some(r) = stats.references.get_mut(&key) {
