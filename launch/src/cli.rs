@@ -277,7 +277,8 @@ pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<RunConfig> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {
     Success,
-    /// A role process stopped by a signal before the run was done ([`crate::STOPPED_EXIT`]).
+    /// A role process, or an experiment, stopped by a signal before it was done
+    /// ([`crate::STOPPED_EXIT`]).
     Stopped,
     /// A role process that failed on its input, already reported on stderr and in its log
     /// ([`crate::FATAL_EXIT`]): the launcher does not restart it.
@@ -324,7 +325,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
             }
         }
         Command::Train(args) => train(args)?,
-        Command::Experiment(args) => experiment(args)?,
+        Command::Experiment(args) => return experiment(args),
         Command::Swap {
             run_dir,
             agent,
@@ -460,7 +461,7 @@ fn print_outcome(outcome: &crate::train::TrainOutcome, episodes: usize) {
 }
 
 /// `armarl experiment`: a figure's every run, then its aggregate, figure and claims.
-fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
+fn experiment(args: ExperimentArgs) -> anyhow::Result<Exit> {
     let ExperimentArgs {
         name,
         seeds,
@@ -477,19 +478,36 @@ fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
     let outcome = crate::experiment::run(&crate::experiment::ExperimentOptions {
         spec_path,
         results,
-        work,
+        work: work.clone(),
         seeds,
         epochs,
         jobs,
     })?;
-    println!(
-        "{}: {} runs trained, {} reused; {} and the figure are in {}",
-        name,
-        outcome.ran,
-        outcome.reused,
-        outcome.tables,
-        outcome.dir.display()
-    );
+    if let Some(stopped) = &outcome.stopped {
+        let interrupted = if stopped.interrupted.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; {} interrupted, their finished epochs kept under {}:\n  {}",
+                stopped.interrupted.len(),
+                work.display(),
+                stopped.interrupted.join("\n  ")
+            )
+        };
+        eprintln!(
+            "{name}: stopped by {}: {} runs trained and kept, {} reused, {} not started{interrupted}\nno table was made; the same command continues the sweep",
+            stopped.signal, outcome.ran, outcome.reused, stopped.not_started
+        );
+    } else {
+        println!(
+            "{}: {} runs trained, {} reused; {} and the figure are in {}",
+            name,
+            outcome.ran,
+            outcome.reused,
+            outcome.tables,
+            outcome.dir.display()
+        );
+    }
     if !outcome.failed.is_empty() {
         anyhow::bail!(
             "{} runs failed (the others are kept; run the command again to retry them):\n{}",
@@ -497,7 +515,11 @@ fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
             outcome.failed.join("\n")
         );
     }
-    Ok(())
+    Ok(if outcome.stopped.is_some() {
+        Exit::Stopped
+    } else {
+        Exit::Success
+    })
 }
 
 /// A fault-injection flag's `AGENT:UPDATE`.

@@ -11,6 +11,24 @@ use anyhow::{Context, bail};
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{Ipc, census, nodes};
 
+/// For `pre_exec`: the child gets `signal` when the thread that started it ends, however
+/// the process ends; if the starter was gone before the child could ask, the child exits at
+/// once with [`crate::STOPPED_EXIT`]. It makes only async-signal-safe calls (prctl, getppid,
+/// _exit), as the code between fork and exec must.
+pub fn parent_death(signal: i32) -> impl FnMut() -> std::io::Result<()> + Send + Sync + 'static {
+    let parent = std::process::id() as i32;
+    move || {
+        // SAFETY: async-signal-safe calls with plain integer arguments.
+        unsafe {
+            libc::prctl(libc::PR_SET_PDEATHSIG, signal);
+            if libc::getppid() != parent {
+                libc::_exit(crate::STOPPED_EXIT);
+            }
+        }
+        Ok(())
+    }
+}
+
 /// An exclusive `flock` on `<run dir>/.lock`, held while the launcher lives.
 #[derive(Debug)]
 pub struct RunLock {

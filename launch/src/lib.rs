@@ -31,11 +31,11 @@ pub mod swap;
 pub mod train;
 pub mod ui;
 
-/// Exit code of a role process stopped by a signal before the run was done.
 /// The log filter when `RUST_LOG` is unset: armarl's own lines at info; Zenoh's (across
 /// hosts) only when they warn, so that a role's log is its own.
 pub const DEFAULT_LOG: &str = "info,zenoh=warn,zenoh_transport=warn";
 
+/// Exit code of a role process, or an experiment, stopped by a signal before it was done.
 pub const STOPPED_EXIT: i32 = 130;
 
 /// Exit code of a role process that failed on its input (refused, a checkpoint or config

@@ -377,3 +377,134 @@ fn a_traffic_experiment_measures_each_update_round_at_the_protocols_sizes() {
         assert!(results.join(format!("tiny-traffic.{ext}")).exists());
     }
 }
+
+/// A signal to `armarl experiment` — here SIGTERM, as a script or a job scheduler sends it,
+/// to a sweep started with SIGINT ignored as a script's background job is — stops it with
+/// nothing lost: the running cluster is interrupted (no `armarl train` is left training,
+/// orphaned), it keeps its finished epochs, no run starts after the signal, no table is made,
+/// and the exit code says "stopped". The same command then continues the interrupted run
+/// from its last epoch, runs the one that did not start, and makes the tables.
+#[test]
+fn a_stopped_sweep_leaves_no_cluster_running_and_continues_where_it_stopped() {
+    let dir = TempDir::new("experiment-stop");
+    let spec = SPEC
+        .replace("kind = \"sweep\"", "kind = \"curve\"")
+        .replace("count = 1", "count = 4")
+        .replace("train_episodes = 4", "train_episodes = 16")
+        .replace("values = [\"ar\", \"vd\"]", "values = [\"ar\"]")
+        .replace(
+            "labels = [\"AR-MARL\", \"VD-MARL\"]",
+            "labels = [\"AR-MARL\"]",
+        );
+    let spec = dir.write("tiny-stop.toml", &spec[..spec.find("[sweep]").unwrap()]);
+    let work = dir.path().join("work");
+    let command = || {
+        let mut c = std::process::Command::new("sh");
+        // `trap '' INT`: SIGINT ignored, as a background job of a script inherits it.
+        c.arg("-c")
+            .arg("trap '' INT; exec \"$0\" \"$@\"")
+            .arg(armarl_bin())
+            .arg("experiment")
+            .arg(&spec)
+            .args(["--jobs", "1", "--results"])
+            .arg(dir.path().join("results"))
+            .arg("--work")
+            .arg(&work);
+        c
+    };
+    let child = command()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("armarl runs");
+    let experiment_pid = child.id();
+    // The first run's first epoch has its checkpoint: stop there.
+    let start = std::time::Instant::now();
+    let first_epoch = || {
+        std::fs::read_dir(work.join("tiny-stop"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .any(|run| {
+                crate::train::read_or_empty(&run.path().join("run").join("metrics.csv"))
+                    .lines()
+                    .count()
+                    >= 2
+            })
+    };
+    while !first_epoch() {
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(120),
+            "no epoch finished"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let trains = trains_under(&work);
+    assert_eq!(trains.len(), 1, "one job, one cluster: {trains:?}");
+    let status = std::process::Command::new("kill")
+        .args(["-TERM", &experiment_pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success());
+    let stopped = crate::train::wait_with_deadline(child, std::time::Duration::from_secs(60));
+    let err = String::from_utf8_lossy(&stopped.stderr);
+    assert_eq!(stopped.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains(
+            "stopped by SIGTERM: 0 runs trained and kept, 0 reused, 1 not started; 1 interrupted"
+        ),
+        "{err}"
+    );
+    assert!(
+        err.contains("AR-MARL, seed 1"),
+        "names the interrupted run: {err}"
+    );
+    assert!(
+        trains_under(&work).is_empty(),
+        "an armarl train outlived the experiment"
+    );
+    let results = dir.path().join("results").join("tiny-stop");
+    assert!(
+        !results.join("aggregate.csv").exists(),
+        "no table on a stop"
+    );
+
+    let again = command().output().expect("armarl runs");
+    ok(&again);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("2 runs, 0 already done, 2 to run (1 continue from their last epoch)"),
+        "{err}"
+    );
+    assert!(results.join("aggregate.csv").exists());
+    let kept: Vec<_> = std::fs::read_dir(&results)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .map(|e| read(&e.path().join("metrics.csv")).lines().count())
+        .collect();
+    assert_eq!(kept, vec![5, 5], "a header and 4 epochs in each kept run");
+    let left = std::fs::read_dir(&work).map(|d| d.count()).unwrap_or(0);
+    assert_eq!(
+        left, 1,
+        "only the experiment's folder is left under the work folder"
+    );
+}
+
+/// The pids of the `armarl train` processes whose command line names a path under `work`.
+fn trains_under(work: &std::path::Path) -> Vec<u32> {
+    let work = work.to_string_lossy().into_owned();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args: Vec<String> = cmdline
+                .split(|&b| b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            args.iter().any(|a| a == "train") && args.iter().any(|a| a.starts_with(&work))
+        })
+        .collect()
+}

@@ -182,19 +182,10 @@ impl Cluster {
         )
         .process_group(0)
         .kill_on_drop(true);
-        let parent = std::process::id() as i32;
-        // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid,
-        // _exit). The role gets SIGTERM when the launcher dies, however it dies, and
-        // exits from its WaitSet; if the launcher died before the prctl, it exits at once.
-        unsafe {
-            cmd.pre_exec(move || {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                if libc::getppid() != parent {
-                    libc::_exit(crate::STOPPED_EXIT);
-                }
-                Ok(())
-            });
-        }
+        // SAFETY: between fork and exec only async-signal-safe calls (`parent_death`). The
+        // role gets SIGTERM when the launcher dies, however it dies, and exits from its
+        // WaitSet; if the launcher died before, it exits at once.
+        unsafe { cmd.pre_exec(crate::housekeeping::parent_death(libc::SIGTERM)) };
         let mut child = cmd
             .spawn()
             .with_context(|| format!("starting {}", role.name()))?;

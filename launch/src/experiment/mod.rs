@@ -11,15 +11,16 @@
 //! Student's t), plotted (PNG and SVG), and the spec's claims are measured.
 //!
 //! Modules: [`spec`] (the spec file and its points), [`runner`] (running the missing runs
-//! and keeping their results), [`stats`] (means and Student-t intervals), [`figures`] (the
-//! tables, the figure and the claims).
+//! and keeping their results), [`stop`] (SIGINT and SIGTERM: no run is lost), [`stats`]
+//! (means and Student-t intervals), [`figures`] (the tables, the figure and the claims).
 
 pub mod figures;
 pub mod runner;
 pub mod spec;
 pub mod stats;
+pub mod stop;
 pub mod traffic;
 
-pub use runner::{ExperimentOptions, ExperimentOutcome, run};
+pub use runner::{ExperimentOptions, ExperimentOutcome, Stopped, run};
 pub use spec::{Kind, Point, Spec, show};
 pub use stats::{Summary, group, t95};

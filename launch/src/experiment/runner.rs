@@ -3,9 +3,10 @@
 //! are made.
 
 use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -14,6 +15,7 @@ use armarl_protocol::run_dir::{KEPT, RunDir};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::spec::{Kind, Point, Spec, config_hash, points, show};
+use super::stop::{Stop, Watcher};
 use crate::ui::{last_lines, say};
 
 /// Whether `dir` holds every file a finished run keeps.
@@ -82,6 +84,18 @@ pub struct ExperimentOutcome {
     pub failed: Vec<String>,
     /// The tables it wrote, as a person reads their names.
     pub tables: &'static str,
+    /// Set when a signal stopped it: then no table was written.
+    pub stopped: Option<Stopped>,
+}
+
+/// What a signal left of an experiment.
+#[derive(Debug, Clone)]
+pub struct Stopped {
+    pub signal: &'static str,
+    /// The runs interrupted while training: their finished epochs stay in the work folder.
+    pub interrupted: Vec<String>,
+    /// The runs that did not start.
+    pub not_started: usize,
 }
 
 /// Runs the missing runs of an experiment, then aggregates, plots and measures claims.
@@ -127,8 +141,12 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
         }
     }
     let total = todo.len();
+    let continuing = todo
+        .iter()
+        .filter(|p| resumable(&work_of(options, &name, p), p).is_some())
+        .count();
     eprintln!(
-        "{name}: {} runs, {} already done{}, {total} to run with {} job(s)",
+        "{name}: {} runs, {} already done{}, {total} to run{} with {} job(s)",
         points.len(),
         points.len() - total,
         if reused > 0 {
@@ -136,26 +154,62 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
         } else {
             String::new()
         },
+        if continuing > 0 {
+            format!(" ({continuing} continue from their last epoch)")
+        } else {
+            String::new()
+        },
         options.jobs
     );
-    let failed = run_all(&spec, &name, options, &dir, todo)?;
-    match spec.kind {
-        Kind::Traffic => super::traffic::write(&spec, &name, &points, &dir)?,
-        Kind::Curve | Kind::Sweep => {
-            let stats = super::figures::aggregate(&spec, &points, &dir, options.jobs)?;
-            super::figures::write_all(&spec, &name, &dir, &stats)?;
-        }
-    }
-    Ok(ExperimentOutcome {
+    let stop = std::sync::Arc::new(Stop::default());
+    let _watcher = Watcher::start(stop.clone())?;
+    let ran = run_all(&spec, &name, options, &dir, todo, &stop)?;
+    let mut outcome = ExperimentOutcome {
         dir,
-        ran: total - failed.len(),
+        ran: ran.kept,
         reused,
-        failed,
+        failed: ran.failed,
         tables: match spec.kind {
             Kind::Traffic => "growth.csv, growth.md",
             Kind::Curve | Kind::Sweep => "aggregate.csv/final.csv, claims.md",
         },
-    })
+        stopped: None,
+    };
+    let stopped = |signal| Stopped {
+        signal,
+        interrupted: ran.interrupted.clone(),
+        not_started: ran.not_started,
+    };
+    if let Some(signal) = stop.asked() {
+        outcome.stopped = Some(stopped(signal));
+        return Ok(outcome);
+    }
+    let dir = &outcome.dir;
+    let made = match spec.kind {
+        Kind::Traffic => super::traffic::write(&spec, &name, &points, dir),
+        Kind::Curve | Kind::Sweep => {
+            super::figures::aggregate(&spec, &points, dir, options.jobs, &stop)
+                .and_then(|stats| super::figures::write_all(&spec, &name, dir, &stats))
+        }
+    };
+    match (made, stop.asked()) {
+        (Err(_), Some(signal)) => outcome.stopped = Some(stopped(signal)),
+        (made, _) => made?,
+    }
+    Ok(outcome)
+}
+
+/// Where point `p` trains.
+fn work_of(options: &ExperimentOptions, name: &str, p: &Point) -> PathBuf {
+    options.work.join(name).join(&p.hash)
+}
+
+/// The run folder of an earlier, unfinished run of `p` in `work` (stopped, or its machine
+/// lost) that has a checkpoint to continue from, with the same config.
+fn resumable(work: &Path, p: &Point) -> Option<PathBuf> {
+    let config = std::fs::read_to_string(work.join("run-config.toml")).ok()?;
+    let run = work.join("run");
+    (config == p.config.to_toml_string() && RunDir::new(&run).latest().exists()).then_some(run)
 }
 
 fn copy_kept(from: &Path, to: &Path) -> anyhow::Result<()> {
@@ -167,16 +221,41 @@ fn copy_kept(from: &Path, to: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `todo` with `jobs` clusters at once; returns the runs that failed.
+/// What [`run_all`] did with its runs.
+struct Ran {
+    kept: usize,
+    failed: Vec<String>,
+    interrupted: Vec<String>,
+    not_started: usize,
+}
+
+/// How one run ended.
+enum RunEnd {
+    /// Finished, its results kept; its final mean error (m).
+    Kept(f64),
+    /// Stopped by a signal; its finished epochs stay in the work folder.
+    Interrupted,
+    /// A stop was asked before it started.
+    NotStarted,
+}
+
+/// Runs `todo` with `jobs` clusters at once, until done or `stop` is asked.
 fn run_all(
     spec: &Spec,
     name: &str,
     options: &ExperimentOptions,
     dir: &Path,
     todo: Vec<Point>,
-) -> anyhow::Result<Vec<String>> {
+    stop: &Stop,
+) -> anyhow::Result<Ran> {
+    let mut ran = Ran {
+        kept: 0,
+        failed: Vec::new(),
+        interrupted: Vec::new(),
+        not_started: 0,
+    };
     if todo.is_empty() {
-        return Ok(Vec::new());
+        return Ok(ran);
     }
     let exe = std::env::current_exe().context("finding the armarl binary")?;
     let bar = ProgressBar::new(todo.len() as u64);
@@ -187,32 +266,43 @@ fn run_all(
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    let queue = Arc::new(Mutex::new(std::collections::VecDeque::from(todo)));
-    let failed = Arc::new(Mutex::new(Vec::new()));
+    let queue = Mutex::new(std::collections::VecDeque::from(todo));
+    let shared = Mutex::new(&mut ran);
     std::thread::scope(|scope| {
         for _ in 0..options.jobs {
-            let (queue, failed, bar, exe) = (queue.clone(), failed.clone(), bar.clone(), &exe);
+            let (queue, shared, bar, exe) = (&queue, &shared, bar.clone(), &exe);
             scope.spawn(move || {
                 loop {
+                    if stop.asked().is_some() {
+                        return;
+                    }
                     let Some(p) = queue.lock().ok().and_then(|mut q| q.pop_front()) else {
                         return;
                     };
                     let what = describe(spec, &p);
                     bar.set_message(what.clone());
                     let started = Instant::now();
-                    match run_one(exe, name, options, dir, &p) {
-                        Ok(final_error) => say(
-                            &bar,
-                            format!(
-                                "{what}: final mean error {final_error:.3} m ({:.0} s)",
-                                started.elapsed().as_secs_f64()
-                            ),
-                        ),
+                    let end = run_one(exe, name, options, dir, &p, stop);
+                    let Ok(mut ran) = shared.lock() else { return };
+                    match end {
+                        Ok(RunEnd::Kept(final_error)) => {
+                            ran.kept += 1;
+                            say(
+                                &bar,
+                                format!(
+                                    "{what}: final mean error {final_error:.3} m ({:.0} s)",
+                                    started.elapsed().as_secs_f64()
+                                ),
+                            );
+                        }
+                        Ok(RunEnd::Interrupted) => {
+                            say(&bar, format!("{what}: interrupted"));
+                            ran.interrupted.push(what);
+                        }
+                        Ok(RunEnd::NotStarted) => ran.not_started += 1,
                         Err(e) => {
                             say(&bar, format!("{what}: FAILED: {e:#}"));
-                            if let Ok(mut f) = failed.lock() {
-                                f.push(format!("{what}: {e:#}"));
-                            }
+                            ran.failed.push(format!("{what}: {e:#}"));
                         }
                     }
                     bar.inc(1);
@@ -221,8 +311,8 @@ fn run_all(
         }
     });
     bar.finish_and_clear();
-    let failed = failed.lock().map(|f| f.clone()).unwrap_or_default();
-    Ok(failed)
+    ran.not_started += queue.lock().map(|q| q.len()).unwrap_or(0);
+    Ok(ran)
 }
 
 fn describe(spec: &Spec, p: &Point) -> String {
@@ -240,21 +330,20 @@ fn run_one(
     options: &ExperimentOptions,
     dir: &Path,
     p: &Point,
-) -> anyhow::Result<f64> {
-    let work = options.work.join(name).join(&p.hash);
+    stop: &Stop,
+) -> anyhow::Result<RunEnd> {
+    let work = work_of(options, name, p);
     let config = work.join("run-config.toml");
-    let text = p.config.to_toml_string();
+    // A run stopped earlier (a signal, a lost machine) continues from its last epoch.
+    let resume = resumable(&work, p);
     let run = work.join("run");
-    // A run interrupted earlier (Ctrl-C, a lost machine) continues from its last epoch.
-    let resume = std::fs::read_to_string(&config).ok().as_deref() == Some(text.as_str())
-        && RunDir::new(&run).latest().exists();
-    if !resume {
+    if resume.is_none() {
         if work.exists() {
             std::fs::remove_dir_all(&work)
                 .with_context(|| format!("clearing {}", work.display()))?;
         }
         std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
-        std::fs::write(&config, &text)?;
+        std::fs::write(&config, p.config.to_toml_string())?;
     }
     let log = work.join("train.log");
     let file = std::fs::OpenOptions::new()
@@ -263,18 +352,23 @@ fn run_one(
         .open(&log)?;
     let mut cmd = Command::new(exe);
     cmd.args(["train", "--quiet"]);
-    if resume {
-        cmd.arg("--resume").arg(&run);
-    } else {
-        cmd.arg("--config").arg(&config).arg("--out").arg(&run);
-    }
-    let status = cmd
-        .stdin(Stdio::null())
+    match &resume {
+        Some(run) => cmd.arg("--resume").arg(run),
+        None => cmd.arg("--config").arg(&config).arg("--out").arg(&run),
+    };
+    cmd.stdin(Stdio::null())
         .stdout(file.try_clone()?)
-        .stderr(file)
-        .status()
-        .context("starting armarl train")?;
+        .stderr(file);
+    // SAFETY: the closure makes only async-signal-safe calls (see `parent_death`).
+    unsafe { cmd.pre_exec(crate::housekeeping::parent_death(libc::SIGINT)) };
+    let Some(child) = stop.spawn(&mut cmd)? else {
+        return Ok(RunEnd::NotStarted);
+    };
+    let status = stop.wait(child).context("waiting for armarl train")?;
     if !status.success() {
+        if stop.asked().is_some() {
+            return Ok(RunEnd::Interrupted);
+        }
         bail!(
             "armarl train {status}; its output is in {}:\n{}",
             log.display(),
@@ -285,7 +379,7 @@ fn run_one(
     copy_kept(&run, &own)?;
     let errors = crate::plot::read_errors(&own)?;
     std::fs::remove_dir_all(&work).with_context(|| format!("removing {}", work.display()))?;
-    Ok(errors.last().map(|e| e.1).unwrap_or(f64::NAN))
+    Ok(RunEnd::Kept(errors.last().map(|e| e.1).unwrap_or(f64::NAN)))
 }
 
 #[cfg(test)]

@@ -31,6 +31,7 @@ use armarl_bs_coordinator::positioning::floor_mse;
 
 use super::spec::{Kind, Point, Spec, XAxis, show};
 use super::stats::{Summary, group};
+use super::stop::Stop;
 
 /// Each point's `(seed, final value)`s, keyed by `(series, x)`.
 pub type Finals = BTreeMap<(usize, Option<usize>), Vec<(u64, f64)>>;
@@ -196,6 +197,7 @@ fn evaluate_all(
     spec: &Spec,
     points: &[Point],
     jobs: usize,
+    stop: &Stop,
 ) -> anyhow::Result<Vec<HashMap<Reference, Evaluated>>> {
     let mut first = std::collections::BTreeSet::new();
     let work: Vec<(usize, Reference)> = points
@@ -225,6 +227,11 @@ fn evaluate_all(
                         let Some(&(i, r)) = work.get(w) else {
                             return Ok(out);
                         };
+                        if let Some(signal) = stop.asked() {
+                            anyhow::bail!(
+                                "stopped by {signal} before the reference evaluations ended"
+                            );
+                        }
                         out.push((w, evaluate(spec, &points[i], r)?));
                     }
                 })
@@ -248,12 +255,19 @@ fn evaluate_all(
     Ok(evaluated)
 }
 
-/// Reads every finished run of the spec; evaluates the references on `jobs` threads.
-pub fn aggregate(spec: &Spec, points: &[Point], dir: &Path, jobs: usize) -> anyhow::Result<Stats> {
+/// Reads every finished run of the spec; evaluates the references on `jobs` threads, until
+/// `stop` is asked.
+pub fn aggregate(
+    spec: &Spec,
+    points: &[Point],
+    dir: &Path,
+    jobs: usize,
+    stop: &Stop,
+) -> anyhow::Result<Stats> {
     let mut stats = Stats::default();
     let mut curves: Vec<((usize, usize), f64)> = Vec::new();
     let mut oracles: BTreeMap<(usize, Option<usize>), Vec<Evaluated>> = BTreeMap::new();
-    let evaluated = evaluate_all(spec, points, jobs)?;
+    let evaluated = evaluate_all(spec, points, jobs, stop)?;
     for (p, at) in points.iter().zip(&evaluated) {
         let key = (p.series, p.x);
         let oracle = at[&Reference::Oracle];
