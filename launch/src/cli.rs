@@ -324,7 +324,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
                 print!("{}", report.text());
             }
         }
-        Command::Train(args) => train(args)?,
+        Command::Train(args) => return train(args),
         Command::Experiment(args) => return experiment(args),
         Command::Swap {
             run_dir,
@@ -365,7 +365,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
 }
 
 /// `armarl train`: one run, or the resumption of one.
-fn train(args: TrainArgs) -> anyhow::Result<()> {
+fn train(args: TrainArgs) -> anyhow::Result<Exit> {
     let (c, out) = train_config(&args)?;
     if let Err(v) = c.validate() {
         let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
@@ -387,7 +387,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|p| crate::hosts::Hosts::load(p, c.uav_count()))
         .transpose()?;
-    let outcome = crate::train::train(crate::train::TrainOptions {
+    let outcome = match crate::train::train(crate::train::TrainOptions {
         in_process: args.in_process,
         hosts,
         quiet: args.quiet,
@@ -396,9 +396,15 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         poison,
         panic,
         ..crate::train::TrainOptions::new(c, out)
-    })?;
+    }) {
+        Err(e) if e.is::<crate::train::Interrupted>() => {
+            eprintln!("{e}");
+            return Ok(Exit::Stopped);
+        }
+        outcome => outcome?,
+    };
     print_outcome(&outcome, episodes);
-    Ok(())
+    Ok(Exit::Success)
 }
 
 /// The config and the run folder of `armarl train`: a resumed run's own, or the file (or

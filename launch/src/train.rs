@@ -117,6 +117,18 @@ fn agent_specs(
         .collect()
 }
 
+/// A run stopped by SIGINT or SIGTERM before it was done; `main` exits with
+/// [`crate::STOPPED_EXIT`].
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "interrupted; the run folder {} holds the epochs that finished (`armarl train --resume {}` continues it)",
+    dir.display(),
+    dir.display()
+)]
+pub struct Interrupted {
+    pub dir: PathBuf,
+}
+
 /// Runs a whole training run; returns when it is done, failed beyond its restart policy,
 /// or was interrupted.
 pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
@@ -167,11 +179,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
         remove_shared_memory(run);
         match end? {
             ClusterEnd::Done => break,
-            ClusterEnd::Interrupted => bail!(
-                "interrupted; the run folder {} holds the epochs that finished (`armarl train --resume {}` continues it)",
-                dir.display(),
-                dir.display()
-            ),
+            ClusterEnd::Interrupted => return Err(Interrupted { dir: dir.clone() }.into()),
             ClusterEnd::Failed {
                 role,
                 why,

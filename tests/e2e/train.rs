@@ -672,8 +672,8 @@ fn ctrl_c_stops_every_process_and_leaves_no_shared_memory() {
     }
     unsafe_sigint(child.id());
     let output = wait_with_deadline(child, Duration::from_secs(60));
-    assert!(!output.status.success());
     let err = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "exits as stopped: {err}");
     assert!(err.contains("interrupted"), "{err}");
     for role in ["bs", "world", "agent-0", "agent-3"] {
         let log = read(&out.join("logs").join(format!("{role}.log")));

@@ -369,6 +369,12 @@ fn run_one(
         if stop.asked().is_some() {
             return Ok(RunEnd::Interrupted);
         }
+        if status.code() == Some(crate::STOPPED_EXIT) {
+            bail!(
+                "armarl train was stopped by a signal of its own; its finished epochs stay in {}, and the same command continues it",
+                work.display()
+            );
+        }
         bail!(
             "armarl train {status}; its output is in {}:\n{}",
             log.display(),
