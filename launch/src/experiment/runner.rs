@@ -143,7 +143,7 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<ExperimentOutcome> {
     let total = todo.len();
     let continuing = todo
         .iter()
-        .filter(|p| resumable(&work_of(options, &name, p), p).is_some())
+        .filter(|p| resumable(&work_of(options, &name, p), p))
         .count();
     eprintln!(
         "{name}: {} runs, {} already done{}, {total} to run{} with {} job(s)",
@@ -204,12 +204,11 @@ fn work_of(options: &ExperimentOptions, name: &str, p: &Point) -> PathBuf {
     options.work.join(name).join(&p.hash)
 }
 
-/// The run folder of an earlier, unfinished run of `p` in `work` (stopped, or its machine
-/// lost) that has a checkpoint to continue from, with the same config.
-fn resumable(work: &Path, p: &Point) -> Option<PathBuf> {
-    let config = std::fs::read_to_string(work.join("run-config.toml")).ok()?;
-    let run = work.join("run");
-    (config == p.config.to_toml_string() && RunDir::new(&run).latest().exists()).then_some(run)
+/// Whether `work` holds an earlier, unfinished run of `p` (stopped, or its machine lost)
+/// with the same config and a checkpoint to continue from.
+fn resumable(work: &Path, p: &Point) -> bool {
+    std::fs::read_to_string(work.join("run-config.toml")).ok() == Some(p.config.to_toml_string())
+        && RunDir::new(work.join("run")).latest().exists()
 }
 
 fn copy_kept(from: &Path, to: &Path) -> anyhow::Result<()> {
@@ -222,6 +221,7 @@ fn copy_kept(from: &Path, to: &Path) -> anyhow::Result<()> {
 }
 
 /// What [`run_all`] did with its runs.
+#[derive(Default)]
 struct Ran {
     kept: usize,
     failed: Vec<String>,
@@ -248,12 +248,7 @@ fn run_all(
     todo: Vec<Point>,
     stop: &Stop,
 ) -> anyhow::Result<Ran> {
-    let mut ran = Ran {
-        kept: 0,
-        failed: Vec::new(),
-        interrupted: Vec::new(),
-        not_started: 0,
-    };
+    let mut ran = Ran::default();
     if todo.is_empty() {
         return Ok(ran);
     }
@@ -337,7 +332,7 @@ fn run_one(
     // A run stopped earlier (a signal, a lost machine) continues from its last epoch.
     let resume = resumable(&work, p);
     let run = work.join("run");
-    if resume.is_none() {
+    if !resume {
         if work.exists() {
             std::fs::remove_dir_all(&work)
                 .with_context(|| format!("clearing {}", work.display()))?;
@@ -352,10 +347,11 @@ fn run_one(
         .open(&log)?;
     let mut cmd = Command::new(exe);
     cmd.args(["train", "--quiet"]);
-    match &resume {
-        Some(run) => cmd.arg("--resume").arg(run),
-        None => cmd.arg("--config").arg(&config).arg("--out").arg(&run),
-    };
+    if resume {
+        cmd.arg("--resume").arg(&run);
+    } else {
+        cmd.arg("--config").arg(&config).arg("--out").arg(&run);
+    }
     cmd.stdin(Stdio::null())
         .stdout(file.try_clone()?)
         .stderr(file);
