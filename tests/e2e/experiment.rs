@@ -64,6 +64,32 @@ fn run_spec(dir: &TempDir, file: &str, text: &str) -> std::process::Output {
         .expect("armarl runs")
 }
 
+/// The tiny spec as a curve (its `[sweep]` and claims left out) whose series are `values`
+/// of `learning.algo` (or of the key an edit sets) with their `labels`; then each
+/// `(from, to)` of `edits` replaced.
+fn tiny_curve(values: &[&str], labels: &[&str], edits: &[(&str, &str)]) -> String {
+    let list = |items: &[&str]| {
+        let quoted: Vec<String> = items.iter().map(|v| format!("\"{v}\"")).collect();
+        quoted.join(", ")
+    };
+    let mut spec = SPEC
+        .replace("kind = \"sweep\"", "kind = \"curve\"")
+        .replace(
+            "values = [\"ar\", \"vd\"]",
+            &format!("values = [{}]", list(values)),
+        )
+        .replace(
+            "labels = [\"AR-MARL\", \"VD-MARL\"]",
+            &format!("labels = [{}]", list(labels)),
+        );
+    for (from, to) in edits {
+        assert!(spec.contains(from), "the tiny spec has no {from:?}");
+        spec = spec.replace(from, to);
+    }
+    spec.truncate(spec.find("[sweep]").unwrap());
+    spec
+}
+
 /// The scores that the kept runs of `(algo, ports)` under `results` print in their
 /// `summary.txt`, against their own seed's references.
 fn run_scores(results: &std::path::Path, algo: &str, ports: &str) -> Vec<f64> {
@@ -208,19 +234,14 @@ fn a_tiny_sweep_is_aggregated_plotted_and_not_run_twice() {
 #[test]
 fn a_curves_reference_lines_are_level_with_those_policies_played_through_the_cluster() {
     let dir = TempDir::new("experiment-curve");
-    let spec = SPEC
-        .replace("kind = \"sweep\"", "kind = \"curve\"")
-        .replace("seeds = 2", "seeds = 1\nfirst_seed = 5")
-        .replace("count = 1", "count = 2")
-        .replace(
-            "values = [\"ar\", \"vd\"]",
-            "values = [\"straight\", \"heuristic\"]",
-        )
-        .replace(
-            "labels = [\"AR-MARL\", \"VD-MARL\"]",
-            "labels = [\"straight\", \"heuristic\"]",
-        );
-    let spec = spec[..spec.find("[sweep]").unwrap()].to_string();
+    let spec = tiny_curve(
+        &["straight", "heuristic"],
+        &["straight", "heuristic"],
+        &[
+            ("seeds = 2", "seeds = 1\nfirst_seed = 5"),
+            ("count = 1", "count = 2"),
+        ],
+    );
     let out = run_spec(&dir, "tiny-curve.toml", &spec);
     ok(&out);
     let csv = read(
@@ -264,20 +285,19 @@ fn a_curves_reference_lines_are_level_with_those_policies_played_through_the_clu
 #[test]
 fn a_curve_against_the_uplink_puts_each_precision_at_its_own_megabytes() {
     let dir = TempDir::new("experiment-uplink");
-    let spec = SPEC
-        .replace(
-            "kind = \"sweep\"",
-            "kind = \"curve\"\nx_axis = \"uplink_mb\"",
-        )
-        .replace("seeds = 2", "seeds = 1")
-        .replace("count = 1", "count = 2")
-        .replace("key = \"learning.algo\"", "key = \"wire.precision\"")
-        .replace("values = [\"ar\", \"vd\"]", "values = [\"f32\", \"int8\"]")
-        .replace(
-            "labels = [\"AR-MARL\", \"VD-MARL\"]",
-            "labels = [\"f32\", \"int8\"]",
-        );
-    let spec = spec[..spec.find("[sweep]").unwrap()].to_string();
+    let spec = tiny_curve(
+        &["f32", "int8"],
+        &["f32", "int8"],
+        &[
+            (
+                "kind = \"curve\"",
+                "kind = \"curve\"\nx_axis = \"uplink_mb\"",
+            ),
+            ("seeds = 2", "seeds = 1"),
+            ("count = 1", "count = 2"),
+            ("key = \"learning.algo\"", "key = \"wire.precision\""),
+        ],
+    );
     let out = run_spec(&dir, "tiny-uplink.toml", &spec);
     ok(&out);
     let results = dir.path().join("results").join("tiny-uplink");
@@ -387,16 +407,15 @@ fn a_traffic_experiment_measures_each_update_round_at_the_protocols_sizes() {
 #[test]
 fn a_stopped_sweep_leaves_no_cluster_running_and_continues_where_it_stopped() {
     let dir = TempDir::new("experiment-stop");
-    let spec = SPEC
-        .replace("kind = \"sweep\"", "kind = \"curve\"")
-        .replace("count = 1", "count = 4")
-        .replace("train_episodes = 4", "train_episodes = 16")
-        .replace("values = [\"ar\", \"vd\"]", "values = [\"ar\"]")
-        .replace(
-            "labels = [\"AR-MARL\", \"VD-MARL\"]",
-            "labels = [\"AR-MARL\"]",
-        );
-    let spec = dir.write("tiny-stop.toml", &spec[..spec.find("[sweep]").unwrap()]);
+    let spec = tiny_curve(
+        &["ar"],
+        &["AR-MARL"],
+        &[
+            ("count = 1", "count = 100"),
+            ("train_episodes = 4", "train_episodes = 16"),
+        ],
+    );
+    let spec = dir.write("tiny-stop.toml", &spec);
     let work = dir.path().join("work");
     let command = || {
         let mut c = std::process::Command::new("sh");
@@ -483,7 +502,11 @@ fn a_stopped_sweep_leaves_no_cluster_running_and_continues_where_it_stopped() {
         .filter(|e| e.path().is_dir())
         .map(|e| read(&e.path().join("metrics.csv")).lines().count())
         .collect();
-    assert_eq!(kept, vec![5, 5], "a header and 4 epochs in each kept run");
+    assert_eq!(
+        kept,
+        vec![101, 101],
+        "a header and 100 epochs in each kept run"
+    );
     let left = std::fs::read_dir(&work).map(|d| d.count()).unwrap_or(0);
     assert_eq!(
         left, 1,
