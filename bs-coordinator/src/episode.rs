@@ -241,6 +241,11 @@ impl Reference {
         Self::Oracle,
     ];
 
+    /// The reference named `name` (as `references.csv` names it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Self::Random => "random",
@@ -249,6 +254,82 @@ impl Reference {
             Self::OracleIndependent => "oracle_independent",
             Self::Oracle => "oracle",
         }
+    }
+}
+
+/// A reference policy's players of one run: each UAV's policy and, for an oracle, the
+/// world's planner. Made once for a series of episodes (their random streams run on from
+/// one episode to the next, as an agent process's do).
+pub struct ReferencePlayers {
+    reference: Reference,
+    random: Vec<RandomPolicy>,
+    straight: Vec<StraightPolicy>,
+    heuristic: Vec<HeuristicPolicy>,
+    planner: Option<Planner>,
+}
+
+impl ReferencePlayers {
+    pub fn new(c: &RunConfig, params: &WorldParams, reference: Reference) -> Self {
+        let k = c.uav_count();
+        let coordinated = match reference {
+            Reference::Oracle => Some(true),
+            Reference::OracleIndependent => Some(false),
+            _ => None,
+        };
+        let planner = coordinated.map(|coordinated| {
+            let options = PlannerOptions::new(&c.planner, coordinated);
+            Planner::new(params, options, c.seeds.seed)
+        });
+        let only = |r: Reference| if reference == r { k } else { 0 };
+        Self {
+            reference,
+            random: (0..only(Reference::Random))
+                .map(|i| RandomPolicy::new(c.seeds.seed, i, params.actions.count(i)))
+                .collect(),
+            straight: (0..only(Reference::Straight))
+                .map(|i| StraightPolicy::new(c, i))
+                .collect(),
+            heuristic: (0..only(Reference::Heuristic))
+                .map(|i| HeuristicPolicy::new(c, i))
+                .collect(),
+            planner,
+        }
+    }
+
+    pub fn reference(&self) -> Reference {
+        self.reference
+    }
+
+    /// The oracle's plan of the world's slot, as the world role sends it as advice; `None`
+    /// for the policies that act on their observation alone.
+    pub fn plan(&mut self, world: &World) -> Option<Vec<u64>> {
+        self.planner.as_mut().map(|p| p.plan(world))
+    }
+
+    /// UAV k's action on its observation `obs`, given the BS's estimate `estimate` and its
+    /// part `advice` of the slot's [`Self::plan`] (an oracle plays the advice).
+    ///
+    /// # Panics
+    /// When k is not a UAV of the run, or an oracle is given no advice.
+    pub fn act(&mut self, k: usize, obs: &[f32], estimate: Vec3, advice: Option<u64>) -> u64 {
+        match (self.reference, advice) {
+            (Reference::Random, _) => self.random[k].act(),
+            (Reference::Straight, _) => self.straight[k].act(obs),
+            (Reference::Heuristic, _) => self.heuristic[k].act(obs, estimate),
+            (_, Some(a)) => a,
+            (_, None) => panic!("an oracle reference acts on the planner's advice"),
+        }
+    }
+
+    /// Every UAV's action of the world's slot: the plan first, then each observation.
+    pub fn act_all(&mut self, world: &World, estimate: Vec3) -> Vec<u64> {
+        let plan = self.plan(world);
+        world
+            .observations()
+            .iter()
+            .enumerate()
+            .map(|(k, o)| self.act(k, o, estimate, plan.as_ref().map(|p| p[k])))
+            .collect()
     }
 }
 
@@ -261,31 +342,11 @@ pub fn reference_totals(
     ids: impl IntoIterator<Item = EpisodeId>,
 ) -> Result<Totals, WorldConfigError> {
     let params = WorldParams::new(c)?;
-    let k = c.uav_count();
-    let mut planner = match reference {
-        Reference::Oracle => Some(true),
-        Reference::OracleIndependent => Some(false),
-        _ => None,
-    }
-    .map(|coordinated| {
-        let options = PlannerOptions::new(&c.planner, coordinated);
-        Planner::new(&params, options, c.seeds.seed)
-    });
-    let mut random: Vec<RandomPolicy> = (0..k)
-        .map(|i| RandomPolicy::new(c.seeds.seed, i, params.actions.count(i)))
-        .collect();
-    let mut straight: Vec<StraightPolicy> = (0..k).map(|i| StraightPolicy::new(c, i)).collect();
-    let mut heuristic: Vec<HeuristicPolicy> = (0..k).map(|i| HeuristicPolicy::new(c, i)).collect();
+    let mut players = ReferencePlayers::new(c, &params, reference);
     let mut totals = Totals::default();
     for id in ids {
-        let score = play_advised(c, &params, id, planner.as_mut(), |i, o, u, advice| {
-            match (reference, advice) {
-                (Reference::Random, _) => random[i].act(),
-                (Reference::Straight, _) => straight[i].act(o),
-                (Reference::Heuristic, _) => heuristic[i].act(o, u),
-                (_, Some(a)) => a,
-                (_, None) => unreachable!("an oracle reference has a planner"),
-            }
+        let score = play_joint(c, &params, id, |world, estimate| {
+            players.act_all(world, estimate)
         })
         .expect("the policies choose from each agent's own action set");
         totals.add(&score.totals);

@@ -7,6 +7,7 @@
 //! - [`learner`]: the coordinator, the mixers, the weighted TD loss and the BS's update.
 //! - [`positioning`]: the weighted Gauss–Newton/LM solver, the per-slot estimator with its
 //!   constant-velocity fallback, and Theorem 1 / Proposition 1.
+//! - [`references`]: a scheme beside the reference policies on the final episodes, scored.
 //! - [`reward`]: the shared reward of a slot.
 //! - [`tallies`]: an evaluation's tallies, its error diagnostics, the final evaluation's row
 //!   and the score.
@@ -20,6 +21,7 @@
 pub mod episode;
 pub mod learner;
 pub mod positioning;
+pub mod references;
 pub mod reward;
 pub mod role;
 pub mod tallies;

@@ -1,108 +1,15 @@
-//! A finished run beside the reference policies on the same final-evaluation episodes:
-//! `references.csv`, the table of `summary.txt`, and the score.
+//! A finished run beside the reference policies: its final evaluation read back, and the
+//! reference lines of its error plot. The table itself is
+//! `armarl_bs_coordinator::references`.
 
 use std::path::Path;
 
 use anyhow::Context;
-use armarl_bs_coordinator::episode::{
-    FinalEvaluation, Reference, eval_ids, final_ids, reference_totals, score,
-};
+use armarl_bs_coordinator::episode::{FinalEvaluation, Reference, eval_ids, reference_totals};
 use armarl_protocol::RunConfig;
 use armarl_protocol::run_dir::RunDir;
 
-/// The header of the table as `summary.txt` and `armarl train` print it.
-pub const TABLE_HEADER: &str = "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score";
-
-/// The run's final evaluation and each reference policy's on the same episodes.
-#[derive(Debug, Clone)]
-pub struct ReferenceTable {
-    /// `(name, figures)`: the run first, then [`Reference::ALL`] in order.
-    pub rows: Vec<(String, FinalEvaluation)>,
-    pub straight_mse: f64,
-    pub oracle_mse: f64,
-}
-
-impl ReferenceTable {
-    /// Plays every reference policy on the run's final episodes.
-    pub fn evaluate(c: &RunConfig, run: FinalEvaluation) -> anyhow::Result<Self> {
-        let mut rows = vec![(format!("{} (this run)", c.learning.algo.name()), run)];
-        for r in Reference::ALL {
-            let t = reference_totals(c, r, final_ids(c))
-                .with_context(|| format!("evaluating the {} policy", r.name()))?;
-            rows.push((r.name().to_string(), FinalEvaluation::of(&t)));
-        }
-        let mse_of = |name: &str| {
-            rows.iter()
-                .find(|(n, _)| n == name)
-                .map_or(f64::NAN, |(_, e)| e.mse_m2)
-        };
-        let (straight_mse, oracle_mse) = (
-            mse_of(Reference::Straight.name()),
-            mse_of(Reference::Oracle.name()),
-        );
-        Ok(Self {
-            rows,
-            straight_mse,
-            oracle_mse,
-        })
-    }
-
-    /// The run's own figures.
-    pub fn run(&self) -> &FinalEvaluation {
-        &self.rows[0].1
-    }
-
-    /// A reference policy's figures.
-    pub fn of(&self, r: Reference) -> Option<&FinalEvaluation> {
-        self.rows
-            .iter()
-            .find(|(n, _)| n == r.name())
-            .map(|(_, e)| e)
-    }
-
-    /// The score of an MSE on the scale from straight flight (0) to the oracle (1).
-    pub fn score(&self, mse: f64) -> f64 {
-        score(mse, self.straight_mse, self.oracle_mse)
-    }
-
-    /// `references.csv`.
-    pub fn csv(&self) -> String {
-        let mut t = String::from(
-            "policy,mean_error_m,mse_m2,error_median_m,error_p95_m,error_p99_m,deadline_miss_rate,score\n",
-        );
-        for (name, e) in &self.rows {
-            t.push_str(&format!(
-                "{name},{},{},{},{},{},{},{}\n",
-                e.mean_error_m,
-                e.mse_m2,
-                e.diagnostics.error_median_m,
-                e.diagnostics.error_p95_m,
-                e.error_p99_m,
-                e.deadline_miss_rate,
-                self.score(e.mse_m2)
-            ));
-        }
-        t
-    }
-
-    /// The rows as `summary.txt` prints them under [`TABLE_HEADER`].
-    pub fn text(&self) -> String {
-        self.rows
-            .iter()
-            .map(|(name, e)| {
-                format!(
-                    "  {name:<20} {:>9.3} {:>11.2} {:>9.3} {:>9.3} {:>8.2} % {:>7.3}\n",
-                    e.mean_error_m,
-                    e.mse_m2,
-                    e.diagnostics.error_median_m,
-                    e.diagnostics.error_p95_m,
-                    100.0 * e.deadline_miss_rate,
-                    self.score(e.mse_m2)
-                )
-            })
-            .collect()
-    }
-}
+pub use armarl_bs_coordinator::references::{ReferenceTable, TABLE_HEADER};
 
 /// The run's final evaluation, from its `final_eval.csv`.
 pub fn read_final_evaluation(dir: &Path) -> anyhow::Result<FinalEvaluation> {

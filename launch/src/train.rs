@@ -437,7 +437,8 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
             c.epochs.final_episodes
         );
     }
-    let table = ReferenceTable::evaluate(c, read_final_evaluation(dir)?)?;
+    let table = ReferenceTable::evaluate(c, read_final_evaluation(dir)?)
+        .context("evaluating the reference policies on the final episodes")?;
     crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
         .context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;

@@ -564,6 +564,13 @@ impl RunConfig {
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigLoadError> {
         let user: toml::Table =
             toml::from_str(text).map_err(|e| ConfigLoadError::Syntax(e.to_string()))?;
+        Self::from_table(user)
+    }
+
+    /// Resolves a table of keys (a TOML file's, or one built in memory, as the Python
+    /// package builds it from a dict) over its preset and validates the result, exactly as
+    /// [`Self::from_toml_str`] does with the table of a text.
+    pub fn from_table(user: toml::Table) -> Result<Self, ConfigLoadError> {
         let preset = match user.get("preset") {
             None => Preset::Default,
             Some(toml::Value::String(s)) => {

@@ -126,6 +126,30 @@ impl ObservationLayout {
         }
     }
 
+    /// The bounds `(low, high)` of agent k's observation, value by value: `[-1, 1]` for a
+    /// heading's cosine and sine, the climb and the departure angles' cosines, `[0, 1]` for
+    /// whether the previous report arrived, and unbounded (±∞) for the rest — a position
+    /// in the box is in `[0, 1]` only while the UAV stays inside it, and the gains, the
+    /// ranging estimate and the relative estimate have no bound of their own.
+    pub fn bounds(&self, agent: usize) -> (Vec<f32>, Vec<f32>) {
+        let n = self.len(agent);
+        let mut low = vec![f32::NEG_INFINITY; n];
+        let mut high = vec![f32::INFINITY; n];
+        let mut unit = |range: std::ops::Range<usize>, lo: f32| {
+            for i in range {
+                low[i] = lo;
+                high[i] = 1.0;
+            }
+        };
+        unit(3..Self::KINEMATICS, -1.0);
+        if agent > 0 {
+            let k = Self::KINEMATICS;
+            unit(k..k + self.paths, -1.0);
+            unit(k + self.paths + 1..k + self.paths + 2, 0.0);
+        }
+        (low, high)
+    }
+
     /// Where a passive UAV's per-port relative gains start in its observation (`ports`
     /// mode only; the other modes carry no per-port feature).
     pub fn port_gains_offset(&self) -> Option<usize> {
