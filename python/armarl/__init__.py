@@ -1,0 +1,32 @@
+"""armarl's world in Python: UAVs with fluid antennas positioning a moving target, as a
+PettingZoo ``ParallelEnv`` whose every step runs in the Rust code an ``armarl train``
+cluster runs.
+
+- ``parallel_env(config, seed)``: the world of a run (``ArmarlEnv``).
+- ``evaluate(policy, config, seed)``: a policy scored on the run's final evaluation
+  episodes beside the reference policies, as ``references.csv`` scores a run.
+- ``reference_policy(name)``: ``random``, ``straight``, ``heuristic``,
+  ``oracle_independent``, ``oracle``.
+- ``policy_from_run(run_dir)``: a trained run's agents.
+- ``ConfigError``: a config armarl refuses (the message names the key).
+"""
+
+from ._core import ConfigError, __version__
+from .env import STREAMS, ArmarlEnv, agent_name, parallel_env
+from .evaluate import Evaluation, evaluate
+from .policies import ReferencePolicy, RunPolicy, policy_from_run, reference_policy
+
+__all__ = [
+    "ArmarlEnv",
+    "ConfigError",
+    "Evaluation",
+    "ReferencePolicy",
+    "RunPolicy",
+    "STREAMS",
+    "__version__",
+    "agent_name",
+    "evaluate",
+    "parallel_env",
+    "policy_from_run",
+    "reference_policy",
+]

@@ -1,0 +1,104 @@
+//! An evaluation's tallies added up over episodes, and the figures `references.csv` and
+//! `final_eval.csv` give for them: the same `Totals`, `FinalEvaluation` and
+//! `ReferenceTable` the launcher writes a run's files with.
+
+use armarl_bs_coordinator::episode::{FinalEvaluation, Totals};
+use armarl_bs_coordinator::references::ReferenceTable;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::env::WorldCore;
+
+/// Tallies of the episodes played so far (`armarl._core.Tally`).
+#[pyclass(module = "armarl._core")]
+#[derive(Clone, Default)]
+pub struct Tally {
+    totals: Totals,
+}
+
+impl From<Totals> for Tally {
+    fn from(totals: Totals) -> Self {
+        Self { totals }
+    }
+}
+
+/// One row of `references.csv` as a dict.
+fn row<'py>(py: Python<'py>, e: &FinalEvaluation, score: f64) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("episodes", e.episodes)?;
+    d.set_item("slots", e.slots)?;
+    d.set_item("mean_error_m", e.mean_error_m)?;
+    d.set_item("mse_m2", e.mse_m2)?;
+    d.set_item("error_median_m", e.diagnostics.error_median_m)?;
+    d.set_item("error_p95_m", e.diagnostics.error_p95_m)?;
+    d.set_item("error_p99_m", e.error_p99_m)?;
+    d.set_item("deadline_miss_rate", e.deadline_miss_rate)?;
+    d.set_item("violations_per_episode", e.violations_per_episode)?;
+    d.set_item("score", score)?;
+    Ok(d)
+}
+
+#[pymethods]
+impl Tally {
+    #[new]
+    fn py_new() -> Self {
+        Self::default()
+    }
+
+    /// Adds another tally's episodes, as the BS adds an epoch's.
+    fn add(&mut self, other: &Tally) {
+        self.totals.add(&other.totals);
+    }
+
+    #[getter]
+    fn episodes(&self) -> u64 {
+        self.totals.episodes
+    }
+
+    #[getter]
+    fn slots(&self) -> u64 {
+        self.totals.slots
+    }
+
+    #[getter]
+    fn mean_error_m(&self) -> f64 {
+        self.totals.mean_error_m()
+    }
+
+    #[getter]
+    fn mse_m2(&self) -> f64 {
+        self.totals.mse_m2()
+    }
+
+    #[getter]
+    fn mean_reward(&self) -> f64 {
+        self.totals.mean_reward()
+    }
+
+    /// `final_eval.csv`'s text for these episodes (its header and one row).
+    fn final_eval_csv(&self) -> String {
+        FinalEvaluation::of(&self.totals).csv()
+    }
+
+    /// These episodes as the first row of `references.csv`, named `name`, beside every
+    /// reference policy played on the final episodes of `world`'s config, each with its
+    /// score. Returns `(rows, csv)`: a dict of rows by policy name (this one first) and
+    /// the text `references.csv` would hold.
+    fn references<'py>(
+        &self,
+        py: Python<'py>,
+        world: &WorldCore,
+        name: String,
+    ) -> PyResult<(Bound<'py, PyDict>, String)> {
+        let run = FinalEvaluation::of(&self.totals);
+        let c = world.config.clone();
+        let table = py
+            .detach(move || ReferenceTable::evaluate_named(&c, name, run))
+            .map_err(|e| crate::ConfigError::new_err(e.to_string()))?;
+        let rows = PyDict::new(py);
+        for (n, e) in &table.rows {
+            rows.set_item(n, row(py, e, table.score(e.mse_m2))?)?;
+        }
+        Ok((rows, table.csv()))
+    }
+}
