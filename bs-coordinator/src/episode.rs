@@ -6,7 +6,7 @@
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::{SHAPING_CAP_M2, Shaping as ShapingKind};
 use armarl_protocol::ids::EpisodeId;
-use armarl_sim_world::{SlotGeometry, Vec3, World, WorldParams};
+use armarl_sim_world::{SlotGeometry, SlotOutcome, Vec3, World, WorldParams};
 
 use armarl_sim_world::StepError;
 use armarl_sim_world::planner::{Planner, PlannerOptions, reports_mse};
@@ -109,6 +109,28 @@ impl EpisodeScore {
     pub fn mean_error_m(&self) -> f64 {
         self.totals.mean_error_m()
     }
+
+    /// Scores the slot an in-memory world played (the BS hears its delivered reports);
+    /// returns the new estimate.
+    pub fn outcome(&mut self, out: &SlotOutcome) -> Vec3 {
+        let delivered: Vec<RangeReport> = out
+            .delivered()
+            .map(|r| RangeReport {
+                position: r.position,
+                range_m: r.estimate_m,
+                sigma_m: r.sigma_m,
+            })
+            .collect();
+        self.slot(&SlotFacts {
+            active: out.active_position,
+            delivered: &delivered,
+            truth: out.truth,
+            sent: out.reports.len() as u64,
+            missed: u64::from(out.violations.deadline),
+            violations: out.violations.total(),
+            geometry: out.geometry,
+        })
+    }
 }
 
 /// The geometry term of `reward.shaping` (see [`armarl_protocol::config::Shaping`]).
@@ -196,23 +218,7 @@ pub fn play_joint(
     while !world.is_done() {
         let actions = act(&world, score.estimate());
         let out = world.step(&actions)?;
-        let delivered: Vec<RangeReport> = out
-            .delivered()
-            .map(|r| RangeReport {
-                position: r.position,
-                range_m: r.estimate_m,
-                sigma_m: r.sigma_m,
-            })
-            .collect();
-        score.slot(&SlotFacts {
-            active: out.active_position,
-            delivered: &delivered,
-            truth: out.truth,
-            sent: out.reports.len() as u64,
-            missed: u64::from(out.violations.deadline),
-            violations: out.violations.total(),
-            geometry: out.geometry,
-        });
+        score.outcome(&out);
     }
     Ok(score)
 }

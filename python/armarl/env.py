@@ -133,12 +133,20 @@ class ArmarlEnv(ParallelEnv):
             raise RuntimeError(
                 "the episode is over (or was never started): call reset() before step()"
             )
-        joint = self._joint_action(actions)
-        obs, reward, done, info = self.core.step(joint)
-        rewards = {a: reward for a in self.possible_agents}
-        terminations = {a: done for a in self.possible_agents}
-        truncations = {a: False for a in self.possible_agents}
-        infos = {a: dict(info) for a in self.possible_agents}
+        agents = self.possible_agents
+        try:
+            # The fast path: Rust takes the integers and checks each against its range.
+            if len(actions) != len(agents):
+                raise ValueError
+            obs, reward, done, info = self.core.step([actions[a] for a in agents])
+        except (KeyError, TypeError, ValueError, OverflowError) as e:
+            # Rust refused and changed nothing: name what was wrong, by agent.
+            self._joint_action(actions)
+            raise e
+        rewards = dict.fromkeys(agents, reward)
+        terminations = dict.fromkeys(agents, done)
+        truncations = dict.fromkeys(agents, False)
+        infos = {a: info.copy() for a in agents}
         observations = dict(zip(self.possible_agents, obs))
         if done:
             self.agents = []

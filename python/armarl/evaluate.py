@@ -67,7 +67,11 @@ def evaluate(
         config = getattr(policy, "config", None)
     env = ArmarlEnv(config, seed)
     if name is None:
-        name = getattr(policy, "name", None) or type(policy).__name__
+        name = (
+            getattr(policy, "name", None)
+            or getattr(policy, "__name__", None)
+            or type(policy).__name__
+        )
     begin = getattr(policy, "begin", None)
     tally = _core.Tally()
     episodes = env.core.final_episodes

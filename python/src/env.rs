@@ -4,16 +4,15 @@
 //! written once, straight into the numpy array that Python receives, with the BS's estimate
 //! in it as an agent of the cluster sees it.
 
-use armarl_bs_coordinator::episode::{EpisodeScore, SlotFacts, Totals};
-use armarl_bs_coordinator::positioning::RangeReport;
+use armarl_bs_coordinator::episode::{EpisodeScore, Totals};
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::observe::{Features, ObservationLayout};
 use armarl_sim_world::{Vec3, World, WorldParams};
 use numpy::{PyArray1, PyArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyBool, PyDict, PyList};
 
 use crate::tally::Tally;
 
@@ -75,23 +74,22 @@ impl WorldCore {
         self.running.as_ref().map(|r| r.id)
     }
 
-    /// Every agent's observation of the current slot, each written once into its array.
+    /// Every agent's observation of the current slot, each written once, straight into
+    /// its numpy array.
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let r = self.running.as_ref().ok_or_else(no_episode)?;
         let estimate = r.score.estimate();
         let list = PyList::empty(py);
         for k in 0..self.params.uav_count() {
             let array = PyArray1::<f32>::zeros(py, r.world.observation_len(k), false);
-            {
-                let mut view = array.readwrite();
-                let out = view
-                    .as_slice_mut()
-                    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-                r.world.observe(k, out);
-                if self.layout.estimate {
-                    self.layout
-                        .write_estimate(out, estimate, self.box_min, self.box_size);
-                }
+            // SAFETY: the array was made just now, is contiguous, and no other reference
+            // to it exists until it is returned.
+            let out = unsafe { array.as_slice_mut() }
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            r.world.observe(k, out);
+            if self.layout.estimate {
+                self.layout
+                    .write_estimate(out, estimate, self.box_min, self.box_size);
             }
             list.append(array)?;
         }
@@ -166,6 +164,13 @@ impl WorldCore {
         self.config.epochs.eval_episodes
     }
 
+    /// The world's box, `(box_min, box_max)` in metres: observations give positions in it
+    /// as `(q − box_min)/(box_max − box_min)`.
+    #[pyo3(name = "box")]
+    fn world_box(&self) -> ([f64; 3], [f64; 3]) {
+        (self.config.geometry.box_min, self.config.geometry.box_max)
+    }
+
     /// The number of actions of agent k.
     fn action_count(&self, k: usize) -> PyResult<usize> {
         self.check_agent(k)?;
@@ -179,11 +184,7 @@ impl WorldCore {
     }
 
     /// The bounds of agent k's observation, `(low, high)`, value by value.
-    fn observation_bounds<'py>(
-        &self,
-        py: Python<'py>,
-        k: usize,
-    ) -> PyResult<Bounds<'py>> {
+    fn observation_bounds<'py>(&self, py: Python<'py>, k: usize) -> PyResult<Bounds<'py>> {
         self.check_agent(k)?;
         let (low, high) = self.layout.bounds(k);
         Ok((PyArray1::from_vec(py, low), PyArray1::from_vec(py, high)))
@@ -215,42 +216,50 @@ impl WorldCore {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        actions: Vec<u64>,
+        actions: Vec<Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyList>, f64, bool, Bound<'py, PyDict>)> {
+        let actions = actions
+            .iter()
+            .enumerate()
+            .map(|(k, a)| {
+                if a.is_instance_of::<PyBool>() {
+                    return Err(PyTypeError::new_err(format!(
+                        "the action of agent {k} is a bool, not an integer"
+                    )));
+                }
+                a.extract::<u64>()
+            })
+            .collect::<PyResult<Vec<u64>>>()?;
         let r = self.running.as_mut().ok_or_else(no_episode)?;
         let out = r
             .world
             .step(&actions)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let delivered: Vec<RangeReport> = out
-            .delivered()
-            .map(|d| RangeReport {
-                position: d.position,
-                range_m: d.estimate_m,
-                sigma_m: d.sigma_m,
-            })
-            .collect();
-        let estimate = r.score.slot(&SlotFacts {
-            active: out.active_position,
-            delivered: &delivered,
-            truth: out.truth,
-            sent: out.reports.len() as u64,
-            missed: u64::from(out.violations.deadline),
-            violations: out.violations.total(),
-            geometry: out.geometry,
-        });
+        let estimate = r.score.outcome(&out);
         let reward = f64::from(*r.score.rewards.last().expect("a slot was scored"));
         let info = PyDict::new(py);
-        info.set_item("slot", out.slot)?;
+        info.set_item(pyo3::intern!(py, "slot"), out.slot)?;
         info.set_item(
             "error_m",
             r.score.totals.errors_m.last().copied().unwrap_or(f64::NAN),
         )?;
-        info.set_item("reports_delivered", delivered.len())?;
-        info.set_item("deadline_misses", out.violations.deadline)?;
-        info.set_item("violations", out.violations.total())?;
-        info.set_item("predicted_mse_m2", out.geometry.predicted_mse_m2)?;
-        info.set_item("estimate", (estimate.x, estimate.y, estimate.z))?;
+        info.set_item(
+            pyo3::intern!(py, "reports_delivered"),
+            out.delivered().count(),
+        )?;
+        info.set_item(
+            pyo3::intern!(py, "deadline_misses"),
+            out.violations.deadline,
+        )?;
+        info.set_item(pyo3::intern!(py, "violations"), out.violations.total())?;
+        info.set_item(
+            pyo3::intern!(py, "predicted_mse_m2"),
+            out.geometry.predicted_mse_m2,
+        )?;
+        info.set_item(
+            pyo3::intern!(py, "estimate"),
+            (estimate.x, estimate.y, estimate.z),
+        )?;
         let done = out.done;
         // After the last slot too: a learner stores the terminal slot's next observation.
         let obs = self.observations(py)?;
@@ -259,6 +268,44 @@ impl WorldCore {
             self.finished = Some(r.score.totals);
         }
         Ok((obs, reward, done, info))
+    }
+
+    /// For the step benchmark (`python/bench/step.py`): plays episode `index` of `kind`
+    /// with the joint actions `actions` (slot after slot, one per UAV each) in a loop of
+    /// Rust alone — each slot every observation written with the BS's estimate into a
+    /// buffer, the world stepped and the slot scored, what `reset` and `step` do but for
+    /// Python — and returns the seconds it took. The env's own episode is not touched.
+    fn time_episode_in_rust(&self, kind: &str, index: u64, actions: Vec<u64>) -> PyResult<f64> {
+        let id = episode_id(kind, index)?;
+        let n = self.params.uav_count();
+        if actions.len() != n * self.params.episode_slots {
+            return Err(PyValueError::new_err(format!(
+                "expected {} actions ({} slots × {n} UAVs), got {}",
+                n * self.params.episode_slots,
+                self.params.episode_slots,
+                actions.len()
+            )));
+        }
+        let mut buffers: Vec<Vec<f32>> = (0..n).map(|k| vec![0.0; self.layout.len(k)]).collect();
+        let start = std::time::Instant::now();
+        let mut world = World::for_episode(self.params.clone(), &self.config.seeds, id);
+        let mut score = EpisodeScore::new(&self.config, world.passive_centroid());
+        for joint in actions.chunks(n) {
+            let estimate = score.estimate();
+            for (k, out) in buffers.iter_mut().enumerate() {
+                world.observe(k, out);
+                if self.layout.estimate {
+                    self.layout
+                        .write_estimate(out, estimate, self.box_min, self.box_size);
+                }
+            }
+            let out = world
+                .step(joint)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            score.outcome(&out);
+        }
+        std::hint::black_box(&buffers);
+        Ok(start.elapsed().as_secs_f64())
     }
 
     /// Whether an episode is being played.
