@@ -10,7 +10,9 @@ use armarl_sim_world::{SlotGeometry, SlotOutcome, Vec3, World, WorldParams};
 
 use armarl_sim_world::StepError;
 use armarl_sim_world::planner::{Planner, PlannerOptions, reports_mse};
-use armarl_sim_world::policy::{HeuristicPolicy, RandomPolicy, StraightPolicy};
+use armarl_sim_world::policy::{
+    HeuristicPolicy, LEVEL_RULE_DB, PortRule, RandomPolicy, StraightPolicy,
+};
 use armarl_sim_world::world::WorldConfigError;
 
 use crate::positioning::{PositionEstimator, RangeReport};
@@ -230,8 +232,11 @@ pub enum Reference {
     Random,
     /// Straight on, level, each UAV its own best port: the score's zero.
     Straight,
-    /// MODEL.md's formation around the BS's estimate.
+    /// MODEL.md's formation around the BS's estimate, each UAV on its strongest port.
     Heuristic,
+    /// The same formation, each passive UAV on the port nearest a fixed received level
+    /// ([`LEVEL_RULE_DB`]): the best classical policy we know.
+    HeuristicLevel,
     /// The oracle planner, each UAV for itself.
     OracleIndependent,
     /// The oracle planner, all UAVs and ports jointly: the score's one.
@@ -239,10 +244,11 @@ pub enum Reference {
 }
 
 impl Reference {
-    pub const ALL: [Reference; 5] = [
+    pub const ALL: [Reference; 6] = [
         Self::Random,
         Self::Straight,
         Self::Heuristic,
+        Self::HeuristicLevel,
         Self::OracleIndependent,
         Self::Oracle,
     ];
@@ -257,6 +263,7 @@ impl Reference {
             Self::Random => "random",
             Self::Straight => "straight",
             Self::Heuristic => "heuristic",
+            Self::HeuristicLevel => "heuristic_level",
             Self::OracleIndependent => "oracle_independent",
             Self::Oracle => "oracle",
         }
@@ -295,9 +302,13 @@ impl ReferencePlayers {
             straight: (0..only(Reference::Straight))
                 .map(|i| StraightPolicy::new(c, i))
                 .collect(),
-            heuristic: (0..only(Reference::Heuristic))
-                .map(|i| HeuristicPolicy::new(c, i))
-                .collect(),
+            heuristic: match reference {
+                Reference::Heuristic => (0..k).map(|i| HeuristicPolicy::new(c, i)).collect(),
+                Reference::HeuristicLevel => (0..k)
+                    .map(|i| HeuristicPolicy::with_ports(c, i, PortRule::Level(LEVEL_RULE_DB)))
+                    .collect(),
+                _ => Vec::new(),
+            },
             planner,
         }
     }
@@ -321,7 +332,9 @@ impl ReferencePlayers {
         match (self.reference, advice) {
             (Reference::Random, _) => self.random[k].act(),
             (Reference::Straight, _) => self.straight[k].act(obs),
-            (Reference::Heuristic, _) => self.heuristic[k].act(obs, estimate),
+            (Reference::Heuristic | Reference::HeuristicLevel, _) => {
+                self.heuristic[k].act(obs, estimate)
+            }
             (_, Some(a)) => a,
             (_, None) => panic!("an oracle reference acts on the planner's advice"),
         }

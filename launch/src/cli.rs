@@ -108,7 +108,7 @@ pub struct TrainArgs {
     /// Run config (TOML); without it, the default preset.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// The scheme: ar | vd | iql | no_transformer | no_rnn | no_fas, or a reference policy: heuristic | straight | oracle | oracle_independent.
+    /// The scheme: ar | vd | iql | no_transformer | no_rnn | no_fas, or a reference policy: heuristic | heuristic_level | straight | oracle | oracle_independent.
     #[arg(long, value_name = "A")]
     pub algo: Option<String>,
     /// Number of epochs (overrides `epochs.count`).

@@ -111,6 +111,8 @@ wire_code! {
         Straight = 4, "straight";
         /// Plays the world's oracle advice (only in a run whose world plans).
         Oracle = 5, "oracle";
+        /// The heuristic's formation, each passive UAV on the port nearest a fixed level.
+        HeuristicLevel = 6, "heuristic_level";
     }
 }
 

@@ -6,7 +6,7 @@ cluster runs.
 - ``evaluate(policy, config, seed)``: a policy scored on the run's final evaluation
   episodes beside the reference policies, as ``references.csv`` scores a run.
 - ``reference_policy(name)``: ``random``, ``straight``, ``heuristic``,
-  ``oracle_independent``, ``oracle``.
+  ``heuristic_level``, ``oracle_independent``, ``oracle``.
 - ``policy_from_run(run_dir)``: a trained run's agents.
 - ``ConfigError``: a config armarl refuses (the message names the key).
 """

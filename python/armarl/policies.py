@@ -17,7 +17,8 @@ from . import _core
 class ReferencePolicy:
     """One of armarl's reference policies, played by the Rust code the cluster plays it
     with: ``random``, ``straight`` (the score's zero), ``heuristic`` (MODEL.md's
-    formation), ``oracle_independent`` and ``oracle`` (the score's one; both plan from the
+    formation), ``heuristic_level`` (the formation, each passive UAV on the port nearest
+    −110 dB), ``oracle_independent`` and ``oracle`` (the score's one; both plan from the
     world's truth, so they read the env they are bound to)."""
 
     def __init__(self, name: str, env=None):

@@ -110,3 +110,25 @@ def test_render_gives_a_summary_of_the_slot():
     assert "slot 1/25" in text and "uav_4 passive" in text and "mean error" in text
     with pytest.raises(ValueError, match="render_mode 'rgb' is not one of"):
         armarl.parallel_env(render_mode="rgb")
+
+
+def test_the_tutorial_learner_trains_and_is_scored(tmp_path):
+    """python/examples/independent_q.py, on the small world: the loop a newcomer copies."""
+    import pathlib
+    import subprocess
+    import sys
+
+    from conftest import SMALL_TOML
+
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL_TOML)
+    example = pathlib.Path(__file__).resolve().parents[1] / "examples" / "independent_q.py"
+    done = subprocess.run(
+        [sys.executable, str(example), "--episodes", "20", "--config", str(config)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "episode 20/20" in done.stdout
+    assert "independent linear Q" in done.stdout and "score:" in done.stdout

@@ -25,7 +25,9 @@ def rows(run):
         return {r["policy"]: r for r in csv.DictReader(f)}
 
 
-@pytest.mark.parametrize("name", ["straight", "heuristic", "random", "oracle_independent", "oracle"])
+@pytest.mark.parametrize(
+    "name", ["straight", "heuristic", "heuristic_level", "random", "oracle_independent", "oracle"]
+)
 def test_a_reference_policy_through_the_env_equals_its_row_of_references_csv(trained_run, name):
     e = armarl.evaluate(armarl.reference_policy(name), config=trained_run / "config.toml")
     row = rows(trained_run)[name]

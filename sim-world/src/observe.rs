@@ -27,6 +27,10 @@ pub trait Features {
     /// gain (`ports`), or the gains recomputed from the per-path fading (`paths`); `None`
     /// when the observation carries no channel gains (`aod`).
     fn best_port(&self, obs: &[f32], link: &crate::link::LinkModel) -> Option<usize>;
+    /// A passive UAV's port whose received gain, as its observation shows it, is nearest
+    /// `level_db` (the first of equal ones): the level rebuilt from the relative gain and
+    /// the mean level (`ports`); `None` in the modes without a per-port gain.
+    fn level_port(&self, obs: &[f32], level_db: f64) -> Option<usize>;
     /// Writes a passive UAV's features after its kinematics.
     fn write_passive(
         &self,
@@ -83,6 +87,14 @@ impl Features for ObservationLayout {
             }
             Csi::Aod => None,
         }
+    }
+
+    fn level_port(&self, obs: &[f32], level_db: f64) -> Option<usize> {
+        let start = self.port_gains_offset()?;
+        let mean_db = f64::from(obs[start + self.ports]) * GAIN_SCALE_DB - GAIN_REF_DB;
+        let off =
+            |n: usize| (f64::from(obs[start + n]) * PORT_CONTRAST_DB + mean_db - level_db).abs();
+        (0..self.ports).min_by(|&a, &b| off(a).total_cmp(&off(b)))
     }
 
     fn write_passive(

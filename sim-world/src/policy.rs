@@ -53,6 +53,7 @@ pub const FORMATION_MARGIN: f64 = 3.0;
 #[derive(Debug, Clone)]
 pub struct HeuristicPolicy {
     index: usize,
+    ports: PortRule,
     actions: ActionSpace,
     layout: ObservationLayout,
     link: LinkModel,
@@ -64,10 +65,34 @@ pub struct HeuristicPolicy {
     rng: ChaCha8Rng,
 }
 
+/// How a passive UAV of the heuristic picks its FAS port.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PortRule {
+    /// Its own strongest port (MODEL.md's heuristic).
+    Strongest,
+    /// The port whose received gain is nearest this level (dB): one UAV's strong report
+    /// then leaves the others room on the shared band, with no word between them.
+    Level(f64),
+}
+
+/// The level of the `heuristic_level` reference (dB): the fixed level that served the
+/// UAVs best on straight flight (`bs-coordinator/examples/coordination_gap.rs
+/// --equilibria`, tuning seed 1), and where the learners' port scorer starts
+/// (`learning.port_level_start_db`).
+pub const LEVEL_RULE_DB: f64 = -110.0;
+
 impl HeuristicPolicy {
+    /// MODEL.md's heuristic: the formation, each passive UAV on its strongest port.
     pub fn new(c: &RunConfig, index: usize) -> Self {
+        Self::with_ports(c, index, PortRule::Strongest)
+    }
+
+    /// The formation with the port rule `ports` (without per-port gains in the
+    /// observation, `csi = "paths"` takes the strongest port and `"aod"` a random one).
+    pub fn with_ports(c: &RunConfig, index: usize, ports: PortRule) -> Self {
         Self {
             index,
+            ports,
             actions: ActionSpace::new(&c.motion, c.fas.ports),
             layout: ObservationLayout::new(c),
             link: LinkModel::new(&c.report, &c.fas),
@@ -78,6 +103,11 @@ impl HeuristicPolicy {
             radius: FORMATION_MARGIN * c.constraints.l_min_m,
             rng: stream(c.seeds.seed, HEURISTIC_DOMAIN, index as u64, 0),
         }
+    }
+
+    /// How this UAV picks its port.
+    pub fn port_rule(&self) -> PortRule {
+        self.ports
     }
 
     /// Where this UAV's place in the formation around `estimate` is: on its own bearing from
@@ -120,7 +150,11 @@ impl HeuristicPolicy {
         let port = if self.index == 0 {
             None
         } else {
-            let seen = self.layout.best_port(obs, &self.link);
+            let seen = match self.ports {
+                PortRule::Level(db) => self.layout.level_port(obs, db),
+                PortRule::Strongest => None,
+            }
+            .or_else(|| self.layout.best_port(obs, &self.link));
             Some(seen.unwrap_or_else(|| self.rng.random_range(0..self.actions.ports())))
         };
         self.actions.encode(Action {
@@ -197,6 +231,42 @@ mod tests {
         let mut other_agent = RandomPolicy::new(3, 2, 800);
         let other: Vec<u64> = (0..20).map(|_| other_agent.act()).collect();
         assert_ne!(other, draws[..20]);
+    }
+
+    #[test]
+    fn the_level_rule_takes_the_port_nearest_the_level_and_flies_the_same_formation() {
+        use crate::observe::gain_db;
+        use crate::{World, WorldParams};
+        use armarl_protocol::ids::EpisodeId;
+        let c = RunConfig::default_preset();
+        let params = WorldParams::new(&c).unwrap();
+        let mut levels_differ = false;
+        for episode in 0..4 {
+            let world = World::new(params.clone(), 1, EpisodeId::train(episode));
+            let estimate = Vec3::from(c.geometry.target_start);
+            for (k, o) in world.observations().iter().enumerate().skip(1) {
+                let space = &world.params().actions;
+                let strongest = HeuristicPolicy::new(&c, k).act(o, estimate);
+                let level = HeuristicPolicy::with_ports(&c, k, PortRule::Level(LEVEL_RULE_DB))
+                    .act(o, estimate);
+                let (s, l) = (
+                    space.decode(k, strongest).unwrap(),
+                    space.decode(k, level).unwrap(),
+                );
+                assert_eq!((s.heading_change, s.climb), (l.heading_change, l.climb));
+                let ch = &world.state().channels[k - 1];
+                let off = |n: usize| (gain_db(ch.port_gain[n]) - LEVEL_RULE_DB).abs();
+                let chosen = l.port.unwrap();
+                // The nearest by the true gains, up to the observation's f32 rounding.
+                assert!(
+                    (0..c.fas.ports).all(|n| off(chosen) <= off(n) + 1e-3),
+                    "agent {k}: port {chosen} is {} dB off",
+                    off(chosen)
+                );
+                levels_differ |= l.port != s.port;
+            }
+        }
+        assert!(levels_differ, "the rule never left the strongest port");
     }
 
     #[test]

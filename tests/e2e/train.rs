@@ -257,7 +257,13 @@ fn the_reference_policies_through_the_cluster_equal_the_same_policies_in_memory(
     // planner for the oracles, the BS's estimates for the heuristic) and every reference
     // played in memory on the same final episodes: a reference run's two rows must agree.
     let dir = TempDir::new("train-references");
-    for algo in ["straight", "heuristic", "oracle", "oracle_independent"] {
+    for algo in [
+        "straight",
+        "heuristic",
+        "heuristic_level",
+        "oracle",
+        "oracle_independent",
+    ] {
         let (output, out) = train(&dir, algo, &["--algo", algo, "--epochs", "1"]);
         assert!(
             output.status.success(),

@@ -9,7 +9,7 @@ use armarl_protocol::RunConfig;
 use super::{AgentKind, AgentRoleError, AgentRoleOptions, checkpoint_path};
 use crate::agent::{Agent, AgentConfig};
 use crate::network::NetKind;
-use armarl_sim_world::policy::{HeuristicPolicy, StraightPolicy};
+use armarl_sim_world::policy::{HeuristicPolicy, LEVEL_RULE_DB, PortRule, StraightPolicy};
 
 pub(super) enum Brain {
     Learner(Box<Agent<f32>>),
@@ -28,28 +28,32 @@ impl Brain {
     ) -> Result<(Self, AgentConfig), AgentRoleError> {
         let index = options.index;
         let mut config = AgentConfig::from_run(c, index);
-        let brain = match options.kind {
-            AgentKind::Heuristic => Brain::Heuristic(Box::new(HeuristicPolicy::new(c, index))),
-            AgentKind::Straight => Brain::Straight(Box::new(StraightPolicy::new(c, index))),
-            AgentKind::Oracle => Brain::Oracle,
-            AgentKind::Gru | AgentKind::Mlp => {
-                config.kind = if options.kind == AgentKind::Gru {
-                    NetKind::Gru
-                } else {
-                    NetKind::Mlp
-                };
-                let mut a = Box::new(Agent::new(config.clone()));
-                if let Some(epoch) = options.resume_epoch {
-                    a.load(&own_checkpoint(options, epoch)?)?;
-                    tracing::info!(agent = index, epoch, steps = a.steps, "resumed");
+        let brain =
+            match options.kind {
+                AgentKind::Heuristic => Brain::Heuristic(Box::new(HeuristicPolicy::new(c, index))),
+                AgentKind::HeuristicLevel => Brain::Heuristic(Box::new(
+                    HeuristicPolicy::with_ports(c, index, PortRule::Level(LEVEL_RULE_DB)),
+                )),
+                AgentKind::Straight => Brain::Straight(Box::new(StraightPolicy::new(c, index))),
+                AgentKind::Oracle => Brain::Oracle,
+                AgentKind::Gru | AgentKind::Mlp => {
+                    config.kind = if options.kind == AgentKind::Gru {
+                        NetKind::Gru
+                    } else {
+                        NetKind::Mlp
+                    };
+                    let mut a = Box::new(Agent::new(config.clone()));
+                    if let Some(epoch) = options.resume_epoch {
+                        a.load(&own_checkpoint(options, epoch)?)?;
+                        tracing::info!(agent = index, epoch, steps = a.steps, "resumed");
+                    }
+                    if let Some(file) = &options.networks {
+                        a.load_networks(file)?;
+                        tracing::info!(agent = index, file = %file.display(), "networks loaded");
+                    }
+                    Brain::Learner(a)
                 }
-                if let Some(file) = &options.networks {
-                    a.load_networks(file)?;
-                    tracing::info!(agent = index, file = %file.display(), "networks loaded");
-                }
-                Brain::Learner(a)
-            }
-        };
+            };
         Ok((brain, config))
     }
 }
@@ -74,7 +78,10 @@ pub(super) fn own_checkpoint(
 pub(super) fn save(brain: &Brain, path: &Path, index: usize) -> Result<(), CheckpointError> {
     let reference = match brain {
         Brain::Learner(a) => return a.save(path),
-        Brain::Heuristic(_) => AgentKind::Heuristic,
+        Brain::Heuristic(p) => match p.port_rule() {
+            PortRule::Strongest => AgentKind::Heuristic,
+            PortRule::Level(_) => AgentKind::HeuristicLevel,
+        },
         Brain::Straight(_) => AgentKind::Straight,
         Brain::Oracle => AgentKind::Oracle,
     };

@@ -43,16 +43,18 @@ pub enum AgentKind {
     Gru,
     Mlp,
     Heuristic,
+    HeuristicLevel,
     Straight,
     Oracle,
 }
 
 impl AgentKind {
     /// Every agent kind.
-    pub const ALL: [Self; 5] = [
+    pub const ALL: [Self; 6] = [
         Self::Gru,
         Self::Mlp,
         Self::Heuristic,
+        Self::HeuristicLevel,
         Self::Straight,
         Self::Oracle,
     ];
@@ -72,6 +74,7 @@ impl AgentKind {
             Self::Gru => Kind::Gru,
             Self::Mlp => Kind::Mlp,
             Self::Heuristic => Kind::Heuristic,
+            Self::HeuristicLevel => Kind::HeuristicLevel,
             Self::Straight => Kind::Straight,
             Self::Oracle => Kind::Oracle,
         }
@@ -97,6 +100,7 @@ impl AgentKind {
         use armarl_protocol::config::Algo;
         match algo {
             Algo::Heuristic => Self::Heuristic,
+            Algo::HeuristicLevel => Self::HeuristicLevel,
             Algo::Straight => Self::Straight,
             Algo::Oracle | Algo::OracleIndependent => Self::Oracle,
             Algo::NoRnn => Self::Mlp,

@@ -79,8 +79,10 @@ impl<S: Transport> Ports<S> {
                 .transpose()?,
             // The heuristic steers by the BS's estimate; a learner sees it with
             // `learning.observe_estimate`.
-            estimate: (options.kind == AgentKind::Heuristic
-                || (options.kind.learns() && c.learning.observe_estimate))
+            estimate: (matches!(
+                options.kind,
+                AgentKind::Heuristic | AgentKind::HeuristicLevel
+            ) || (options.kind.learns() && c.learning.observe_estimate))
                 .then(|| wire.inbox(&names::estimate(run, count)))
                 .transpose()?,
         })

@@ -31,6 +31,7 @@ impl<T: Real> Mixing<T> {
             | Algo::NoRnn
             | Algo::NoFas
             | Algo::Heuristic
+            | Algo::HeuristicLevel
             | Algo::Straight
             | Algo::Oracle
             | Algo::OracleIndependent => Self::Attention {

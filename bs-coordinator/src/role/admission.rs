@@ -163,6 +163,7 @@ impl<S: Transport> Ctx<'_, S> {
             let layout = ObservationLayout::new(c);
             let expect_kind = match c.learning.algo {
                 Algo::Heuristic => Some(Kind::Heuristic),
+                Algo::HeuristicLevel => Some(Kind::HeuristicLevel),
                 Algo::Straight => Some(Kind::Straight),
                 // Only a world that plans sends advice: an oracle agent elsewhere is refused.
                 Algo::Oracle | Algo::OracleIndependent => Some(Kind::Oracle),
@@ -350,6 +351,9 @@ impl<S: Transport> Ctx<'_, S> {
     /// steers by it, and with `learning.observe_estimate` every learner sees it.
     fn broadcasts_estimate(&self) -> bool {
         self.c.learning.observe_estimate
-            || self.members.iter().any(|m| m.kind == Some(Kind::Heuristic))
+            || self
+                .members
+                .iter()
+                .any(|m| matches!(m.kind, Some(Kind::Heuristic | Kind::HeuristicLevel)))
     }
 }

@@ -331,6 +331,9 @@ pub enum Algo {
     NoFas,
     /// Formation around the BS's estimate, each UAV its own best port (MODEL.md).
     Heuristic,
+    /// The same formation, each passive UAV on the port nearest a fixed received level
+    /// (`armarl_sim_world::policy::LEVEL_RULE_DB`).
+    HeuristicLevel,
     /// Every UAV holds its initial heading, flies level and takes its own best port.
     Straight,
     /// The planner of [`Planner`] given the truth, all UAVs and ports jointly.
@@ -341,7 +344,7 @@ pub enum Algo {
 
 impl Algo {
     /// Every scheme and reference policy, in [`Self::NAMES`] order.
-    pub const ALL: [Algo; 10] = [
+    pub const ALL: [Algo; 11] = [
         Self::Ar,
         Self::Vd,
         Self::Iql,
@@ -349,18 +352,23 @@ impl Algo {
         Self::NoRnn,
         Self::NoFas,
         Self::Heuristic,
+        Self::HeuristicLevel,
         Self::Straight,
         Self::Oracle,
         Self::OracleIndependent,
     ];
 
-    pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic | straight | oracle | oracle_independent";
+    pub const NAMES: &'static str = "ar | vd | iql | no_transformer | no_rnn | no_fas | heuristic | heuristic_level | straight | oracle | oracle_independent";
 
     /// Whether the scheme trains networks (the reference policies do not).
     pub fn learns(self) -> bool {
         !matches!(
             self,
-            Self::Heuristic | Self::Straight | Self::Oracle | Self::OracleIndependent
+            Self::Heuristic
+                | Self::HeuristicLevel
+                | Self::Straight
+                | Self::Oracle
+                | Self::OracleIndependent
         )
     }
 
@@ -379,6 +387,7 @@ impl Algo {
             Self::NoRnn => "no_rnn",
             Self::NoFas => "no_fas",
             Self::Heuristic => "heuristic",
+            Self::HeuristicLevel => "heuristic_level",
             Self::Straight => "straight",
             Self::Oracle => "oracle",
             Self::OracleIndependent => "oracle_independent",
@@ -966,7 +975,11 @@ mod tests {
             assert_eq!(named, a);
             let reference = matches!(
                 a,
-                Algo::Heuristic | Algo::Straight | Algo::Oracle | Algo::OracleIndependent
+                Algo::Heuristic
+                    | Algo::HeuristicLevel
+                    | Algo::Straight
+                    | Algo::Oracle
+                    | Algo::OracleIndependent
             );
             assert_eq!(a.learns(), !reference, "{a:?}");
             assert_eq!(
