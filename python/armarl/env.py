@@ -67,6 +67,10 @@ class ArmarlEnv(ParallelEnv):
         self.state_space = spaces.Box(
             -np.inf, np.inf, shape=(self.core.state_len(),), dtype=np.float32
         )
+        # The same space objects as observation_space(agent) and action_space(agent), for
+        # the libraries that read the dicts.
+        self.observation_spaces = {a: self.observation_space(a) for a in self.possible_agents}
+        self.action_spaces = {a: self.action_space(a) for a in self.possible_agents}
 
     # -- spaces ---------------------------------------------------------------------
     @functools.lru_cache(maxsize=None)

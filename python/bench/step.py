@@ -7,8 +7,8 @@ a seeded generator): the env through `reset` and `step` from Python (dicts of nu
 observations, the checks of every action, the infos), the Rust loop through
 `armarl._core.World.time_episode_in_rust` (every observation written with the BS's
 estimate, the world stepped, the slot scored). The two alternate, episode by episode, so
-that a busy machine slows both alike; the ratio of their medians over the repeats is the
-answer. Prints the per-slot medians and the ratio.
+that a busy machine slows both alike; the answer is the median over the episodes of each
+episode's ratio of the two times. Prints the per-slot medians and that ratio.
 """
 
 import argparse
@@ -36,24 +36,22 @@ def main():
     ]
     dicts = [[dict(zip(agents, map(int, row))) for row in plan] for plan in plans]
     flat = [[int(x) for x in plan.ravel()] for plan in plans]
-    py_times, rust_times = [], []
+    py_times, rust_times, ratios = [], [], []
     for _ in range(a.repeats):
-        py_total = rust_total = 0.0
         for e in range(a.episodes):
             start = time.perf_counter()
             env.reset(options={"stream": "final", "episode": e})
             for actions in dicts[e]:
                 env.step(actions)
-            py_total += time.perf_counter() - start
-            rust_total += core.time_episode_in_rust("final", e, flat[e])
-        n = a.episodes * slots
-        py_times.append(py_total / n)
-        rust_times.append(rust_total / n)
-    py, rust = statistics.median(py_times), statistics.median(rust_times)
-    print(f"slots per repeat: {a.episodes * slots}, repeats: {a.repeats}")
-    print(f"python env step (reset included): median {py * 1e6:.1f} µs per slot")
-    print(f"rust loop, same slots:            median {rust * 1e6:.1f} µs per slot")
-    print(f"ratio: {py / rust:.2f}×")
+            py = (time.perf_counter() - start) / slots
+            rust = core.time_episode_in_rust("final", e, flat[e]) / slots
+            py_times.append(py)
+            rust_times.append(rust)
+            ratios.append(py / rust)
+    print(f"episodes: {a.episodes} × {a.repeats} repeats, {slots} slots each")
+    print(f"python env step (reset included): median {statistics.median(py_times) * 1e6:.1f} µs per slot")
+    print(f"rust loop, same slots:            median {statistics.median(rust_times) * 1e6:.1f} µs per slot")
+    print(f"ratio, episode by episode: median {statistics.median(ratios):.2f}×")
 
 
 if __name__ == "__main__":

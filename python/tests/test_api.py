@@ -132,3 +132,10 @@ def test_the_tutorial_learner_trains_and_is_scored(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "episode 20/20" in done.stdout
     assert "independent linear Q" in done.stdout and "score:" in done.stdout
+
+
+def test_the_space_dicts_hold_the_same_objects_as_the_space_methods():
+    env = armarl.parallel_env()
+    for a in env.possible_agents:
+        assert env.observation_spaces[a] is env.observation_space(a)
+        assert env.action_spaces[a] is env.action_space(a)
