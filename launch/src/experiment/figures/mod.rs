@@ -189,10 +189,20 @@ fn in_metric(spec: &Spec, mse: f64, mean_error: f64) -> f64 {
     }
 }
 
+/// The world a reference policy is played in: the point's config but for the scheme that
+/// learns in it (`learning.algo`), which no reference policy reads. Points of series that
+/// differ only in their scheme (Fig. 8's, Fig. 4's) share their references.
+fn world_key(p: &Point) -> String {
+    let mut c = p.config.clone();
+    c.learning.algo = armarl_protocol::config::Algo::Ar;
+    c.to_toml_string()
+}
+
 /// Every reference evaluation [`aggregate`] needs, on `jobs` threads: each point's oracle
 /// (the score's one is each seed's own), and the other lines at the first point of each
-/// `(series, x)`. An evaluation draws only from its own config's seeds, so the threads
-/// change no number; `evaluated[i]` holds point `i`'s.
+/// `(series, x)` — each once per world ([`world_key`]): a point whose world an earlier
+/// point has takes its evaluations. An evaluation draws only from its own config's seeds,
+/// so the threads change no number; `evaluated[i]` holds point `i`'s.
 fn evaluate_all(
     spec: &Spec,
     points: &[Point],
@@ -200,7 +210,7 @@ fn evaluate_all(
     stop: &Stop,
 ) -> anyhow::Result<Vec<HashMap<Reference, Evaluated>>> {
     let mut first = std::collections::BTreeSet::new();
-    let work: Vec<(usize, Reference)> = points
+    let wanted: Vec<(usize, Reference)> = points
         .iter()
         .enumerate()
         .flat_map(|(i, p)| {
@@ -210,6 +220,19 @@ fn evaluate_all(
                 .filter(move |&r| all || r == Reference::Oracle)
                 .map(move |r| (i, r))
         })
+        .collect();
+    let keys: Vec<String> = points.iter().map(world_key).collect();
+    // Each wanted evaluation's first point of the same world and reference.
+    let mut owner: HashMap<(&str, Reference), usize> = HashMap::new();
+    let source: Vec<(usize, Reference)> = wanted
+        .iter()
+        .map(|&(i, r)| (*owner.entry((keys[i].as_str(), r)).or_insert(i), r))
+        .collect();
+    let work: Vec<(usize, Reference)> = wanted
+        .iter()
+        .zip(&source)
+        .filter(|(w, s)| w == s)
+        .map(|(w, _)| *w)
         .collect();
     eprintln!(
         "evaluating the reference policies at {} points ({} evaluations, {jobs} thread(s))",
@@ -249,6 +272,12 @@ fn evaluate_all(
     for part in done {
         for (w, e) in part? {
             let (i, r) = work[w];
+            evaluated[i].insert(r, e);
+        }
+    }
+    for (&(i, r), &(from, _)) in wanted.iter().zip(&source) {
+        if from != i {
+            let e = evaluated[from][&r];
             evaluated[i].insert(r, e);
         }
     }
