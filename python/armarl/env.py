@@ -7,7 +7,6 @@ the cluster would play with the same config, seed and actions.
 
 from __future__ import annotations
 
-import functools
 import numbers
 import warnings
 from typing import Any, Mapping, Optional
@@ -67,20 +66,25 @@ class ArmarlEnv(ParallelEnv):
         self.state_space = spaces.Box(
             -np.inf, np.inf, shape=(self.core.state_len(),), dtype=np.float32
         )
-        # The same space objects as observation_space(agent) and action_space(agent), for
-        # the libraries that read the dicts.
-        self.observation_spaces = {a: self.observation_space(a) for a in self.possible_agents}
-        self.action_spaces = {a: self.action_space(a) for a in self.possible_agents}
+        # One space object per agent, the same at every call (PettingZoo seeds them), and
+        # the dicts some libraries read.
+        self.observation_spaces = {
+            a: spaces.Box(*self.core.observation_bounds(k), dtype=np.float32)
+            for k, a in enumerate(self.possible_agents)
+        }
+        self.action_spaces = {
+            a: spaces.Discrete(self.core.action_count(k))
+            for k, a in enumerate(self.possible_agents)
+        }
 
     # -- spaces ---------------------------------------------------------------------
-    @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
-        low, high = self.core.observation_bounds(self._agent_index(agent))
-        return spaces.Box(low, high, dtype=np.float32)
+        self._agent_index(agent)
+        return self.observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Discrete:
-        return spaces.Discrete(self.core.action_count(self._agent_index(agent)))
+        self._agent_index(agent)
+        return self.action_spaces[agent]
 
     def _agent_index(self, agent: str) -> int:
         try:
@@ -176,7 +180,7 @@ class ArmarlEnv(ParallelEnv):
         return joint
 
     def _action_of(self, agent: str, a: Any) -> int:
-        n = self.action_space(agent).n
+        n = self.action_spaces[agent].n
         if isinstance(a, np.ndarray):
             if a.shape != ():
                 raise ValueError(
