@@ -4,6 +4,7 @@
 //! played from outside.
 
 use armarl_protocol::RunConfig;
+use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::world::WorldConfigError;
 
 use crate::episode::{FinalEvaluation, Reference, final_ids, reference_totals, score};
@@ -34,11 +35,22 @@ impl ReferenceTable {
         name: String,
         run: FinalEvaluation,
     ) -> Result<Self, WorldConfigError> {
+        Ok(Self::beside(
+            name,
+            run,
+            reference_rows(c, &final_ids(c).collect::<Vec<_>>())?,
+        ))
+    }
+
+    /// The table of `run`, named `name`, beside reference rows already played
+    /// ([`reference_rows`] of the same episodes).
+    pub fn beside(
+        name: String,
+        run: FinalEvaluation,
+        references: Vec<(String, FinalEvaluation)>,
+    ) -> Self {
         let mut rows = vec![(name, run)];
-        for r in Reference::ALL {
-            let t = reference_totals(c, r, final_ids(c))?;
-            rows.push((r.name().to_string(), FinalEvaluation::of(&t)));
-        }
+        rows.extend(references);
         let mse_of = |name: &str| {
             rows.iter()
                 .find(|(n, _)| n == name)
@@ -48,11 +60,11 @@ impl ReferenceTable {
             mse_of(Reference::Straight.name()),
             mse_of(Reference::Oracle.name()),
         );
-        Ok(Self {
+        Self {
             rows,
             straight_mse,
             oracle_mse,
-        })
+        }
     }
 
     /// The run's own figures.
@@ -110,4 +122,19 @@ impl ReferenceTable {
             })
             .collect()
     }
+}
+
+/// Every reference policy, in [`Reference::ALL`] order, played on the episodes `ids` of the
+/// run `c`: the rows a [`ReferenceTable`] sets beside a scheme's.
+pub fn reference_rows(
+    c: &RunConfig,
+    ids: &[EpisodeId],
+) -> Result<Vec<(String, FinalEvaluation)>, WorldConfigError> {
+    Reference::ALL
+        .into_iter()
+        .map(|r| {
+            let t = reference_totals(c, r, ids.iter().copied())?;
+            Ok((r.name().to_string(), FinalEvaluation::of(&t)))
+        })
+        .collect()
 }

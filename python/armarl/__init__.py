@@ -8,12 +8,14 @@ cluster runs.
 - ``reference_policy(name)``: ``random``, ``straight``, ``heuristic``,
   ``heuristic_level``, ``oracle_independent``, ``oracle``.
 - ``policy_from_run(run_dir)``: a trained run's agents.
+- ``Tally`` and ``score(tally, config, seed)``: episodes played in your own loop, scored
+  as ``evaluate`` scores them.
 - ``ConfigError``: a config armarl refuses (the message names the key).
 """
 
-from ._core import ConfigError, __version__
+from ._core import ConfigError, Tally, __version__
 from .env import STREAMS, ArmarlEnv, agent_name, parallel_env
-from .evaluate import Evaluation, evaluate
+from .evaluate import Evaluation, evaluate, score
 from .policies import ReferencePolicy, RunPolicy, policy_from_run, reference_policy
 
 __all__ = [
@@ -23,10 +25,12 @@ __all__ = [
     "ReferencePolicy",
     "RunPolicy",
     "STREAMS",
+    "Tally",
     "__version__",
     "agent_name",
     "evaluate",
     "parallel_env",
     "policy_from_run",
     "reference_policy",
+    "score",
 ]

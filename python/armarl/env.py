@@ -201,10 +201,16 @@ class ArmarlEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """The global state for centralised training: every UAV's kinematics (as in its
         observation), the BS's estimate in the box and the slot's share of the episode.
-        The target's true position is not in it."""
-        if not self.agents:
+        The target's true position is not in it. After the last slot, the state the
+        episode ended in (as the observations returned then)."""
+        if self.core.current_episode() is None:
             raise RuntimeError("no episode is running: call reset() first")
         return self.core.state()
+
+    def last_episode(self):
+        """The tallies of the last episode played to its end, to add to an
+        ``armarl.Tally`` (``armarl.score`` turns one into ``references.csv``'s figures)."""
+        return self.core.last_episode()
 
     @property
     def estimate(self) -> tuple[float, float, float]:

@@ -4,6 +4,7 @@ scheme and seed of a config), beside the reference policies on the same episodes
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 from typing import Any, Optional
 
@@ -49,44 +50,44 @@ class Evaluation:
         return "\n".join(lines)
 
 
-def evaluate(
-    policy,
-    config: Any = None,
-    seed: Optional[int] = None,
-    name: Optional[str] = None,
-    progress: bool = False,
-) -> Evaluation:
-    """Plays ``policy`` on the final evaluation episodes of ``config`` and scores it.
+#: The reference rows already played, by config and stream (they take seconds: the
+#: oracle plans every slot); the oldest is dropped past a few.
+_REFERENCES: "collections.OrderedDict[tuple[str, str], _core.References]" = collections.OrderedDict()
+_KEEP = 8
 
-    ``config`` as for ``armarl.parallel_env``; when it is ``None`` and the policy has a
-    ``config`` (a trained run's), that one. ``seed`` sets ``seeds.seed`` (the final
-    episodes do not depend on it; the reference policies' random streams do). The
-    references take a few seconds: the oracle plans every slot.
-    """
-    if config is None:
-        config = getattr(policy, "config", None)
+
+def _references(env: ArmarlEnv, stream: str):
+    key = (env.core.config_toml(), stream)
+    refs = _REFERENCES.get(key)
+    if refs is None:
+        refs = _core.References(env.core, stream)
+        _REFERENCES[key] = refs
+        while len(_REFERENCES) > _KEEP:
+            _REFERENCES.popitem(last=False)
+    else:
+        _REFERENCES.move_to_end(key)
+    return refs
+
+
+def _episodes(env: ArmarlEnv, stream: str) -> int:
+    if stream == "final":
+        return env.core.final_episodes
+    if stream == "eval":
+        return env.core.eval_episodes
+    raise ValueError(f"stream {stream!r} is not \"final\" or \"eval\"")
+
+
+def score(tally, config: Any = None, seed: Optional[int] = None, name: str = "policy", stream: str = "final") -> Evaluation:
+    """A ``Tally`` of a stream's episodes (all of them, played in your own loop and added
+    with ``tally.add(env.last_episode())``) beside the reference policies on the same
+    episodes, as ``evaluate`` returns it."""
     env = ArmarlEnv(config, seed)
-    if name is None:
-        name = (
-            getattr(policy, "name", None)
-            or getattr(policy, "__name__", None)
-            or type(policy).__name__
+    want = _episodes(env, stream)
+    if tally.episodes != want:
+        raise ValueError(
+            f"the tally holds {tally.episodes} episodes; the {stream} stream of this config has {want}"
         )
-    begin = getattr(policy, "begin", None)
-    tally = _core.Tally()
-    episodes = env.core.final_episodes
-    for i in range(episodes):
-        obs, _ = env.reset(options={"stream": "final", "episode": i})
-        if begin is not None:
-            begin(env)
-        while env.agents:
-            obs, _, _, _, _ = env.step(policy(obs))
-        tally.add(env.core.finished_episode())
-        if progress:
-            print(f"\r{name}: episode {i + 1}/{episodes}", end="", flush=True)
-    if progress:
-        print(f"\r{name}: {episodes} episodes played; the reference policies on the same episodes …", flush=True)
-    rows, csv = tally.references(env.core, name)
+    rows, csv = tally.table(_references(env, stream), name)
     own = rows[name]
     return Evaluation(
         name=name,
@@ -104,3 +105,48 @@ def evaluate(
         references_csv=csv,
         final_eval_csv=tally.final_eval_csv(),
     )
+
+
+def evaluate(
+    policy,
+    config: Any = None,
+    seed: Optional[int] = None,
+    name: Optional[str] = None,
+    stream: str = "final",
+    progress: bool = False,
+) -> Evaluation:
+    """Plays ``policy`` on the final evaluation episodes of ``config`` and scores it.
+
+    ``config`` as for ``armarl.parallel_env``; when it is ``None`` and the policy is a
+    trained run's (it has ``armarl_config``), that run's. ``seed`` sets ``seeds.seed``:
+    the final episodes do not depend on it, but the references do a little (the oracle's
+    planner samples channels and the random policy draws from the run seed), so score a
+    run's policy with the run's seed, as its own ``references.csv`` does. ``stream="eval"``
+    plays the per-epoch evaluation episodes instead (for tuning and learning curves,
+    leaving the final episodes for the reported score). The references of a config and
+    stream are played once per process and kept.
+    """
+    if config is None:
+        config = getattr(policy, "armarl_config", None)
+    env = ArmarlEnv(config, seed)
+    if name is None:
+        name = (
+            getattr(policy, "name", None)
+            or getattr(policy, "__name__", None)
+            or type(policy).__name__
+        )
+    begin = getattr(policy, "begin", None)
+    tally = _core.Tally()
+    episodes = _episodes(env, stream)
+    for i in range(episodes):
+        obs, _ = env.reset(options={"stream": stream, "episode": i})
+        if begin is not None:
+            begin(env)
+        while env.agents:
+            obs, _, _, _, _ = env.step(policy(obs))
+        tally.add(env.last_episode())
+        if progress:
+            print(f"\r{name}: episode {i + 1}/{episodes}", end="", flush=True)
+    if progress:
+        print(f"\r{name}: {episodes} episodes played; the reference policies on the same episodes …", flush=True)
+    return score(tally, config, seed, name, stream)

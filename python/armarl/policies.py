@@ -62,7 +62,8 @@ class RunPolicy:
     def __init__(self, run_dir: "str | os.PathLike", epoch: Optional[int] = None):
         self._core = _core.RunPolicy(os.fspath(run_dir), epoch)
         self.run_dir = os.fspath(run_dir)
-        self.config = os.fspath(self._core.config_path)
+        #: The run's resolved config: ``evaluate`` plays the policy in it.
+        self.armarl_config = os.fspath(self._core.config_path)
         self.epoch = self._core.epoch
         self._agents = None
 

@@ -19,7 +19,8 @@ use crate::tally::Tally;
 /// An observation's `(low, high)` bounds.
 type Bounds<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
 
-/// One episode being played.
+/// One episode being played, or played to its end (its world and estimate kept for
+/// `state` and `estimate`).
 struct Running {
     id: EpisodeId,
     world: World,
@@ -264,8 +265,8 @@ impl WorldCore {
         // After the last slot too: a learner stores the terminal slot's next observation.
         let obs = self.observations(py)?;
         if done {
-            let r = self.running.take().expect("an episode is running");
-            self.finished = Some(r.score.totals);
+            let r = self.running.as_ref().expect("an episode is running");
+            self.finished = Some(r.score.totals.clone());
         }
         Ok((obs, reward, done, info))
     }
@@ -308,9 +309,9 @@ impl WorldCore {
         Ok(start.elapsed().as_secs_f64())
     }
 
-    /// Whether an episode is being played.
+    /// Whether an episode is being played (started and not at its end).
     fn running(&self) -> bool {
-        self.running.is_some()
+        self.running.as_ref().is_some_and(|r| !r.world.is_done())
     }
 
     /// The episode being played, as `(stream, index)`.
@@ -355,6 +356,7 @@ impl WorldCore {
     }
 
     /// The tallies of the last episode played to its end, to add to a [`Tally`].
+    #[pyo3(name = "last_episode")]
     fn finished_episode(&self) -> PyResult<Tally> {
         self.finished
             .clone()

@@ -31,6 +31,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<env::WorldCore>()?;
     m.add_class::<tally::Tally>()?;
+    m.add_class::<tally::References>()?;
     m.add_class::<policy::ReferencePolicy>()?;
     m.add_class::<policy::RunPolicy>()?;
     Ok(())

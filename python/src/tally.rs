@@ -2,8 +2,10 @@
 //! `final_eval.csv` give for them: the same `Totals`, `FinalEvaluation` and
 //! `ReferenceTable` the launcher writes a run's files with.
 
-use armarl_bs_coordinator::episode::{FinalEvaluation, Totals};
-use armarl_bs_coordinator::references::ReferenceTable;
+use armarl_bs_coordinator::episode::{FinalEvaluation, Totals, eval_ids, final_ids};
+use armarl_bs_coordinator::references::{ReferenceTable, reference_rows};
+use armarl_protocol::ids::EpisodeId;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -80,25 +82,53 @@ impl Tally {
         FinalEvaluation::of(&self.totals).csv()
     }
 
-    /// These episodes as the first row of `references.csv`, named `name`, beside every
-    /// reference policy played on the final episodes of `world`'s config, each with its
-    /// score. Returns `(rows, csv)`: a dict of rows by policy name (this one first) and
-    /// the text `references.csv` would hold.
-    fn references<'py>(
+    /// These episodes as the first row of `references.csv`, named `name`, beside the
+    /// reference policies' rows `references` (of the same episodes), each with its score.
+    /// Returns `(rows, csv)`: a dict of rows by policy name (this one first) and the text
+    /// `references.csv` would hold.
+    fn table<'py>(
         &self,
         py: Python<'py>,
-        world: &WorldCore,
+        references: &References,
         name: String,
     ) -> PyResult<(Bound<'py, PyDict>, String)> {
         let run = FinalEvaluation::of(&self.totals);
-        let c = world.config.clone();
-        let table = py
-            .detach(move || ReferenceTable::evaluate_named(&c, name, run))
-            .map_err(|e| crate::ConfigError::new_err(e.to_string()))?;
+        let table = ReferenceTable::beside(name, run, references.rows.clone());
         let rows = PyDict::new(py);
         for (n, e) in &table.rows {
             rows.set_item(n, row(py, e, table.score(e.mse_m2))?)?;
         }
         Ok((rows, table.csv()))
+    }
+}
+
+/// Every reference policy played on one stream of a config's episodes
+/// (`armarl._core.References`): the rows a [`Tally`]'s table sets beside it. Playing them
+/// takes seconds (the oracle plans every slot), so the package keeps them per config.
+#[pyclass(module = "armarl._core", frozen)]
+pub struct References {
+    rows: Vec<(String, FinalEvaluation)>,
+}
+
+#[pymethods]
+impl References {
+    /// The references of `world`'s config on its `stream` episodes: `final` (the final
+    /// evaluation's) or `eval` (the per-epoch evaluation's).
+    #[new]
+    fn py_new(py: Python<'_>, world: &WorldCore, stream: &str) -> PyResult<Self> {
+        let c = world.config.clone();
+        let ids: Vec<EpisodeId> = match stream {
+            "final" => final_ids(&c).collect(),
+            "eval" => eval_ids(&c).collect(),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "the references are played on the \"final\" or the \"eval\" episodes, not {other:?}"
+                )));
+            }
+        };
+        let rows = py
+            .detach(move || reference_rows(&c, &ids))
+            .map_err(|e| crate::ConfigError::new_err(e.to_string()))?;
+        Ok(Self { rows })
     }
 }

@@ -61,3 +61,30 @@ def test_a_plain_callable_is_a_policy(small):
     assert e.references["straight"]["score"] == 0.0
     assert e.references["oracle"]["score"] == 1.0
     assert "always_zero" in str(e)
+
+
+def test_the_eval_stream_is_scored_beside_the_references_on_the_same_episodes(small):
+    e = armarl.evaluate(armarl.reference_policy("heuristic"), config=small, stream="eval")
+    assert e.episodes == 3  # epochs.eval_episodes of the small config
+    # Played through the Python env, the heuristic equals its row played in Rust alone.
+    assert e.mse_m2 == e.references["heuristic"]["mse_m2"]
+    final = armarl.evaluate(armarl.reference_policy("heuristic"), config=small)
+    assert final.mse_m2 != e.mse_m2
+
+
+def test_episodes_played_in_one_s_own_loop_are_scored_as_evaluate_scores_them(small):
+    env = armarl.parallel_env(small)
+    policy = armarl.reference_policy("straight", env)
+    tally = armarl.Tally()
+    for i in range(5):
+        obs, _ = env.reset(options={"stream": "final", "episode": i})
+        while env.agents:
+            obs, *_ = env.step(policy(obs))
+        assert env.state()[-1] == 1.0  # the state the episode ended in
+        tally.add(env.last_episode())
+    mine = armarl.score(tally, small, name="straight, my loop")
+    theirs = armarl.evaluate(armarl.reference_policy("straight"), config=small)
+    assert mine.mse_m2 == theirs.mse_m2 == mine.references["straight"]["mse_m2"]
+    assert mine.score == 0.0
+    with pytest.raises(ValueError, match="the tally holds 5 episodes; the eval stream of this config has 3"):
+        armarl.score(tally, small, stream="eval")
