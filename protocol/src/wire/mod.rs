@@ -654,7 +654,7 @@ macro_rules! plain {
     ($($t:ty),+ $(,)?) => {
         // SAFETY: see the macro's comment; `tests::layouts` fails if a header's fields do
         // not fill its size (implicit padding).
-        $(unsafe impl crate::transport::Plain for $t {})+
+        $(unsafe impl crate::transport::envelope::Plain for $t {})+
     };
 }
 plain!(
