@@ -5,8 +5,9 @@
 //! Modules:
 //! - [`episode`]: one episode's estimates, errors, rewards and tallies.
 //! - [`learner`]: the coordinator, the mixers, the weighted TD loss and the BS's update.
-//! - [`positioning`]: the weighted Gauss–Newton/LM solver, the per-slot estimator with its
-//!   constant-velocity fallback, and Theorem 1 / Proposition 1.
+//! - [`least_squares`]: the weighted Gauss–Newton/LM solver and the reports it solves from.
+//! - [`positioning`]: the per-slot estimator with its constant-velocity fallback, the run's
+//!   estimator (it or the tracker), and Theorem 1 / Proposition 1.
 //! - [`references`]: a scheme beside the reference policies on the final episodes, scored.
 //! - [`reward`]: the shared reward of a slot.
 //! - [`tallies`]: an evaluation's tallies, its error diagnostics, the final evaluation's row
@@ -20,6 +21,7 @@
 
 pub mod episode;
 pub mod learner;
+pub mod least_squares;
 pub mod positioning;
 pub mod references;
 pub mod reward;

@@ -28,7 +28,7 @@ use armarl_protocol::RunConfig;
 use armarl_sim_world::Vec3;
 use nalgebra::{Matrix3, Matrix6, Vector6};
 
-use crate::positioning::{MIN_REPORTS, Measurement, RangeReport, SolveOptions, solve};
+use crate::least_squares::{MIN_REPORTS, Measurement, RangeReport, SolveOptions, solve};
 
 /// Position standard deviation (m, per axis) of the starting guess.
 const START_STD_M: f64 = 500.0;
