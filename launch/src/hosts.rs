@@ -40,7 +40,7 @@ use anyhow::{Context, bail};
 use armarl_protocol::transport::{Link, RelaySpec, relay::CONNECT_TIMEOUT};
 use serde::Deserialize;
 
-use crate::cli::LinkArgs;
+use crate::link::LinkArgs;
 use crate::roles::Role;
 
 #[derive(Debug, Deserialize)]

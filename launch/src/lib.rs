@@ -10,6 +10,8 @@
 //! - [`cluster`]: one cluster's processes (or threads), supervised, with agent swaps.
 //! - [`swap`]: `armarl swap`: asks a running launcher to replace an agent.
 //! - [`housekeeping`]: the run folder's lock, and shared memory of dead runs.
+//! - [`hosts`]: `armarl train --hosts FILE`: which host runs which role, and how.
+//! - [`link`]: a process's flags that reach roles on other hosts.
 //! - [`comm`]: `comm.csv` from every role's send counts.
 //! - [`plot`]: the run's plots: the error per epoch and its decomposition (PNG and SVG).
 //! - [`references`]: a finished run beside the reference policies on the same episodes.
@@ -23,6 +25,7 @@ pub mod comm;
 pub mod experiment;
 pub mod hosts;
 pub mod housekeeping;
+pub mod link;
 pub mod model_report;
 pub mod plot;
 pub mod references;
