@@ -4,14 +4,15 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use armarl_agents::role::{AgentKind, AgentRoleOptions};
 use armarl_bs_coordinator::role::BsRoleOptions;
 use armarl_protocol::RunConfig;
 use armarl_protocol::disposition::Disposition;
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::RunDir;
-use armarl_protocol::transport::{CommRow, Relay, Shutdown, Transport, Wire};
+use armarl_protocol::transport::{Relay, Shutdown, Transport, Wire};
+
+use crate::comm::write_comm_part;
 
 /// Which role, with its own options.
 #[derive(Debug, Clone)]
@@ -206,67 +207,6 @@ pub fn run_role<S: Transport>(
         Err((_, Disposition::Stopped)) => Ok(RoleEnd::Stopped),
         Err((e, d)) => Err(failed(e, d)),
     }
-}
-
-pub fn comm_dir(out: &Path) -> PathBuf {
-    RunDir::new(out).comm_counts()
-}
-
-fn write_comm_part(out: &Path, role: &str, rows: &[CommRow]) -> anyhow::Result<()> {
-    let dir = comm_dir(out);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut text = String::from("service,from,to,messages,header_bytes,payload_bytes\n");
-    for r in rows {
-        text.push_str(&format!(
-            "{},{},{},{},{},{}\n",
-            r.service, r.from, r.to, r.messages, r.header_bytes, r.payload_bytes
-        ));
-    }
-    // One file per process: a restarted or swapped-in role does not overwrite the counts
-    // of the process before it.
-    for n in 0.. {
-        let path = if n == 0 {
-            dir.join(format!("{role}.csv"))
-        } else {
-            dir.join(format!("{role}.{n}.csv"))
-        };
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(mut f) => {
-                use std::io::Write;
-                return f
-                    .write_all(text.as_bytes())
-                    .with_context(|| format!("writing {}", path.display()));
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(e).with_context(|| format!("creating {}", path.display())),
-        }
-    }
-    unreachable!("the file numbers are unbounded")
-}
-
-/// Every role's send counts of a finished run, read back from `comm/`.
-pub fn read_comm_parts(out: &Path) -> anyhow::Result<Vec<CommRow>> {
-    let dir = comm_dir(out);
-    let mut rows = Vec::new();
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .with_context(|| format!("reading {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
-        .collect();
-    files.sort();
-    for path in files {
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        for (i, line) in text.lines().enumerate().skip(1) {
-            rows.push(crate::comm::parse_row(&path, i + 1, line, 6)?);
-        }
-    }
-    rows.sort_by(|a, b| a.service.cmp(&b.service));
-    Ok(rows)
 }
 
 #[cfg(test)]
