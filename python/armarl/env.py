@@ -210,7 +210,7 @@ class ArmarlEnv(ParallelEnv):
     def last_episode(self):
         """The tallies of the last episode played to its end, to add to an
         ``armarl.Tally`` (``armarl.score`` turns one into ``references.csv``'s figures)."""
-        return self.core.last_episode()
+        return _core.Tally.last_episode_of(self.core)
 
     @property
     def estimate(self) -> tuple[float, float, float]:

@@ -14,8 +14,6 @@ use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList};
 
-use crate::tally::Tally;
-
 /// An observation's `(low, high)` bounds.
 type Bounds<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
 
@@ -38,7 +36,7 @@ pub struct WorldCore {
     box_size: Vec3,
     running: Option<Running>,
     /// The tallies of the last episode played to its end.
-    finished: Option<Totals>,
+    pub(crate) finished: Option<Totals>,
 }
 
 impl WorldCore {
@@ -353,15 +351,6 @@ impl WorldCore {
         }
         s[at + 3] = (r.world.slot() as f64 / self.params.episode_slots as f64) as f32;
         Ok(PyArray1::from_vec(py, s))
-    }
-
-    /// The tallies of the last episode played to its end, to add to a [`Tally`].
-    #[pyo3(name = "last_episode")]
-    fn finished_episode(&self) -> PyResult<Tally> {
-        self.finished
-            .clone()
-            .map(Tally::from)
-            .ok_or_else(|| PyRuntimeError::new_err("no episode has been played to its end"))
     }
 
     /// A few lines on the slot: the UAVs, the BS's estimate and the episode.

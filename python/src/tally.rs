@@ -47,6 +47,14 @@ impl Tally {
         Self::default()
     }
 
+    /// The tallies of the last episode `world` played to its end.
+    #[staticmethod]
+    fn last_episode_of(world: &WorldCore) -> PyResult<Self> {
+        world.finished.clone().map(Self::from).ok_or_else(|| {
+            pyo3::exceptions::PyRuntimeError::new_err("no episode has been played to its end")
+        })
+    }
+
     /// Adds another tally's episodes, as the BS adds an epoch's.
     fn add(&mut self, other: &Tally) {
         self.totals.add(&other.totals);
