@@ -183,25 +183,12 @@ pub fn play(
     id: EpisodeId,
     mut choose: impl FnMut(usize, &[f32], Vec3) -> u64,
 ) -> Result<EpisodeScore, StepError> {
-    play_advised(c, params, id, None, |k, o, u, _| choose(k, o, u))
-}
-
-/// [`play`] with the world's oracle `planner`, if any: `choose(k, obs, û, advice)` gets
-/// agent k's part of the plan of the slot, as the world role sends it.
-pub fn play_advised(
-    c: &RunConfig,
-    params: &WorldParams,
-    id: EpisodeId,
-    mut planner: Option<&mut Planner>,
-    mut choose: impl FnMut(usize, &[f32], Vec3, Option<u64>) -> u64,
-) -> Result<EpisodeScore, StepError> {
     play_joint(c, params, id, |world, estimate| {
-        let plan = planner.as_mut().map(|p| p.plan(world));
         world
             .observations()
             .iter()
             .enumerate()
-            .map(|(k, o)| choose(k, o, estimate, plan.as_ref().map(|p| p[k])))
+            .map(|(k, o)| choose(k, o, estimate))
             .collect()
     })
 }
@@ -317,38 +304,42 @@ impl ReferencePlayers {
         self.reference
     }
 
-    /// The oracle's plan of the world's slot, as the world role sends it as advice; `None`
-    /// for the policies that act on their observation alone.
-    pub fn plan(&mut self, world: &World) -> Option<Vec<u64>> {
-        self.planner.as_mut().map(|p| p.plan(world))
-    }
-
-    /// UAV k's action on its observation `obs`, given the BS's estimate `estimate` and its
-    /// part `advice` of the slot's [`Self::plan`] (an oracle plays the advice).
+    /// Every UAV's action of the world's slot on its observation `obs[k]`, given the BS's
+    /// estimate: an oracle plays its plan of the slot (the advice the world role sends),
+    /// planned first; the others read only their observation and the estimate.
     ///
     /// # Panics
-    /// When k is not a UAV of the run, or an oracle is given no advice.
-    pub fn act(&mut self, k: usize, obs: &[f32], estimate: Vec3, advice: Option<u64>) -> u64 {
-        match (self.reference, advice) {
-            (Reference::Random, _) => self.random[k].act(),
-            (Reference::Straight, _) => self.straight[k].act(obs),
-            (Reference::Heuristic | Reference::HeuristicLevel, _) => {
-                self.heuristic[k].act(obs, estimate)
-            }
-            (_, Some(a)) => a,
-            (_, None) => panic!("an oracle reference acts on the planner's advice"),
+    /// When `obs` holds fewer observations than the run has UAVs.
+    pub fn act_on<O: AsRef<[f32]>>(
+        &mut self,
+        world: &World,
+        obs: &[O],
+        estimate: Vec3,
+    ) -> Vec<u64> {
+        if let Some(p) = self.planner.as_mut() {
+            return p.plan(world);
         }
+        obs.iter()
+            .enumerate()
+            .map(|(k, o)| {
+                let o = o.as_ref();
+                match self.reference {
+                    Reference::Random => self.random[k].act(),
+                    Reference::Straight => self.straight[k].act(o),
+                    Reference::Heuristic | Reference::HeuristicLevel => {
+                        self.heuristic[k].act(o, estimate)
+                    }
+                    Reference::Oracle | Reference::OracleIndependent => {
+                        unreachable!("an oracle reference has a planner")
+                    }
+                }
+            })
+            .collect()
     }
 
-    /// Every UAV's action of the world's slot: the plan first, then each observation.
+    /// Every UAV's action of the world's slot on the observations the world writes.
     pub fn act_all(&mut self, world: &World, estimate: Vec3) -> Vec<u64> {
-        let plan = self.plan(world);
-        world
-            .observations()
-            .iter()
-            .enumerate()
-            .map(|(k, o)| self.act(k, o, estimate, plan.as_ref().map(|p| p[k])))
-            .collect()
+        self.act_on(world, &world.observations(), estimate)
     }
 }
 

@@ -81,7 +81,10 @@ def score(tally, config: Any = None, seed: Optional[int] = None, name: str = "po
     """A ``Tally`` of a stream's episodes (all of them, played in your own loop and added
     with ``tally.add(env.last_episode())``) beside the reference policies on the same
     episodes, as ``evaluate`` returns it."""
-    env = ArmarlEnv(config, seed)
+    return _score(tally, ArmarlEnv(config, seed), name, stream)
+
+
+def _score(tally, env: ArmarlEnv, name: str, stream: str) -> Evaluation:
     want = _episodes(env, stream)
     if tally.episodes != want:
         raise ValueError(
@@ -149,4 +152,4 @@ def evaluate(
             print(f"\r{name}: episode {i + 1}/{episodes}", end="", flush=True)
     if progress:
         print(f"\r{name}: {episodes} episodes played; the reference policies on the same episodes …", flush=True)
-    return score(tally, config, seed, name, stream)
+    return _score(tally, env, name, stream)

@@ -56,11 +56,6 @@ impl WorldCore {
         })
     }
 
-    /// The BS's estimate the agents act on now (its starting guess at slot 0).
-    pub fn current_estimate(&self) -> Option<Vec3> {
-        self.running.as_ref().map(|r| r.score.estimate())
-    }
-
     /// The world of the episode being played and the BS's estimate its agents act on.
     pub fn running_world(&self) -> Option<(&World, Vec3)> {
         self.running
@@ -85,14 +80,20 @@ impl WorldCore {
             // to it exists until it is returned.
             let out = unsafe { array.as_slice_mut() }
                 .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-            r.world.observe(k, out);
-            if self.layout.estimate {
-                self.layout
-                    .write_estimate(out, estimate, self.box_min, self.box_size);
-            }
+            self.observe(&r.world, k, estimate, out);
             list.append(array)?;
         }
         Ok(list)
+    }
+
+    /// Writes agent k's observation of `world`'s slot into `out`, with the BS's estimate
+    /// `estimate` in it, as an agent of the cluster sees it.
+    fn observe(&self, world: &World, k: usize, estimate: Vec3, out: &mut [f32]) {
+        world.observe(k, out);
+        if self.layout.estimate {
+            self.layout
+                .write_estimate(out, estimate, self.box_min, self.box_size);
+        }
     }
 }
 
@@ -292,11 +293,7 @@ impl WorldCore {
         for joint in actions.chunks(n) {
             let estimate = score.estimate();
             for (k, out) in buffers.iter_mut().enumerate() {
-                world.observe(k, out);
-                if self.layout.estimate {
-                    self.layout
-                        .write_estimate(out, estimate, self.box_min, self.box_size);
-                }
+                self.observe(&world, k, estimate, out);
             }
             let out = world
                 .step(joint)
@@ -327,7 +324,7 @@ impl WorldCore {
 
     /// The BS's estimate of the target that the agents act on now, `(x, y, z)` in metres.
     fn estimate(&self) -> PyResult<(f64, f64, f64)> {
-        let e = self.current_estimate().ok_or_else(no_episode)?;
+        let (_, e) = self.running_world().ok_or_else(no_episode)?;
         Ok((e.x, e.y, e.z))
     }
 

@@ -84,15 +84,7 @@ impl ReferencePolicy {
                 )));
             }
         }
-        let plan = self.players.plan(w);
-        Ok(obs
-            .iter()
-            .enumerate()
-            .map(|(k, o)| {
-                self.players
-                    .act(k, o, estimate, plan.as_ref().map(|p| p[k]))
-            })
-            .collect())
+        Ok(self.players.act_on(w, &obs, estimate))
     }
 }
 
