@@ -130,6 +130,26 @@ class ArmarlTorchEnv(EnvBase):
         #: if set, a list of episode indices per copy (for tests: play given episodes)
         self.schedule: Optional[List[List[int]]] = None
 
+    def stream_state(self) -> Dict[str, List[int]]:
+        """Where each copy is in its stream of episodes (for a checkpoint); taken between
+        episodes, where BenchMARL's collection batches end (a batch is whole episodes)."""
+        if any(p != 0 for p in self.slots_played):
+            raise RuntimeError(f"a copy is inside an episode (slots played: {self.slots_played})")
+        return {
+            "episodes_started": list(self.episodes_started),
+            "current": [-1 if c is None else int(c) for c in self.current],
+        }
+
+    def load_stream_state(self, state: Dict[str, List[int]]) -> None:
+        """Puts each copy where ``stream_state`` found it: its next reset replays the
+        episode it had been reset into, and the copy goes on from there."""
+        started, current = list(state["episodes_started"]), list(state["current"])
+        if len(started) != self.num_envs or len(current) != self.num_envs:
+            raise ValueError(f"a stream state of {len(started)} copies for an env of {self.num_envs}")
+        self.episodes_started = [int(e) for e in started]
+        self.current = [None if c < 0 else int(c) for c in current]
+        self.slots_played = [0] * self.num_envs
+
     def _next_episode(self, j: int) -> int:
         if self.schedule is not None:
             return self.schedule[j].pop(0)

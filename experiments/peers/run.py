@@ -27,6 +27,13 @@ learning curve, the configs used), ``<out>/references.csv``, ``<out>/final_eval.
 ``<out>/policy.pt`` (the trained policy's state dict) and BenchMARL's own csv logs under
 ``<out>/benchmarl/``, then refreshes ``summary.csv`` beside ``<out>``'s parent folders
 (``results/peers/summary.csv``). A run whose ``result.json`` exists is skipped.
+
+A checkpoint is written after every collection iteration (BenchMARL's, under
+``<out>/benchmarl/<exp>/checkpoints/``, with what a continuation needs beside it: each env
+copy's place in its stream of training episodes, the optimizers, the random generator, the
+curve so far). The same command on an interrupted run's ``--out`` goes on from its newest
+checkpoint (``result.json`` lists the frames it resumed at), and ends with the numbers the
+uninterrupted run would have (``experiments/peers/test_resume.py``).
 """
 
 from __future__ import annotations
@@ -64,6 +71,12 @@ def parse_args(argv=None):
     p.add_argument("--optimizer-steps", type=int, default=None, help="SMOKE ONLY: override optimizer steps per batch")
     p.add_argument("--n-envs", type=int, default=None, help="SMOKE ONLY: override envs per worker")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument(
+        "--exit-after-frames",
+        type=int,
+        default=None,
+        help="TEST ONLY: end the process abruptly once more frames than this are collected (a kill)",
+    )
     return p.parse_args(argv)
 
 
@@ -121,6 +134,7 @@ class CurveCallback(_callback_base()):
         self.args, self.armarl_config, self.curve_config = args, armarl_config, curve_config
         self.curve_every, self.curve, self.timers, self.t_start = curve_every, curve, timers, t_start
         self.frames = 0
+        self.resumed_at_frames = []
 
     def __getstate__(self):
         # BenchMARL pickles its callbacks into config.pkl: keep the settings, not the experiment
@@ -128,6 +142,9 @@ class CurveCallback(_callback_base()):
 
     def on_batch_collected(self, batch_td):
         self.frames += batch_td.numel()
+        if self.args.exit_after_frames is not None and self.frames > self.args.exit_after_frames:
+            print(f"exiting abruptly at {self.frames} frames (--exit-after-frames)", flush=True)
+            os._exit(75)
 
     def on_train_end(self, training_td, group):
         import armarl
@@ -148,6 +165,146 @@ class CurveCallback(_callback_base()):
             point.update({f"curve_{k}": v for k, v in eval_row(ev).items()})
         self.curve.append(point)
         print(f"[curve] {json.dumps(point)}", flush=True)
+
+    # -- resuming an interrupted run -------------------------------------------------
+    # BenchMARL's checkpoint holds the losses (networks and target networks), the replay
+    # buffer and the collector's counters. What a continuation needs beside them to go on
+    # as the uninterrupted run would: where each env copy is in its stream of training
+    # episodes, the optimizers' moments, the random generators, and this run's own
+    # bookkeeping (the curve so far, the frame count, the wall time spent).
+    def on_state_dict(self, state_dict):
+        import torch
+
+        exp = self.experiment
+        state_dict["armarl_run"] = {
+            "curve": json.dumps(self.curve),
+            "frames": self.frames,
+            "timers": dict(self.timers),
+            "elapsed_s": time.time() - self.t_start,
+            "resumed_at_frames": list(self.resumed_at_frames),
+            "streams": train_env(exp).stream_state(),
+            "optimizers": {
+                g: {name: opt.state_dict() for name, opt in opts.items()} for g, opts in exp.optimizers.items()
+            },
+            "rng": rng_state(),
+            # the filled part of each replay buffer (BenchMARL's own checkpoint would save the
+            # whole preallocated storage: a million frames, tens of GB with the action masks)
+            "buffers": {g: filled_part(rb) for g, rb in exp.replay_buffers.items()},
+        }
+
+    def on_load_state_dict(self, state_dict):
+        import torch
+
+        exp = self.experiment
+        run = state_dict["armarl_run"]
+        self.curve[:] = json.loads(run["curve"])
+        self.frames = int(run["frames"])
+        self.timers.update(run["timers"])
+        self.t_start = time.time() - float(run["elapsed_s"])
+        self.resumed_at_frames[:] = list(run["resumed_at_frames"]) + [self.frames]
+        train_env(exp).load_stream_state(run["streams"])
+        # the collector reset its env copies when it was built, before this load: reset
+        # them again, into the episodes the checkpoint had them in
+        exp.collector.reset()
+        for g, opts in run["optimizers"].items():
+            for name, opt_state in opts.items():
+                exp.optimizers[g][name].load_state_dict(opt_state)
+        for g, part in run["buffers"].items():
+            if part is not None:
+                from tensordict import TensorDict
+
+                exp.replay_buffers[g].extend(TensorDict(part["data"], batch_size=part["batch_size"]))
+        # BenchMARL's run() seeds every generator afresh: the saved states replace that seeding
+        self.rng_to_restore = run["rng"]
+
+
+def rng_state():
+    """torch's, numpy's and Python's generators, in plain values (a checkpoint loads with
+    ``weights_only``)."""
+    import random
+
+    import numpy as np
+    import torch
+
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": json.dumps([name, keys.tolist(), int(pos), int(has_gauss), float(cached)]),
+        "python": json.dumps(random.getstate()),
+    }
+
+
+def set_rng_state(state):
+    import random
+
+    import numpy as np
+    import torch
+
+    torch.set_rng_state(state["torch"])
+    name, keys, pos, has_gauss, cached = json.loads(state["numpy"])
+    np.random.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
+    version, internal, gauss = json.loads(state["python"])
+    random.setstate((version, tuple(internal), gauss))
+
+
+def run_experiment(experiment, callback):
+    """``experiment.run()``; a resumed run's first seeding (BenchMARL's ``run`` seeds every
+    generator with the experiment's seed) puts back the generators' saved states instead."""
+    import benchmarl.experiment.experiment as bm_experiment
+
+    saved = getattr(callback, "rng_to_restore", None)
+    if saved is None:
+        experiment.run()
+        return
+    original = bm_experiment.seed_everything
+
+    def restore_once(seed):
+        bm_experiment.seed_everything = original
+        set_rng_state(saved)
+
+    bm_experiment.seed_everything = restore_once
+    try:
+        experiment.run()
+    finally:
+        bm_experiment.seed_everything = original
+
+
+def filled_part(replay_buffer):
+    """What a replay buffer holds, as plain tensors (a checkpoint loads with
+    ``weights_only``); ``None`` when empty."""
+    n = len(replay_buffer)
+    if n == 0:
+        return None
+    td = replay_buffer[:n].clone()  # a view would save the whole preallocated storage
+    return {"data": td.to_dict(), "batch_size": list(td.batch_size)}
+
+
+def train_env(experiment):
+    """The ``ArmarlTorchEnv`` under the collector's transforms."""
+    from armarl_benchmarl import ArmarlTorchEnv
+
+    env = experiment.collector.env
+    while not isinstance(env, ArmarlTorchEnv):
+        env = env.base_env
+    return env
+
+
+def latest_checkpoint(bm_dir):
+    """The newest BenchMARL checkpoint under ``bm_dir`` (``<exp>/checkpoints/checkpoint_<frames>.pt``)."""
+    found = []
+    for path in glob.glob(os.path.join(bm_dir, "*", "checkpoints", "checkpoint_*.pt")):
+        stem = os.path.basename(path)[len("checkpoint_") : -len(".pt")]
+        if stem.isdigit():
+            found.append((int(stem), path))
+    for _, path in sorted(found, reverse=True):
+        try:  # a run killed while writing its newest checkpoint leaves it cut short
+            import torch
+
+            torch.load(path, map_location="cpu", weights_only=False)
+            return path
+        except Exception as e:  # noqa: BLE001 - any unreadable file is passed over
+            print(f"passing over the unreadable checkpoint {path}: {e}", flush=True)
+    return None
 
 
 def main(argv=None):
@@ -183,9 +340,13 @@ def main(argv=None):
     exp_cfg.loggers = ["csv"]
     exp_cfg.render = False
     bm_dir = os.path.join(out, "benchmarl")
-    if os.path.exists(bm_dir):  # an interrupted run: start it again
+    restore = latest_checkpoint(bm_dir) if os.path.exists(bm_dir) else None
+    if restore is not None:  # an interrupted run: go on from its last checkpoint
+        print(f"resuming from {restore}", flush=True)
+        exp_cfg.restore_file = restore
+    elif os.path.exists(bm_dir):  # interrupted before its first checkpoint: start again
         shutil.rmtree(bm_dir)
-    os.makedirs(bm_dir)
+    os.makedirs(bm_dir, exist_ok=True)
     exp_cfg.save_folder = bm_dir
     smoke = {}
     if args.frames_per_batch is not None:
@@ -200,9 +361,24 @@ def main(argv=None):
     on_policy = algo_cfg.on_policy()
     batch = exp_cfg.collected_frames_per_batch(on_policy)
     curve_every = args.curve_every or batch
+    # a checkpoint after every collection iteration (the two newest kept), so that a run
+    # killed with the machine resumes where it was: bookkeeping, not a learning setting
+    exp_cfg.checkpoint_interval = batch
+    per_copy = batch // exp_cfg.n_envs_per_worker(on_policy)
+    if batch % exp_cfg.n_envs_per_worker(on_policy) or per_copy % EPISODE_FRAMES:
+        raise SystemExit(
+            f"a collection batch of {batch} frames over {exp_cfg.n_envs_per_worker(on_policy)} env copies "
+            f"is not whole episodes of {EPISODE_FRAMES} slots per copy: checkpoints fall between episodes"
+        )
+    exp_cfg.keep_checkpoints_num = 2
+    exp_cfg.exclude_buffer_from_checkpoint = True  # the callback saves the filled part
     if curve_every % batch:
         raise SystemExit(f"--curve-every {curve_every} is not a multiple of the collection batch {batch}")
-    changed = {k: [defaults[k], v] for k, v in dataclasses.asdict(exp_cfg).items() if defaults[k] != v}
+    changed = {
+        k: [defaults[k], v]
+        for k, v in dataclasses.asdict(exp_cfg).items()
+        if defaults[k] != v and k != "restore_file"
+    }
 
     armarl_config = os.path.abspath(args.config) if args.config else None
     curve_config = {"epochs": {"final_episodes": args.curve_episodes}}
@@ -215,16 +391,18 @@ def main(argv=None):
     timers = {"curve_s": 0.0}
     t_start = time.time()
 
+    callback = CurveCallback(args, armarl_config, curve_config, curve_every, curve, timers, t_start)
     experiment = Experiment(
         task=task,
         algorithm_config=algo_cfg,
         model_config=model_cfg,
         seed=args.seed,
         config=exp_cfg,
-        callbacks=[CurveCallback(args, armarl_config, curve_config, curve_every, curve, timers, t_start)],
+        callbacks=[callback],
     )
     t_setup = time.time() - t_start
-    experiment.run()
+    t_start = callback.t_start  # a resumed run counts the wall time spent before
+    run_experiment(experiment, callback)
     t_run = time.time() - t_start
 
     t0 = time.time()
@@ -249,6 +427,7 @@ def main(argv=None):
         "frames": frames,
         "training_episodes": frames // EPISODE_FRAMES,
         "smoke_overrides": smoke,
+        "resumed_at_frames": callback.resumed_at_frames,
         **eval_row(ev),
         "references": ev.references,
         "wall_s_total": time.time() - t_start,
@@ -281,6 +460,10 @@ def main(argv=None):
         f"{result['wall_s_per_training_episode']:.3f} s per training episode -> {result_path}"
     )
     summarize(out)
+    # the checkpoints only serve a continuation (about 40 kB a frame): the run is whole now
+    for ckpt_dir in glob.glob(os.path.join(bm_dir, "*", "checkpoints")):
+        shutil.rmtree(ckpt_dir)
+        print(f"removed the finished run's checkpoints {ckpt_dir}")
     return 0
 
 
