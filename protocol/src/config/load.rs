@@ -178,6 +178,7 @@ mod tests {
             policy: Restart::OnFailure,
             max_restarts: 3,
             backoff_s: 0.5,
+            backoff_max_s: 30.0,
         };
         let waits: Vec<Option<f64>> = (0..4)
             .map(|n| p.backoff(n).map(|d| d.as_secs_f64()))
@@ -195,6 +196,43 @@ mod tests {
         let (key, _) =
             key_error("preset = \"default\"\n[cluster.restart.bs]\npolicy = \"always\"\n");
         assert_eq!(key, "cluster.restart.bs.policy");
+    }
+
+    #[test]
+    fn restart_backoff_stops_doubling_at_its_cap() {
+        let p = RestartPolicy {
+            policy: Restart::OnFailure,
+            max_restarts: 1000,
+            backoff_s: 1.0,
+            backoff_max_s: 5.0,
+        };
+        let waits: Vec<f64> = (0..6)
+            .map(|n| p.backoff(n).unwrap().as_secs_f64())
+            .collect();
+        assert_eq!(waits, [1.0, 2.0, 4.0, 5.0, 5.0, 5.0]);
+        assert_eq!(p.backoff(999).unwrap().as_secs_f64(), 5.0);
+        // The default caps at 30 s, however many restarts are allowed.
+        let c = RunConfig::from_toml_str("[cluster.restart.agents]\nmax_restarts = 100\n").unwrap();
+        let agents = &c.cluster.restart.agents;
+        assert_eq!(agents.backoff_max_s, 30.0);
+        assert_eq!(agents.backoff(99).unwrap().as_secs_f64(), 30.0);
+        let c = RunConfig::from_toml_str("[cluster.restart.world]\nbackoff_max_s = 1.5\n").unwrap();
+        let waits: Vec<Option<f64>> = (0..4)
+            .map(|n| c.cluster.restart.world.backoff(n).map(|d| d.as_secs_f64()))
+            .collect();
+        assert_eq!(waits, [Some(0.5), Some(1.0), Some(1.5), None]);
+        // Below the first wait, or beyond an hour, the cap is refused by name.
+        let v = violations("[cluster.restart.bs]\nbackoff_s = 2.0\nbackoff_max_s = 1.0\n");
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].key, "cluster.restart.bs.backoff_max_s");
+        assert!(
+            v[0].allowed.contains("cluster.restart.bs.backoff_s = 2"),
+            "{}",
+            v[0]
+        );
+        let v = violations("[cluster.restart.agents]\nbackoff_max_s = 7200.0\n");
+        assert_eq!(v[0].key, "cluster.restart.agents.backoff_max_s");
+        assert_eq!(v[0].allowed, "[0, 3600]");
     }
 
     fn key_error(text: &str) -> (String, String) {

@@ -7,10 +7,13 @@ use super::RunConfig;
 /// writes at its default, in its table. At that default a config behaves as one written
 /// before the key existed, so the line is left out of [`RunConfig::to_hash_text`]: kept
 /// runs keep their hashes, and a kept config of the older format is today's config.
-pub const ADDED_AT_DEFAULT: [(&str, &str); 3] = [
+pub const ADDED_AT_DEFAULT: [(&str, &str); 6] = [
     ("wire", "precision = \"f32\""),
     ("learning", "update_every = 1"),
     ("learning", "split = \"exact\""),
+    ("cluster.restart.bs", "backoff_max_s = 30.0"),
+    ("cluster.restart.world", "backoff_max_s = 30.0"),
+    ("cluster.restart.agents", "backoff_max_s = 30.0"),
 ];
 
 impl RunConfig {
@@ -92,7 +95,8 @@ mod tests {
             .strip_suffix("\n[wire]\nprecision = \"f32\"\n")
             .expect("the wire table is written last")
             .replace("update_every = 1\n", "")
-            .replace("split = \"exact\"\n", "");
+            .replace("split = \"exact\"\n", "")
+            .replace("backoff_max_s = 30.0\n", "");
         let before = before.as_str();
         assert_eq!(c.to_hash_text(), before);
         // The text of the older format reads back to the same config and hash text.

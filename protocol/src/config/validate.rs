@@ -250,12 +250,22 @@ pub const LIMITS: &[Limit] = &[
     limit("cluster.restart.bs.max_restarts", Count(0, 1000), |c| {
         c.cluster.restart.bs.max_restarts as f64
     }),
+    limit(
+        "cluster.restart.bs.backoff_max_s",
+        Range(0.0, 3600.0),
+        |c| c.cluster.restart.bs.backoff_max_s,
+    ),
     limit("cluster.restart.world.backoff_s", Range(0.0, 3600.0), |c| {
         c.cluster.restart.world.backoff_s
     }),
     limit("cluster.restart.world.max_restarts", Count(0, 1000), |c| {
         c.cluster.restart.world.max_restarts as f64
     }),
+    limit(
+        "cluster.restart.world.backoff_max_s",
+        Range(0.0, 3600.0),
+        |c| c.cluster.restart.world.backoff_max_s,
+    ),
     limit(
         "cluster.restart.agents.backoff_s",
         Range(0.0, 3600.0),
@@ -264,6 +274,11 @@ pub const LIMITS: &[Limit] = &[
     limit("cluster.restart.agents.max_restarts", Count(0, 1000), |c| {
         c.cluster.restart.agents.max_restarts as f64
     }),
+    limit(
+        "cluster.restart.agents.backoff_max_s",
+        Range(0.0, 3600.0),
+        |c| c.cluster.restart.agents.backoff_max_s,
+    ),
 ];
 
 impl RunConfig {
@@ -412,6 +427,17 @@ impl RunConfig {
                 l.eps_end,
                 &format!("[0, learning.eps_start = {}]", l.eps_start),
             );
+        }
+
+        let r = &self.cluster.restart;
+        for (role, p) in [("bs", &r.bs), ("world", &r.world), ("agents", &r.agents)] {
+            if p.backoff_max_s < p.backoff_s {
+                v.push(
+                    &format!("cluster.restart.{role}.backoff_max_s"),
+                    p.backoff_max_s,
+                    &format!("≥ cluster.restart.{role}.backoff_s = {}", p.backoff_s),
+                );
+            }
         }
 
         // TOML integers are i64: anything larger could not be written to config.toml.
