@@ -437,13 +437,47 @@ fn an_update_after_every_second_episode_halves_the_rounds_and_a_round_carries_tw
     assert_eq!(comm_counts(&comm, "tensors/1")[0], updates);
     let metrics = read(&run.join("metrics.csv"));
     assert_eq!(csv_row(&metrics, "1")[1], updates.to_string(), "{metrics}");
+    // The report reads the folder and writes nothing into it unless asked: a kept run
+    // (no figures) stays as it was.
+    let figures = ["comm_per_update.png", "comm_per_update.svg"].map(|f| run.join(f));
+    for f in &figures {
+        std::fs::remove_file(f).unwrap();
+    }
+    let listing = |dir: &Path| -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    };
+    let before = listing(&run);
     let report = Command::new(armarl_bin())
         .args(["comm-report", "--json"])
         .arg(&run)
         .output()
         .unwrap();
     ok(&report);
+    assert_eq!(
+        listing(&run),
+        before,
+        "comm-report --json wrote into the run folder"
+    );
     let r: serde_json::Value = serde_json::from_slice(&report.stdout).unwrap();
+    let asked = Command::new(armarl_bin())
+        .args(["comm-report", "--json", "--figure"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    ok(&asked);
+    assert_eq!(
+        serde_json::from_slice::<serde_json::Value>(&asked.stdout).unwrap(),
+        r
+    );
+    assert!(
+        figures.iter().all(|f| f.exists()),
+        "--figure drew no figure"
+    );
     assert_eq!(r["episodes_per_update"], 2);
     // The air time of an update has the two episodes between updates.
     assert_eq!(

@@ -7,7 +7,7 @@ experiments' claims tables compute them). Prints the Markdown table of docs/comm
     python3 tests/tools/comm_modes.py [ARMARL_BINARY]   (default target/release/armarl)
 
 Run from the repository's root."""
-import json, glob, os, re, subprocess, statistics, sys
+import json, glob, re, subprocess, statistics, sys
 BIN = sys.argv[1] if len(sys.argv) > 1 else 'target/release/armarl'
 R = 'results'
 def runs(exp):
@@ -36,13 +36,7 @@ print('| precision | every | B | split | replay | band kB/update | uplink MB/age
 for k in sorted(allruns, key=lambda k: (k[3] != 'exact', ['f32','bf16','int8'].index(k[0]), k[1], -k[2], -k[4])):
     seeds = allruns[k]
     d = seeds.get(11) or next(iter(seeds.values()))
-    # comm-report draws comm_per_update.png/.svg into the folder: kept results get none.
-    figures = [d + 'comm_per_update' + ext for ext in ('.png', '.svg')]
-    had = [os.path.exists(f) for f in figures]
     r = json.loads(subprocess.run([BIN, 'comm-report', '--json', d], capture_output=True, text=True).stdout)
-    for f, h in zip(figures, had):
-        if not h and os.path.exists(f):
-            os.remove(f)
     up = max(a['up_bytes'] for a in r['per_agent'])
     rates = [m['band_s'] for m in r['rates']]
     f = lambda x: 'n/a' if x is None else f'{x:.1f}'

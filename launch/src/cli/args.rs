@@ -46,14 +46,18 @@ pub enum Command {
     Experiment(ExperimentArgs),
     /// What a finished run's traffic costs per update: bytes per service, agent and
     /// direction, which services a real deployment has, the air time on the UAV–BS link
-    /// under three rate models against the episode, and where the wall time went. Draws
-    /// `comm_per_update.png` and `.svg` into the run folder.
+    /// under three rate models against the episode, and where the wall time went. Writes
+    /// nothing into the run folder unless asked to (`--figure`).
     CommReport {
         /// The run folder of a finished run.
         run_dir: PathBuf,
-        /// Print JSON instead of a table.
+        /// Print JSON instead of a table (and nothing else on stdout).
         #[arg(long)]
         json: bool,
+        /// Also draw `comm_per_update.png` and `.svg` into the run folder (`armarl train`
+        /// draws them at the end of a run), replacing any there.
+        #[arg(long)]
+        figure: bool,
     },
     /// Replace one agent of a running multi-process run at its next epoch boundary: the new
     /// process joins and takes over the UAV's memory; the old one is stopped after.

@@ -63,10 +63,16 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
             };
             print!("{}", config.to_toml_display());
         }
-        Command::CommReport { run_dir, json } => {
+        Command::CommReport {
+            run_dir,
+            json,
+            figure,
+        } => {
             let report = crate::comm::CommReport::of_run(&run_dir)
                 .with_context(|| format!("reporting the traffic of {}", run_dir.display()))?;
-            crate::comm::figure::plot(&run_dir, &report).context("plotting the traffic")?;
+            if figure {
+                crate::comm::figure::plot(&run_dir, &report).context("plotting the traffic")?;
+            }
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
