@@ -23,6 +23,7 @@ pub mod cli;
 pub mod cluster;
 pub mod comm;
 pub mod experiment;
+pub mod fit;
 pub mod hosts;
 pub mod housekeeping;
 pub mod link;

@@ -14,11 +14,13 @@ use armarl_bs_coordinator::role::{checkpoint_path as bs_checkpoint_path, latest_
 use armarl_nn::checkpoint::{Checkpoint, epoch_dir};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::RestartPolicy;
+use armarl_protocol::config::schema::{Record, Written, this_armarl};
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::{self, RunDir};
 
 use crate::cluster::{ClusterEnd, ClusterPlan, run_cluster};
 use crate::comm::write_comm_csv;
+use crate::fit::resume_refusal;
 use crate::housekeeping::{RunLock, remove_shared_memory, sweep_dead_runs, wait_until_gone};
 use crate::roles::AgentSpec;
 
@@ -218,7 +220,9 @@ fn check_run_dir(options: &TrainOptions) -> anyhow::Result<()> {
                 dir.display()
             );
         }
-        return Ok(());
+        // A folder whose logs were removed (or copied without them) resumes all the same.
+        return std::fs::create_dir_all(files.logs())
+            .with_context(|| format!("creating {}", files.logs().display()));
     }
     let found = run_files(dir);
     if !found.is_empty() && !options.force {
@@ -243,7 +247,7 @@ fn start_or_resume(options: &TrainOptions) -> anyhow::Result<Option<u64>> {
     let files = RunDir::new(dir);
     if !options.resume {
         let config_path = files.config();
-        std::fs::write(&config_path, c.to_toml_string())
+        std::fs::write(&config_path, c.to_recorded_toml())
             .with_context(|| format!("writing {}", config_path.display()))?;
         // A fresh run: nothing of an earlier one in this folder may be resumed from.
         let _ = std::fs::remove_file(files.latest());
@@ -259,14 +263,40 @@ fn start_or_resume(options: &TrainOptions) -> anyhow::Result<Option<u64>> {
         wait_until_gone(old, Duration::from_secs(20))?;
         remove_shared_memory(old);
     }
-    let resume_epoch = usable_epoch(c, dir)?;
-    crate::ui::append_event(
-        dir,
-        &format!(
-            "resumed after {}",
-            resume_epoch.map_or("no finished epoch".into(), |e| format!("epoch {e}"))
-        ),
+    let (_, reading) = RunConfig::read_file(&files.config())
+        .with_context(|| format!("reading {}", files.config().display()))?;
+    let ours = reading.written == Written::Recorded(Record::current());
+    let resume_epoch = match usable_epoch(c, dir) {
+        // Checkpoints another armarl wrote may be whole and still not open here.
+        Err(e) if !ours => return Err(resume_refusal(dir, &reading, &format!("{e:#}"))),
+        other => other?,
+    };
+    if let Some(epoch) = resume_epoch
+        && let Err(m) = crate::fit::epoch_fits(c, dir, epoch)
+    {
+        let why = format!("the checkpoints of epoch {epoch} do not load here: {m}");
+        return Err(resume_refusal(dir, &reading, &why));
+    }
+    let mut line = format!(
+        "resumed after {} by {}",
+        resume_epoch.map_or("no finished epoch".into(), |e| format!("epoch {e}")),
+        this_armarl()
     );
+    if !ours {
+        line.push_str(&format!(
+            "; its config.toml was written by {}, read in config schema {}",
+            reading.describe(),
+            reading.schema
+        ));
+        if !reading.earlier.is_empty() {
+            line.push_str(&format!(
+                " (keys it lacks at their earlier values: {})",
+                reading.earlier_text()
+            ));
+        }
+        eprintln!("{line}");
+    }
+    crate::ui::append_event(dir, &line);
     Ok(resume_epoch)
 }
 

@@ -8,6 +8,7 @@ use armarl_nn::{Adam, Real};
 use rand_chacha::ChaCha8Rng;
 
 use super::Agent;
+use armarl_protocol::config::schema::Record;
 use armarl_protocol::wire::{episode_code, episode_from_code};
 
 use crate::memory::{EpisodeMemory, EpisodeRecord};
@@ -25,6 +26,9 @@ impl<T: Real> Agent<T> {
         set.add_metadata("agent_index", &self.config.index.to_string());
         set.add_metadata("kind", self.config.kind.name());
         set.add_metadata("steps", &self.steps.to_string());
+        for (k, v) in Record::current().metadata() {
+            set.add_metadata(k, &v);
+        }
         set.add_metadata(
             "explore_rng_word_pos",
             &self.explore_rng.get_word_pos().to_string(),

@@ -27,7 +27,7 @@ impl Brain {
         options: &AgentRoleOptions,
     ) -> Result<(Self, AgentConfig), AgentRoleError> {
         let index = options.index;
-        let mut config = AgentConfig::from_run(c, index);
+        let config = agent_config(c, index, options.kind);
         let brain =
             match options.kind {
                 AgentKind::Heuristic => Brain::Heuristic(Box::new(HeuristicPolicy::new(c, index))),
@@ -37,11 +37,6 @@ impl Brain {
                 AgentKind::Straight => Brain::Straight(Box::new(StraightPolicy::new(c, index))),
                 AgentKind::Oracle => Brain::Oracle,
                 AgentKind::Gru | AgentKind::Mlp => {
-                    config.kind = if options.kind == AgentKind::Gru {
-                        NetKind::Gru
-                    } else {
-                        NetKind::Mlp
-                    };
                     let mut a = Box::new(Agent::new(config.clone()));
                     if let Some(epoch) = options.resume_epoch {
                         a.load(&own_checkpoint(options, epoch)?)?;
@@ -56,6 +51,21 @@ impl Brain {
             };
         Ok((brain, config))
     }
+}
+
+/// What agent `index` of a run of `c` is built from as a `kind`: a learner's networks
+/// are the kind's (GRU or MLP).
+pub fn agent_config(c: &RunConfig, index: usize, kind: AgentKind) -> AgentConfig {
+    let mut config = AgentConfig::from_run(c, index);
+    match kind {
+        AgentKind::Gru => config.kind = NetKind::Gru,
+        AgentKind::Mlp => config.kind = NetKind::Mlp,
+        AgentKind::Heuristic
+        | AgentKind::HeuristicLevel
+        | AgentKind::Straight
+        | AgentKind::Oracle => {}
+    }
+    config
 }
 
 /// This agent's checkpoint of `epoch`; an error without a checkpoint folder.
@@ -88,6 +98,9 @@ pub(super) fn save(brain: &Brain, path: &Path, index: usize) -> Result<(), Check
     let mut set = TensorSet::new();
     set.add_metadata("kind", reference.name());
     set.add_metadata("agent_index", &index.to_string());
+    for (k, v) in armarl_protocol::config::schema::Record::current().metadata() {
+        set.add_metadata(k, &v);
+    }
     set.save(path)
 }
 

@@ -12,6 +12,7 @@
 mod acting;
 mod boundary;
 mod brain;
+pub use brain::agent_config;
 mod ports;
 mod update;
 

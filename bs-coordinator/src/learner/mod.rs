@@ -505,6 +505,8 @@ impl<T: Real> BsLearner<T> {
         set.add_metadata("epoch", &epoch.to_string());
         set.add_metadata("algo", &format!("{:?}", self.config.algo));
         set.add_metadata("sampler_word_pos", &self.sampler.get_word_pos().to_string());
+        let record = armarl_protocol::config::schema::Record::current().metadata();
+        record.iter().for_each(|(k, v)| set.add_metadata(k, v));
         let t = self.config.shape.slots;
         let ids: Vec<u64> = self.replay.ids().map(|&id| episode_code(id)).collect();
         let mut rewards = Vec::with_capacity(ids.len() * t);

@@ -61,7 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
                 Some(PresetArg::Paper) => RunConfig::preset(Preset::Paper),
                 None => load_config(config.as_ref())?,
             };
-            print!("{}", config.to_toml_display());
+            print!("{}", config.to_recorded_display());
         }
         Command::CommReport {
             run_dir,

@@ -79,6 +79,9 @@ impl Cluster {
                     )
                 })?,
         };
+        if let Some(file) = &ask.checkpoint {
+            self.networks_fit(index, kind, file, ask.config.as_deref())?;
+        }
         let instance = self.next_instance[index];
         self.next_instance[index] += 1;
         let spec = AgentSpec {
@@ -100,6 +103,35 @@ impl Cluster {
             "swap: a {} agent {index} (instance {instance}) is starting; it takes over at the next epoch boundary",
             kind.name()
         ))
+    }
+
+    /// Whether the networks of `file` load into agent `index` as a `kind` under the config
+    /// the replacement would run with (`config`, or the run's): refused, naming the armarl
+    /// that wrote them and this one, before any process starts.
+    fn networks_fit(
+        &self,
+        index: usize,
+        kind: AgentKind,
+        file: &std::path::Path,
+        config: Option<&std::path::Path>,
+    ) -> Result<(), String> {
+        let own;
+        let c = match config {
+            Some(path) => {
+                own = armarl_protocol::RunConfig::load(path).map_err(|e| {
+                    format!("loading {}: {:#}", path.display(), anyhow::Error::new(e))
+                })?;
+                &own
+            }
+            None => &self.config,
+        };
+        crate::fit::networks_fit(c, index, kind, file).map_err(|m| {
+            format!(
+                "{m}; this is {}. Swap it in with the config it was trained with \
+                 (--config ITS_RUN/config.toml), or with the armarl that wrote it",
+                armarl_protocol::config::schema::this_armarl()
+            )
+        })
     }
 
     /// The running replacement of `agent`.

@@ -26,10 +26,10 @@ fn complete(dir: &Path) -> bool {
 /// Every finished run under `results/`, by the hash of the config it kept: the runs of
 /// every experiment (`results/NAME/HASH/`) and runs kept by hand one level deeper
 /// (`results/STUDY/RUN/`, e.g. `experiments/goal.sh`'s), so that a run made once with the
-/// same config is never made again. A kept config must read back to exactly its own text,
-/// or to its hash text (the keys of `config::ADDED_AT_DEFAULT` left out at their defaults,
-/// which keep the older behaviour): one written in an older format that lacks any other
-/// key since added is not today's config, and its run is not reused.
+/// same config is never made again. A kept config is read in the schema it was written in
+/// (`config::schema`: a key an older armarl did not write means what that armarl did), so
+/// its hash is the hash of the run it made; a config armarl did not write whole is no
+/// kept run's.
 fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
     let mut found = BTreeMap::new();
     let subdirs = |d: &Path| -> Vec<PathBuf> {
@@ -52,8 +52,8 @@ fn finished_runs(results: &Path) -> BTreeMap<String, PathBuf> {
             let Ok(text) = std::fs::read_to_string(RunDir::new(&run).config()) else {
                 continue;
             };
-            if let Ok(config) = RunConfig::from_toml_str(&text)
-                && config.is_written_as(&text)
+            if let Ok((config, reading)) = RunConfig::read(&text)
+                && reading.by_armarl()
             {
                 found.entry(config_hash(&config)).or_insert(run);
             }
@@ -205,10 +205,14 @@ fn work_of(options: &ExperimentOptions, name: &str, p: &Point) -> PathBuf {
 }
 
 /// Whether `work` holds an earlier, unfinished run of `p` (stopped, or its machine lost)
-/// with the same config and a checkpoint to continue from.
+/// whose config means the same and whose last checkpoints load here.
 fn resumable(work: &Path, p: &Point) -> bool {
-    std::fs::read_to_string(work.join("run-config.toml")).ok() == Some(p.config.to_toml_string())
-        && RunDir::new(work.join("run")).latest().exists()
+    let run = work.join("run");
+    RunConfig::load(&work.join("run-config.toml")).ok().as_ref() == Some(&p.config)
+        && armarl_bs_coordinator::role::latest_epoch(&run)
+            .ok()
+            .flatten()
+            .is_some_and(|e| crate::fit::epoch_fits(&p.config, &run, e).is_ok())
 }
 
 fn copy_kept(from: &Path, to: &Path) -> anyhow::Result<()> {
@@ -338,7 +342,7 @@ fn run_one(
                 .with_context(|| format!("clearing {}", work.display()))?;
         }
         std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
-        std::fs::write(&config, p.config.to_toml_string())?;
+        std::fs::write(&config, p.config.to_recorded_toml())?;
     }
     let log = work.join("train.log");
     let file = std::fs::OpenOptions::new()
@@ -389,7 +393,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_run_kept_anywhere_under_results_is_found_by_its_config_unless_its_format_is_old() {
+    fn a_run_kept_anywhere_under_results_is_found_by_what_its_config_meant_when_written() {
         let root = std::env::temp_dir().join(format!("armarl-finished-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let keep = |dir: &Path, config: &str| {
@@ -405,17 +409,30 @@ mod tests {
         keep(&root.join("goal-default").join("ar-s11"), &text);
         c.seeds.seed = 12;
         let twelve = c.to_toml_string();
-        // The same config without a key that is not one added at its default
-        // (`config::ADDED_AT_DEFAULT`): what an older format wrote, whose runs may have
-        // behaved otherwise.
-        let old: String = twelve
+        // The same config without a key every armarl wrote: not a config armarl wrote
+        // whole, so no kept run's (it would read with today's defaults).
+        let partial: String = twelve
             .lines()
             .filter(|l| !l.starts_with("gamma = "))
             .map(|l| format!("{l}\n"))
             .collect();
-        assert_ne!(old, twelve);
-        assert!(RunConfig::from_toml_str(&old).is_ok(), "still parses");
-        keep(&root.join("goal-default").join("ar-s12"), &old);
+        assert_ne!(partial, twelve);
+        assert!(RunConfig::from_toml_str(&partial).is_ok(), "still parses");
+        keep(&root.join("goal-default").join("ar-s12"), &partial);
+        // Written before the level term: found as the run it made (without the term), not
+        // as today's config of its seed.
+        c.seeds.seed = 14;
+        let level: String = c
+            .to_recorded_toml()
+            .lines()
+            .filter(|l| !l.starts_with("port_level") && !l.starts_with("config_schema"))
+            .filter(|l| !l.starts_with("armarl_version"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        keep(&root.join("fig4").join("old-s14"), &level);
+        let today = config_hash(&c);
+        c.learning.port_level = false;
+        let then = config_hash(&c);
         // Unfinished: no summary.
         c.seeds.seed = 13;
         let unfinished = root.join("fig").join(config_hash(&c));
@@ -428,7 +445,9 @@ mod tests {
             found.get(&eleven),
             Some(&root.join("goal-default").join("ar-s11"))
         );
-        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!(found.get(&then), Some(&root.join("fig4").join("old-s14")));
+        assert_eq!(found.get(&today), None);
+        assert_eq!(found.len(), 2, "{found:?}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -3,29 +3,48 @@
 
 use std::path::Path;
 
+use super::schema::{Reading, Record, leaves};
 use super::{Preset, RunConfig, Violation};
 
 impl RunConfig {
     /// Reads, resolves and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigLoadError> {
+        Self::read_file(path).map(|(c, _)| c)
+    }
+
+    /// [`Self::load`], and how the file was read (its schema, the keys it lacks that took
+    /// an earlier value: `config::schema`).
+    pub fn read_file(path: &Path) -> Result<(Self, Reading), ConfigLoadError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigLoadError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text)
+        Self::read(&text)
     }
 
     /// Resolves a TOML text over its preset and validates the result.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigLoadError> {
+        Self::read(text).map(|(c, _)| c)
+    }
+
+    /// [`Self::from_toml_str`], and how the text was read.
+    pub fn read(text: &str) -> Result<(Self, Reading), ConfigLoadError> {
         let user: toml::Table =
             toml::from_str(text).map_err(|e| ConfigLoadError::Syntax(e.to_string()))?;
-        Self::from_table(user)
+        Self::read_table(user)
     }
 
     /// Resolves a table of keys (a TOML file's, or one built in memory, as the Python
     /// package builds it from a dict) over its preset and validates the result, exactly as
     /// [`Self::from_toml_str`] does with the table of a text.
     pub fn from_table(user: toml::Table) -> Result<Self, ConfigLoadError> {
+        Self::read_table(user).map(|(c, _)| c)
+    }
+
+    /// [`Self::from_table`], and how the table was read: a key it lacks takes its preset's
+    /// value in the schema the table is read in (`config::schema`).
+    pub fn read_table(mut user: toml::Table) -> Result<(Self, Reading), ConfigLoadError> {
+        let record = Record::take(&mut user)?;
         let preset = match user.get("preset") {
             None => Preset::Default,
             Some(toml::Value::String(s)) => {
@@ -47,6 +66,8 @@ impl RunConfig {
         };
         let mut merged = toml::Table::try_from(Self::preset(preset))
             .map_err(|e| ConfigLoadError::Syntax(format!("preset does not serialise: {e}")))?;
+        let mut reading = Reading::classify(record, &user, &leaves(&merged));
+        reading.lay_earlier(&mut merged, &user)?;
         merge_tables(&mut merged, user);
         let merged = toml::Value::Table(merged);
         let config: Self = deserialize_at(merged.clone()).map_err(|(key, message)| {
@@ -61,7 +82,7 @@ impl RunConfig {
             }
         })?;
         config.validate().map_err(ConfigLoadError::Invalid)?;
-        Ok(config)
+        Ok((config, reading))
     }
 }
 

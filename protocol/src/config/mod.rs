@@ -15,6 +15,7 @@ mod cluster;
 mod learner;
 mod load;
 mod presets;
+pub mod schema;
 mod text;
 mod validate;
 mod world;

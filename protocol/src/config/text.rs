@@ -2,6 +2,7 @@
 //! hash names an experiment's kept run, and the text a person reads.
 
 use super::RunConfig;
+use super::schema::Record;
 
 /// Keys added to the schema after runs were kept, each as the line the canonical text
 /// writes at its default, in its table. At that default a config behaves as one written
@@ -29,20 +30,23 @@ impl RunConfig {
         without_added_defaults(&self.to_toml_string())
     }
 
-    /// Whether `text` (a run folder's `config.toml`) is this config's canonical text as
-    /// some version wrote it: the same, but for any of the keys of [`ADDED_AT_DEFAULT`]
-    /// written at their default or left out (a version before the key wrote none, a later
-    /// one all).
-    pub fn is_written_as(&self, text: &str) -> bool {
-        without_added_defaults(text) == self.to_hash_text()
-    }
-
     /// The config as a person reads it (`armarl config`): every array on its key's line,
     /// `passive_start = [[237.0, 890.0, 744.0], ...]`. The same keys and values as
     /// [`Self::to_toml_string`], which stays the canonical text (run folders'
     /// `config.toml`; its hash names an experiment's kept results).
     pub fn to_toml_display(&self) -> String {
         toml::to_string(self).unwrap_or_default()
+    }
+
+    /// [`Self::to_toml_string`] after this armarl's record (`config::schema`): what a run
+    /// folder's `config.toml` holds, read back in the schema it was written in.
+    pub fn to_recorded_toml(&self) -> String {
+        format!("{}{}", Record::current().lines(), self.to_toml_string())
+    }
+
+    /// [`Self::to_toml_display`] after this armarl's record: what `armarl config` prints.
+    pub fn to_recorded_display(&self) -> String {
+        format!("{}{}", Record::current().lines(), self.to_toml_display())
     }
 }
 
@@ -103,15 +107,16 @@ mod tests {
         let old = RunConfig::from_toml_str(before).unwrap();
         assert_eq!(old, c);
         assert_eq!(old.to_hash_text(), before);
-        // A text of any version is recognised as the config's: all the added keys, none,
-        // or only the older ones (written before `learning.split` existed); another value
-        // is not.
-        assert!(c.is_written_as(&text));
-        assert!(c.is_written_as(before));
+        // A text of any version reads back to the config: all the added keys, none, or
+        // only the older ones (written before `learning.split` existed); another value
+        // does not.
         let between = text.replace("split = \"exact\"\n", "");
         assert_ne!(between, text);
-        assert!(c.is_written_as(&between));
-        assert!(!c.is_written_as(&text.replace("update_every = 1\n", "update_every = 2\n")));
+        for t in [&text, &between] {
+            assert_eq!(RunConfig::from_toml_str(t).unwrap(), c);
+        }
+        let two = text.replace("update_every = 1\n", "update_every = 2\n");
+        assert_ne!(RunConfig::from_toml_str(&two).unwrap(), c);
         // Away from its default the key is part of the hash text.
         let mut bf16 = c.clone();
         bf16.wire.precision = Precision::Bf16;
