@@ -61,12 +61,18 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
                 Some(PresetArg::Paper) => RunConfig::preset(Preset::Paper),
                 None => load_config(config.as_ref())?,
             };
-            print!("{}", config.to_toml_display());
+            print!("{}", config.to_recorded_display());
         }
-        Command::CommReport { run_dir, json } => {
+        Command::CommReport {
+            run_dir,
+            json,
+            figure,
+        } => {
             let report = crate::comm::CommReport::of_run(&run_dir)
                 .with_context(|| format!("reporting the traffic of {}", run_dir.display()))?;
-            crate::comm::figure::plot(&run_dir, &report).context("plotting the traffic")?;
+            if figure {
+                crate::comm::figure::plot(&run_dir, &report).context("plotting the traffic")?;
+            }
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

@@ -3,29 +3,48 @@
 
 use std::path::Path;
 
+use super::schema::{Reading, Record, leaves};
 use super::{Preset, RunConfig, Violation};
 
 impl RunConfig {
     /// Reads, resolves and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigLoadError> {
+        Self::read_file(path).map(|(c, _)| c)
+    }
+
+    /// [`Self::load`], and how the file was read (its schema, the keys it lacks that took
+    /// an earlier value: `config::schema`).
+    pub fn read_file(path: &Path) -> Result<(Self, Reading), ConfigLoadError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigLoadError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text)
+        Self::read(&text)
     }
 
     /// Resolves a TOML text over its preset and validates the result.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigLoadError> {
+        Self::read(text).map(|(c, _)| c)
+    }
+
+    /// [`Self::from_toml_str`], and how the text was read.
+    pub fn read(text: &str) -> Result<(Self, Reading), ConfigLoadError> {
         let user: toml::Table =
             toml::from_str(text).map_err(|e| ConfigLoadError::Syntax(e.to_string()))?;
-        Self::from_table(user)
+        Self::read_table(user)
     }
 
     /// Resolves a table of keys (a TOML file's, or one built in memory, as the Python
     /// package builds it from a dict) over its preset and validates the result, exactly as
     /// [`Self::from_toml_str`] does with the table of a text.
     pub fn from_table(user: toml::Table) -> Result<Self, ConfigLoadError> {
+        Self::read_table(user).map(|(c, _)| c)
+    }
+
+    /// [`Self::from_table`], and how the table was read: a key it lacks takes its preset's
+    /// value in the schema the table is read in (`config::schema`).
+    pub fn read_table(mut user: toml::Table) -> Result<(Self, Reading), ConfigLoadError> {
+        let record = Record::take(&mut user)?;
         let preset = match user.get("preset") {
             None => Preset::Default,
             Some(toml::Value::String(s)) => {
@@ -47,6 +66,8 @@ impl RunConfig {
         };
         let mut merged = toml::Table::try_from(Self::preset(preset))
             .map_err(|e| ConfigLoadError::Syntax(format!("preset does not serialise: {e}")))?;
+        let mut reading = Reading::classify(record, &user, &leaves(&merged));
+        reading.lay_earlier(&mut merged, &user)?;
         merge_tables(&mut merged, user);
         let merged = toml::Value::Table(merged);
         let config: Self = deserialize_at(merged.clone()).map_err(|(key, message)| {
@@ -61,7 +82,7 @@ impl RunConfig {
             }
         })?;
         config.validate().map_err(ConfigLoadError::Invalid)?;
-        Ok(config)
+        Ok((config, reading))
     }
 }
 
@@ -178,6 +199,7 @@ mod tests {
             policy: Restart::OnFailure,
             max_restarts: 3,
             backoff_s: 0.5,
+            backoff_max_s: 30.0,
         };
         let waits: Vec<Option<f64>> = (0..4)
             .map(|n| p.backoff(n).map(|d| d.as_secs_f64()))
@@ -195,6 +217,43 @@ mod tests {
         let (key, _) =
             key_error("preset = \"default\"\n[cluster.restart.bs]\npolicy = \"always\"\n");
         assert_eq!(key, "cluster.restart.bs.policy");
+    }
+
+    #[test]
+    fn restart_backoff_stops_doubling_at_its_cap() {
+        let p = RestartPolicy {
+            policy: Restart::OnFailure,
+            max_restarts: 1000,
+            backoff_s: 1.0,
+            backoff_max_s: 5.0,
+        };
+        let waits: Vec<f64> = (0..6)
+            .map(|n| p.backoff(n).unwrap().as_secs_f64())
+            .collect();
+        assert_eq!(waits, [1.0, 2.0, 4.0, 5.0, 5.0, 5.0]);
+        assert_eq!(p.backoff(999).unwrap().as_secs_f64(), 5.0);
+        // The default caps at 30 s, however many restarts are allowed.
+        let c = RunConfig::from_toml_str("[cluster.restart.agents]\nmax_restarts = 100\n").unwrap();
+        let agents = &c.cluster.restart.agents;
+        assert_eq!(agents.backoff_max_s, 30.0);
+        assert_eq!(agents.backoff(99).unwrap().as_secs_f64(), 30.0);
+        let c = RunConfig::from_toml_str("[cluster.restart.world]\nbackoff_max_s = 1.5\n").unwrap();
+        let waits: Vec<Option<f64>> = (0..4)
+            .map(|n| c.cluster.restart.world.backoff(n).map(|d| d.as_secs_f64()))
+            .collect();
+        assert_eq!(waits, [Some(0.5), Some(1.0), Some(1.5), None]);
+        // Below the first wait, or beyond an hour, the cap is refused by name.
+        let v = violations("[cluster.restart.bs]\nbackoff_s = 2.0\nbackoff_max_s = 1.0\n");
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].key, "cluster.restart.bs.backoff_max_s");
+        assert!(
+            v[0].allowed.contains("cluster.restart.bs.backoff_s = 2"),
+            "{}",
+            v[0]
+        );
+        let v = violations("[cluster.restart.agents]\nbackoff_max_s = 7200.0\n");
+        assert_eq!(v[0].key, "cluster.restart.agents.backoff_max_s");
+        assert_eq!(v[0].allowed, "[0, 3600]");
     }
 
     fn key_error(text: &str) -> (String, String) {
