@@ -62,17 +62,12 @@ impl TrainOptions {
 #[derive(Debug, Clone)]
 pub struct TrainOutcome {
     pub run_dir: PathBuf,
-    /// The final evaluation's mean error and MSE.
-    pub final_error_m: f64,
+    /// The final evaluation's MSE.
     pub final_mse_m2: f64,
-    /// The random policy's mean error on the same episodes.
-    pub random_error_m: f64,
     /// `(MSE_straight − MSE) / (MSE_straight − MSE_oracle)` on the same episodes.
     pub score: f64,
-    /// The last epoch's 10-episode evaluation mean error (the curve's end).
-    pub last_epoch_error_m: f64,
-    /// The run and the references on the final episodes, as `summary.txt` prints them.
-    pub table: String,
+    /// `summary.txt`'s text, which `armarl train` also prints: the score first.
+    pub summary: String,
     /// Clusters started again after a process died.
     pub restarts: u32,
 }
@@ -421,7 +416,6 @@ fn restart_policy<'c>(c: &'c RunConfig, role: &str) -> Option<&'c RestartPolicy>
 /// The results of a finished run: comm.csv, the references, the plots, the summary.
 fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome> {
     use crate::references::{ReferenceTable, TABLE_HEADER, plot_lines, read_final_evaluation};
-    use armarl_bs_coordinator::episode::Reference;
     let c = &options.config;
     let dir = &options.out;
     let files = RunDir::new(dir);
@@ -453,39 +447,28 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     armarl_nn::checkpoint::write_atomic(&files.references(), table.csv().as_bytes())
         .context("writing references.csv")?;
     let run = *table.run();
-    let outcome = TrainOutcome {
+    let score = table.score(run.mse_m2);
+    let summary = format!(
+        "score: {score:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
+         final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
+         {TABLE_HEADER}\n{}\
+         last epoch's evaluation mean error: {last_epoch_error_m:.3} m ({} episodes)\n\
+         clusters restarted after a process died: {restarts}\n\
+         {comm}",
+        c.epochs.final_episodes,
+        run.mean_error_m,
+        run.mse_m2,
+        run.diagnostics.error_median_m,
+        run.diagnostics.error_p95_m,
+        table.text(),
+        c.epochs.eval_episodes,
+    );
+    std::fs::write(files.summary(), &summary).context("writing summary.txt")?;
+    Ok(TrainOutcome {
         run_dir: dir.clone(),
-        final_error_m: run.mean_error_m,
         final_mse_m2: run.mse_m2,
-        random_error_m: table
-            .of(Reference::Random)
-            .map_or(f64::NAN, |e| e.mean_error_m),
-        score: table.score(run.mse_m2),
-        last_epoch_error_m,
+        score,
+        summary,
         restarts,
-        table: format!("{TABLE_HEADER}\n{}", table.text()),
-    };
-    std::fs::write(
-        files.summary(),
-        format!(
-            "final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
-             score: {:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
-             {}\
-             last epoch's evaluation mean error: {:.3} m ({} episodes)\n\
-             clusters restarted after a process died: {restarts}\n\
-             {}",
-            c.epochs.final_episodes,
-            run.mean_error_m,
-            run.mse_m2,
-            run.diagnostics.error_median_m,
-            run.diagnostics.error_p95_m,
-            outcome.score,
-            outcome.table,
-            last_epoch_error_m,
-            c.epochs.eval_episodes,
-            comm,
-        ),
-    )
-    .context("writing summary.txt")?;
-    Ok(outcome)
+    })
 }

@@ -213,12 +213,14 @@ fn an_agent_the_world_and_the_bs_killed_at_random_moments_leave_identical_metric
         "kill seed {seed:#x}: the metrics differ from the uninterrupted run's"
     );
     assert_eq!(last(&metrics, "skipped_updates"), "0");
+    let summary = read(&out.join("summary.txt"));
     assert!(
-        read(&out.join("summary.txt")).contains("restarted after a process died: 3"),
-        "{}",
-        read(&out.join("summary.txt"))
+        summary.contains("clusters restarted after a process died: 3"),
+        "{summary}"
     );
-    assert!(stdout(&output).contains("started again 3 times"));
+    // The terminal gets the summary itself, score first, then the run folder's line.
+    assert!(summary.starts_with("score: "), "{summary}");
+    assert!(stdout(&output).starts_with(&summary), "{}", stdout(&output));
     let left = leftovers(&out);
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }

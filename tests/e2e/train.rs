@@ -182,6 +182,18 @@ fn two_epochs_of_real_processes_exit_cleanly_and_leave_no_shared_memory() {
     ] {
         assert!(ck.join(f).is_file(), "{f} missing in {}", ck.display());
     }
+    // One summary: the terminal prints summary.txt, score first, then the run folder.
+    let summary = read(&run.join("summary.txt"));
+    assert!(summary.starts_with("score: "), "{summary}");
+    let printed = String::from_utf8_lossy(&out.stdout);
+    let rest = printed
+        .strip_prefix(summary.as_str())
+        .unwrap_or_else(|| panic!("the terminal did not get summary.txt:\n{printed}"));
+    assert!(
+        rest.starts_with(&format!("the run's files are in {}: ", run.display()))
+            && rest.lines().count() == 1,
+        "{rest}"
+    );
     let left = leftovers(&run);
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }

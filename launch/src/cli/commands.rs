@@ -130,7 +130,6 @@ fn train(args: TrainArgs) -> anyhow::Result<Exit> {
         .as_deref()
         .map(|s| parse_fault("--panic", s))
         .transpose()?;
-    let episodes = c.epochs.final_episodes;
     let hosts = args
         .hosts
         .as_deref()
@@ -152,7 +151,7 @@ fn train(args: TrainArgs) -> anyhow::Result<Exit> {
         }
         outcome => outcome?,
     };
-    print_outcome(&outcome, episodes);
+    print_outcome(&outcome);
     Ok(Exit::Success)
 }
 
@@ -184,33 +183,12 @@ fn train_config(args: &TrainArgs) -> anyhow::Result<(RunConfig, PathBuf)> {
     Ok((c, out))
 }
 
-/// What `armarl train` prints at the end of a run.
-fn print_outcome(outcome: &crate::train::TrainOutcome, episodes: usize) {
+/// What `armarl train` prints at the end of a run: `summary.txt`'s text, then where the
+/// run's files are.
+fn print_outcome(outcome: &crate::train::TrainOutcome) {
+    print!("{}", outcome.summary);
     println!(
-        "final evaluation ({} episodes): mean error {:.3} m, MSE {:.2} m², score {:.3}; the random policy on the same episodes: {:.3} m ({:.3}×)",
-        episodes,
-        outcome.final_error_m,
-        outcome.final_mse_m2,
-        outcome.score,
-        outcome.random_error_m,
-        outcome.final_error_m / outcome.random_error_m
-    );
-    println!("{}", outcome.table.trim_end());
-    if outcome.restarts > 0 {
-        let times = if outcome.restarts == 1 {
-            "once"
-        } else {
-            "times"
-        };
-        let n = if outcome.restarts == 1 {
-            String::new()
-        } else {
-            format!("{} ", outcome.restarts)
-        };
-        println!("the cluster was started again {n}{times} after a process died (events.log)");
-    }
-    println!(
-        "results in {}: summary.txt, final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, comm_per_update.png/.svg, checkpoints/, logs/",
+        "the run's files are in {}: summary.txt (the text above), final_eval.csv, references.csv, metrics.csv, comm.csv, timing.csv, error_per_epoch.png/.svg, error_decomposition.png/.svg, comm_per_update.png/.svg, checkpoints/, logs/",
         outcome.run_dir.display()
     );
 }
