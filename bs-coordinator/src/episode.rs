@@ -351,6 +351,16 @@ pub fn reference_totals(
     reference: Reference,
     ids: impl IntoIterator<Item = EpisodeId>,
 ) -> Result<Totals, WorldConfigError> {
+    reference_totals_with(c, reference, ids, &mut || {})
+}
+
+/// [`reference_totals`], calling `played` after each episode (a progress bar's tick).
+pub fn reference_totals_with(
+    c: &RunConfig,
+    reference: Reference,
+    ids: impl IntoIterator<Item = EpisodeId>,
+    played: &mut dyn FnMut(),
+) -> Result<Totals, WorldConfigError> {
     let params = WorldParams::new(c)?;
     let mut players = ReferencePlayers::new(c, &params, reference);
     let mut totals = Totals::default();
@@ -360,6 +370,7 @@ pub fn reference_totals(
         })
         .expect("the policies choose from each agent's own action set");
         totals.add(&score.totals);
+        played();
     }
     Ok(totals)
 }

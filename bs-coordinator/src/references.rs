@@ -7,7 +7,7 @@ use armarl_protocol::RunConfig;
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::world::WorldConfigError;
 
-use crate::episode::{FinalEvaluation, Reference, final_ids, reference_totals, score};
+use crate::episode::{FinalEvaluation, Reference, final_ids, reference_totals_with, score};
 
 /// The header of the table as `summary.txt` and `armarl train` print it.
 pub const TABLE_HEADER: &str = "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score";
@@ -25,7 +25,22 @@ impl ReferenceTable {
     /// Plays every reference policy on the run's final episodes, beside the run's own
     /// figures `run` (its row named after the run's scheme).
     pub fn evaluate(c: &RunConfig, run: FinalEvaluation) -> Result<Self, WorldConfigError> {
-        Self::evaluate_named(c, format!("{} (this run)", c.learning.algo.name()), run)
+        Self::evaluate_with(c, run, &mut |_| {})
+    }
+
+    /// [`Self::evaluate`], calling `played` with the policy after each episode it played
+    /// (a progress bar's tick: [`Reference::ALL`] in order, each on every final episode).
+    pub fn evaluate_with(
+        c: &RunConfig,
+        run: FinalEvaluation,
+        played: &mut dyn FnMut(Reference),
+    ) -> Result<Self, WorldConfigError> {
+        let ids: Vec<EpisodeId> = final_ids(c).collect();
+        Ok(Self::beside(
+            format!("{} (this run)", c.learning.algo.name()),
+            run,
+            reference_rows_with(c, &ids, played)?,
+        ))
     }
 
     /// [`Self::evaluate`] with the first row named `name` (a policy played from outside,
@@ -130,10 +145,19 @@ pub fn reference_rows(
     c: &RunConfig,
     ids: &[EpisodeId],
 ) -> Result<Vec<(String, FinalEvaluation)>, WorldConfigError> {
+    reference_rows_with(c, ids, &mut |_| {})
+}
+
+/// [`reference_rows`], calling `played` with the policy after each episode it played.
+pub fn reference_rows_with(
+    c: &RunConfig,
+    ids: &[EpisodeId],
+    played: &mut dyn FnMut(Reference),
+) -> Result<Vec<(String, FinalEvaluation)>, WorldConfigError> {
     Reference::ALL
         .into_iter()
         .map(|r| {
-            let t = reference_totals(c, r, ids.iter().copied())?;
+            let t = reference_totals_with(c, r, ids.iter().copied(), &mut || played(r))?;
             Ok((r.name().to_string(), FinalEvaluation::of(&t)))
         })
         .collect()

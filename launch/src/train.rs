@@ -415,7 +415,7 @@ fn restart_policy<'c>(c: &'c RunConfig, role: &str) -> Option<&'c RestartPolicy>
 
 /// The results of a finished run: comm.csv, the references, the plots, the summary.
 fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome> {
-    use crate::references::{ReferenceTable, TABLE_HEADER, plot_lines, read_final_evaluation};
+    use crate::references::TABLE_HEADER;
     let c = &options.config;
     let dir = &options.out;
     let files = RunDir::new(dir);
@@ -425,16 +425,8 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         .map(|&(_, e)| e)
         .with_context(|| format!("{} has no epoch row", files.metrics().display()))?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
-    if !options.quiet {
-        eprintln!(
-            "evaluating the reference policies on the {} final episodes",
-            c.epochs.final_episodes
-        );
-    }
-    let table = ReferenceTable::evaluate(c, read_final_evaluation(dir)?)
-        .context("evaluating the reference policies on the final episodes")?;
-    crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
-        .context("plotting the error per epoch")?;
+    let (table, lines) = evaluate_references(c, dir, options.quiet)?;
+    crate::plot::plot_errors(dir, &errors, &lines).context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
     // The traffic report is derived from the run's files: one that cannot be made is said
     // so in the summary, and the run keeps its results.
@@ -471,4 +463,44 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         summary,
         restarts,
     })
+}
+
+/// The reference policies on the run's final episodes (its table) and on the per-epoch
+/// evaluation episodes (the error plot's lines), with a progress bar of their episodes.
+fn evaluate_references(
+    c: &RunConfig,
+    dir: &Path,
+    quiet: bool,
+) -> anyhow::Result<(crate::references::ReferenceTable, Vec<(&'static str, f64)>)> {
+    use crate::references::{PLOT_LINES, ReferenceTable, plot_lines, read_final_evaluation};
+    use crate::ui::Field;
+    use armarl_bs_coordinator::episode::Reference;
+    let (finals, evals) = (c.epochs.final_episodes, c.epochs.eval_episodes);
+    let total = Reference::ALL.len() * finals + PLOT_LINES.len() * evals;
+    let bar = crate::ui::progress_bar(total as u64, quiet);
+    if bar.is_hidden() && !quiet {
+        eprintln!("evaluating the reference policies on the {finals} final episodes");
+    }
+    let draw = |r: Reference, what: &str| {
+        let left = indicatif::HumanDuration(bar.eta());
+        crate::ui::show(
+            &bar,
+            &[
+                Field::keep(format!("{}/{total} reference episodes", bar.position())),
+                Field::droppable(2, format!("{left} left")),
+                Field::droppable(1, format!("{} on the {what} episodes", r.name())),
+            ],
+        );
+    };
+    let tick = |r: Reference, what: &str| {
+        bar.inc(1);
+        draw(r, what);
+    };
+    draw(Reference::ALL[0], "final");
+    let table =
+        ReferenceTable::evaluate_with(c, read_final_evaluation(dir)?, &mut |r| tick(r, "final"))
+            .context("evaluating the reference policies on the final episodes")?;
+    let lines = plot_lines(c, &mut |r| tick(r, "evaluation"))?;
+    bar.finish_and_clear();
+    Ok((table, lines))
 }

@@ -23,11 +23,12 @@ use armarl_protocol::codes::{ProgressWhat, SwapOutcome};
 use armarl_protocol::ids::RunId;
 use armarl_protocol::transport::{Ipc, Local, Relay, Shutdown};
 use armarl_protocol::wire::bs_to_launcher::Progress;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{HumanDuration, ProgressBar};
 use tokio::sync::mpsc;
 
 use crate::hosts::Hosts;
 use crate::roles::{AgentSpec, Role, RoleEnd};
+use crate::ui::Field;
 use members::{Cluster, Standing};
 use replacements::{Answer, REFUSAL_GRACE, SwapAsk, reply};
 
@@ -212,12 +213,27 @@ struct Failure {
     restartable: bool,
 }
 
+/// What the cluster is doing, as the progress line says it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// Started; not every role has said hello yet.
+    Hello,
+    /// Training epoch `epoch` (from 0), at `updates_per_s` so far.
+    Training { epoch: u64, updates_per_s: f64 },
+    /// The last epoch is done: the BS plays the final evaluation's episodes.
+    FinalEvaluation,
+}
+
 /// What the loop knows of a running cluster, and its handler for each [`Event`].
 struct Watch<'a> {
     dir: &'a Path,
     quiet: bool,
     epochs: usize,
+    /// The epoch this cluster starts at (after a resume's checkpoints, or 0).
+    first_epoch: u64,
+    final_episodes: usize,
     bar: ProgressBar,
+    phase: Phase,
     started: Instant,
     last_error: f64,
     last_eps: f64,
@@ -234,25 +250,16 @@ impl<'a> Watch<'a> {
         let c = plan.config;
         let done_epochs = plan.resume_epoch.map_or(0, |e| e + 1);
         let total = (c.epochs.count * c.epochs.train_episodes) as u64;
-        let bar = if plan.quiet {
-            ProgressBar::hidden()
-        } else {
-            ProgressBar::new(total)
-        };
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:28}] {pos}/{len} episodes, {eta} left | {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        );
+        let bar = crate::ui::progress_bar(total, plan.quiet);
         bar.set_position(done_epochs * c.epochs.train_episodes as u64);
-        bar.set_message("waiting for every hello");
-        Self {
+        let watch = Self {
             dir: plan.dir,
             quiet: plan.quiet,
             epochs: c.epochs.count,
+            first_epoch: done_epochs,
+            final_episodes: c.epochs.final_episodes,
             bar,
+            phase: Phase::Hello,
             started: Instant::now(),
             last_error: f64::NAN,
             last_eps: 1.0,
@@ -261,7 +268,49 @@ impl<'a> Watch<'a> {
             interrupted: false,
             stopping: false,
             answers,
+        };
+        watch.redraw();
+        watch
+    }
+
+    /// The progress line's fields for the phase, fitted to the terminal: the episodes
+    /// always; then, as the width allows, the epoch, the last evaluation's error, the time
+    /// left, ε and the update rate (dropped in the reverse order).
+    fn redraw(&self) {
+        let episodes = format!(
+            "{}/{} episodes",
+            self.bar.position(),
+            self.bar.length().unwrap_or(0)
+        );
+        let mut fields = vec![Field::keep(episodes)];
+        match self.phase {
+            Phase::Hello => fields.push(Field::droppable(1, "waiting for every hello")),
+            Phase::Training {
+                epoch,
+                updates_per_s,
+            } => {
+                let left = HumanDuration(self.bar.eta());
+                fields.push(Field::droppable(3, format!("{left} left")));
+                fields.push(Field::droppable(
+                    1,
+                    format!("epoch {}/{}", epoch + 1, self.epochs),
+                ));
+                if self.last_error.is_finite() {
+                    let error = format!("eval error {:.2} m", self.last_error);
+                    fields.push(Field::droppable(2, error));
+                }
+                fields.push(Field::droppable(4, format!("ε {:.3}", self.last_eps)));
+                fields.push(Field::droppable(5, format!("{updates_per_s:.1} updates/s")));
+            }
+            Phase::FinalEvaluation => fields.push(Field::droppable(
+                1,
+                format!(
+                    "final evaluation: the greedy policy on {} episodes",
+                    self.final_episodes
+                ),
+            )),
         }
+        crate::ui::show(&self.bar, &fields);
     }
 
     /// Says `line` above the bar and appends its first line to `events.log`.
@@ -296,20 +345,32 @@ impl<'a> Watch<'a> {
         p: Progress,
     ) {
         match what {
-            ProgressWhat::Ready => self.bar.set_message("training"),
+            ProgressWhat::Ready => {
+                self.phase = if self.first_epoch >= self.epochs as u64 {
+                    Phase::FinalEvaluation
+                } else {
+                    Phase::Training {
+                        epoch: self.first_epoch,
+                        updates_per_s: 0.0,
+                    }
+                };
+                self.redraw();
+            }
             ProgressWhat::Episode => {
                 self.bar.set_position(p.episodes);
-                let rate = p.updates as f64 / self.started.elapsed().as_secs_f64();
-                self.bar.set_message(format!(
-                    "epoch {} | eval error {:.2} m | ε {:.3} | {rate:.1} updates/s",
-                    p.epoch + 1,
-                    self.last_error,
-                    self.last_eps
-                ));
+                self.phase = Phase::Training {
+                    epoch: p.epoch,
+                    updates_per_s: p.updates as f64 / self.started.elapsed().as_secs_f64(),
+                };
+                self.redraw();
             }
             ProgressWhat::Epoch => {
                 self.last_error = p.mean_error;
                 self.last_eps = p.epsilon;
+                if p.epoch + 1 >= self.epochs as u64 {
+                    self.phase = Phase::FinalEvaluation;
+                }
+                self.redraw();
                 if self.quiet {
                     eprintln!(
                         "epoch {}/{}: eval mean error {:.3} m, ε {:.3}, {} updates ({} skipped), {:.0} s",

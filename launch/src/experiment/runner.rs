@@ -12,11 +12,11 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use armarl_protocol::RunConfig;
 use armarl_protocol::run_dir::{KEPT, RunDir};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use super::spec::{Kind, Point, Spec, config_hash, points, show};
 use super::stop::{Stop, Watcher};
-use crate::ui::{last_lines, say};
+use crate::ui::{Field, last_lines, say};
 
 /// Whether `dir` holds every file a finished run keeps.
 fn complete(dir: &Path) -> bool {
@@ -253,19 +253,29 @@ fn run_all(
         return Ok(ran);
     }
     let exe = std::env::current_exe().context("finding the armarl binary")?;
-    let bar = ProgressBar::new(todo.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:28}] {pos}/{len} runs, {eta} left | {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    let bar = crate::ui::progress_bar(todo.len() as u64, false);
+    // The run started last, which the progress line names.
+    let latest = Mutex::new(String::new());
+    let draw = |bar: &ProgressBar| {
+        let what = latest.lock().map(|w| w.clone()).unwrap_or_default();
+        let runs = format!("{}/{} runs", bar.position(), bar.length().unwrap_or(0));
+        let left = format!("{} left", indicatif::HumanDuration(bar.eta()));
+        crate::ui::show(
+            bar,
+            &[
+                Field::keep(runs),
+                Field::droppable(2, left),
+                Field::droppable(1, what),
+            ],
+        );
+    };
+    draw(&bar);
     let queue = Mutex::new(std::collections::VecDeque::from(todo));
     let shared = Mutex::new(&mut ran);
     std::thread::scope(|scope| {
         for _ in 0..options.jobs {
             let (queue, shared, bar, exe) = (&queue, &shared, bar.clone(), &exe);
+            let (latest, draw) = (&latest, &draw);
             scope.spawn(move || {
                 loop {
                     if stop.asked().is_some() {
@@ -275,7 +285,10 @@ fn run_all(
                         return;
                     };
                     let what = describe(spec, &p);
-                    bar.set_message(what.clone());
+                    if let Ok(mut latest) = latest.lock() {
+                        latest.clone_from(&what);
+                    }
+                    draw(&bar);
                     let started = Instant::now();
                     let end = run_one(exe, name, options, dir, &p, stop);
                     let Ok(mut ran) = shared.lock() else { return };
@@ -301,6 +314,7 @@ fn run_all(
                         }
                     }
                     bar.inc(1);
+                    draw(&bar);
                 }
             });
         }
