@@ -64,17 +64,12 @@ impl TrainOptions {
 #[derive(Debug, Clone)]
 pub struct TrainOutcome {
     pub run_dir: PathBuf,
-    /// The final evaluation's mean error and MSE.
-    pub final_error_m: f64,
+    /// The final evaluation's MSE.
     pub final_mse_m2: f64,
-    /// The random policy's mean error on the same episodes.
-    pub random_error_m: f64,
     /// `(MSE_straight − MSE) / (MSE_straight − MSE_oracle)` on the same episodes.
     pub score: f64,
-    /// The last epoch's 10-episode evaluation mean error (the curve's end).
-    pub last_epoch_error_m: f64,
-    /// The run and the references on the final episodes, as `summary.txt` prints them.
-    pub table: String,
+    /// `summary.txt`'s text, which `armarl train` also prints: the score first.
+    pub summary: String,
     /// Clusters started again after a process died.
     pub restarts: u32,
 }
@@ -450,8 +445,7 @@ fn restart_policy<'c>(c: &'c RunConfig, role: &str) -> Option<&'c RestartPolicy>
 
 /// The results of a finished run: comm.csv, the references, the plots, the summary.
 fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome> {
-    use crate::references::{ReferenceTable, TABLE_HEADER, plot_lines, read_final_evaluation};
-    use armarl_bs_coordinator::episode::Reference;
+    use crate::references::TABLE_HEADER;
     let c = &options.config;
     let dir = &options.out;
     let files = RunDir::new(dir);
@@ -461,16 +455,8 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         .map(|&(_, e)| e)
         .with_context(|| format!("{} has no epoch row", files.metrics().display()))?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
-    if !options.quiet {
-        eprintln!(
-            "evaluating the reference policies on the {} final episodes",
-            c.epochs.final_episodes
-        );
-    }
-    let table = ReferenceTable::evaluate(c, read_final_evaluation(dir)?)
-        .context("evaluating the reference policies on the final episodes")?;
-    crate::plot::plot_errors(dir, &errors, &plot_lines(c)?)
-        .context("plotting the error per epoch")?;
+    let (table, lines) = evaluate_references(c, dir, options.quiet)?;
+    crate::plot::plot_errors(dir, &errors, &lines).context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
     // The traffic report is derived from the run's files: one that cannot be made is said
     // so in the summary, and the run keeps its results.
@@ -483,39 +469,68 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     armarl_nn::checkpoint::write_atomic(&files.references(), table.csv().as_bytes())
         .context("writing references.csv")?;
     let run = *table.run();
-    let outcome = TrainOutcome {
+    let score = table.score(run.mse_m2);
+    let summary = format!(
+        "score: {score:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
+         final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
+         {TABLE_HEADER}\n{}\
+         last epoch's evaluation mean error: {last_epoch_error_m:.3} m ({} episodes)\n\
+         clusters restarted after a process died: {restarts}\n\
+         {comm}",
+        c.epochs.final_episodes,
+        run.mean_error_m,
+        run.mse_m2,
+        run.diagnostics.error_median_m,
+        run.diagnostics.error_p95_m,
+        table.text(),
+        c.epochs.eval_episodes,
+    );
+    std::fs::write(files.summary(), &summary).context("writing summary.txt")?;
+    Ok(TrainOutcome {
         run_dir: dir.clone(),
-        final_error_m: run.mean_error_m,
         final_mse_m2: run.mse_m2,
-        random_error_m: table
-            .of(Reference::Random)
-            .map_or(f64::NAN, |e| e.mean_error_m),
-        score: table.score(run.mse_m2),
-        last_epoch_error_m,
+        score,
+        summary,
         restarts,
-        table: format!("{TABLE_HEADER}\n{}", table.text()),
+    })
+}
+
+/// The reference policies on the run's final episodes (its table) and on the per-epoch
+/// evaluation episodes (the error plot's lines), with a progress bar of their episodes.
+fn evaluate_references(
+    c: &RunConfig,
+    dir: &Path,
+    quiet: bool,
+) -> anyhow::Result<(crate::references::ReferenceTable, Vec<(&'static str, f64)>)> {
+    use crate::references::{PLOT_LINES, ReferenceTable, plot_lines, read_final_evaluation};
+    use crate::ui::Field;
+    use armarl_bs_coordinator::episode::Reference;
+    let (finals, evals) = (c.epochs.final_episodes, c.epochs.eval_episodes);
+    let total = Reference::ALL.len() * finals + PLOT_LINES.len() * evals;
+    let bar = crate::ui::progress_bar(total as u64, quiet);
+    if bar.is_hidden() && !quiet {
+        eprintln!("evaluating the reference policies on the {finals} final episodes");
+    }
+    let draw = |r: Reference, what: &str| {
+        let left = indicatif::HumanDuration(bar.eta());
+        crate::ui::show(
+            &bar,
+            &[
+                Field::keep(format!("{}/{total} reference episodes", bar.position())),
+                Field::droppable(2, format!("{left} left")),
+                Field::droppable(1, format!("{} on the {what} episodes", r.name())),
+            ],
+        );
     };
-    std::fs::write(
-        files.summary(),
-        format!(
-            "final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
-             score: {:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
-             {}\
-             last epoch's evaluation mean error: {:.3} m ({} episodes)\n\
-             clusters restarted after a process died: {restarts}\n\
-             {}",
-            c.epochs.final_episodes,
-            run.mean_error_m,
-            run.mse_m2,
-            run.diagnostics.error_median_m,
-            run.diagnostics.error_p95_m,
-            outcome.score,
-            outcome.table,
-            last_epoch_error_m,
-            c.epochs.eval_episodes,
-            comm,
-        ),
-    )
-    .context("writing summary.txt")?;
-    Ok(outcome)
+    let tick = |r: Reference, what: &str| {
+        bar.inc(1);
+        draw(r, what);
+    };
+    draw(Reference::ALL[0], "final");
+    let table =
+        ReferenceTable::evaluate_with(c, read_final_evaluation(dir)?, &mut |r| tick(r, "final"))
+            .context("evaluating the reference policies on the final episodes")?;
+    let lines = plot_lines(c, &mut |r| tick(r, "evaluation"))?;
+    bar.finish_and_clear();
+    Ok((table, lines))
 }
