@@ -4,6 +4,8 @@
 //!
 //! Modules:
 //! - [`episode`]: one episode's estimates, errors, rewards and tallies.
+//! - [`imm`]: the interacting-multiple-model tracker (constant velocity and coordinated
+//!   turn) for manoeuvring targets.
 //! - [`learner`]: the coordinator, the mixers, the weighted TD loss and the BS's update.
 //! - [`least_squares`]: the weighted Gauss–Newton/LM solver and the reports it solves from.
 //! - [`positioning`]: the per-slot estimator with its constant-velocity fallback, the run's
@@ -12,6 +14,9 @@
 //! - [`reward`]: the shared reward of a slot.
 //! - [`tallies`]: an evaluation's tallies, its error diagnostics, the final evaluation's row
 //!   and the score.
+//! - [`range_update`]: the bistatic-range EKF update both tracking filters make.
+//! - [`track`]: the tracking filters' slot: gate, loss, reset, the start from the least
+//!   squares.
 //! - [`tracker`]: the tracking BS, an EKF over the target's position and velocity.
 //! - [`role`]: the `bs` process: admission, the schedule, updates, metrics and checkpoints.
 
@@ -20,11 +25,14 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod episode;
+pub mod imm;
 pub mod learner;
 pub mod least_squares;
 pub mod positioning;
+pub mod range_update;
 pub mod references;
 pub mod reward;
 pub mod role;
 pub mod tallies;
+pub mod track;
 pub mod tracker;

@@ -6,18 +6,21 @@
 //! - [`Positioner`]: the BS's per-slot estimator: solves from the previous estimate with
 //!   weights `1/σ̂_k²` from its own ranging model, and predicts at constant velocity when
 //!   fewer than 3 reports arrived.
-//! - [`PositionEstimator`]: the run's estimator, that least squares or the tracking filter of
-//!   [`crate::tracker`], chosen by `estimator.method`.
+//! - [`PositionEstimator`]: the run's estimator, that least squares, the tracking filter of
+//!   [`crate::tracker`] or the interacting multiple models of [`crate::imm`], chosen by
+//!   `estimator.method`.
 //! - [`gdop_trace`], [`theorem1_error`], [`prop1_min_error`]: Theorem 1 and Proposition 1.
 
 use armarl_protocol::config::EstimatorMethod;
 use armarl_sim_world::Vec3;
 use armarl_sim_world::sensing::SensingModel;
 
+use crate::imm::{Imm, TURN};
 pub use crate::least_squares::{
     MIN_REPORTS, Measurement, RangeReport, Solution, SolveError, SolveOptions, solve,
 };
-use crate::tracker::{TrackStep, Tracker, TrackerParams};
+use crate::track::TrackStep;
+use crate::tracker::{Tracker, TrackerParams};
 
 /// How an estimate was made.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,11 +117,12 @@ impl Positioner {
 }
 
 /// The BS's estimator of the run's `estimator.method`: the per-slot least squares with its
-/// constant-velocity fallback, or the tracking filter.
+/// constant-velocity fallback, the tracking filter, or the IMM.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PositionEstimator {
     Ls(Positioner),
     Tracker(Box<Tracker>),
+    Imm(Box<Imm>),
 }
 
 impl PositionEstimator {
@@ -134,6 +138,16 @@ impl PositionEstimator {
                 TrackerParams::from_config(c),
                 initial,
             ))),
+            EstimatorMethod::Imm => Self::Imm(Box::new(Imm::from_config(c, initial))),
+        }
+    }
+
+    /// The IMM's probability of its coordinated-turn model after the last slot; `None` for
+    /// the other estimators.
+    pub fn turn_probability(&self) -> Option<f64> {
+        match self {
+            Self::Imm(t) => Some(t.mode_probabilities()[TURN]),
+            Self::Ls(_) | Self::Tracker(_) => None,
         }
     }
 
@@ -142,6 +156,7 @@ impl PositionEstimator {
         match self {
             Self::Ls(p) => p.reset(initial),
             Self::Tracker(t) => t.reset(initial),
+            Self::Imm(t) => t.reset(initial),
         }
     }
 
@@ -150,6 +165,7 @@ impl PositionEstimator {
         match self {
             Self::Ls(p) => p.previous(),
             Self::Tracker(t) => t.position(),
+            Self::Imm(t) => t.position(),
         }
     }
 
@@ -159,19 +175,24 @@ impl PositionEstimator {
             Self::Ls(p) => p.estimate(active, reports),
             Self::Tracker(t) => {
                 let step = t.step(active, reports);
-                let reports = reports.len();
-                let method = match step {
-                    TrackStep::Predicted => Method::Extrapolated { reports },
-                    TrackStep::Initialised => Method::Initialised { reports },
-                    TrackStep::Updated { fused, gated } => Method::Tracked { fused, gated },
-                };
-                Estimate {
-                    position: t.position(),
-                    method,
-                }
+                tracked(step, reports.len(), t.position())
+            }
+            Self::Imm(t) => {
+                let step = t.step(active, reports);
+                tracked(step, reports.len(), t.position())
             }
         }
     }
+}
+
+/// A tracking filter's estimate of a slot with `reports` reports.
+fn tracked(step: TrackStep, reports: usize, position: Vec3) -> Estimate {
+    let method = match step {
+        TrackStep::Predicted => Method::Extrapolated { reports },
+        TrackStep::Initialised => Method::Initialised { reports },
+        TrackStep::Updated { fused, gated } => Method::Tracked { fused, gated },
+    };
+    Estimate { position, method }
 }
 
 pub use armarl_sim_world::geometry::gdop_trace;

@@ -11,8 +11,11 @@
 //!   filter's 13 evaluations per report.
 //! - Measurement: each delivered report `m̂_k = ‖u−q_0‖ + ‖u−q_k‖ + e_k`, `e_k ~ N(0, σ_k²)`,
 //!   with `σ_k` the ranging std the passive UAV derived from its own echo SNR and sent in
-//!   its report. Reports are fused one at a time (scalar updates, Joseph form), each
-//!   relinearised at the state the previous ones left; the smallest σ goes first.
+//!   its report. Reports are fused one at a time (scalar updates, Joseph form:
+//!   [`crate::range_update`], the IMM's update too), each relinearised at the state the
+//!   previous ones left; the smallest σ goes first.
+//! - Gating, loss, reset and the start from the least squares are [`crate::track`]'s,
+//!   shared with the IMM:
 //! - Gating: a report whose normalised innovation `ν²/S` exceeds `gate_sigma²` (χ², 1 dof)
 //!   is dropped and counted.
 //! - Loss and reset: the target is lost when the trace of the position covariance exceeds
@@ -28,10 +31,10 @@ use armarl_protocol::RunConfig;
 use armarl_sim_world::Vec3;
 use nalgebra::{Matrix3, Matrix6, Vector6};
 
-use crate::least_squares::{MIN_REPORTS, Measurement, RangeReport, SolveOptions, solve};
-
-/// Position standard deviation (m, per axis) of the starting guess.
-const START_STD_M: f64 = 500.0;
+use crate::least_squares::{RangeReport, SolveOptions};
+use crate::range_update::Innovation;
+pub use crate::track::{Gating, TrackStep};
+use crate::track::{RangeFilter, Track};
 
 /// The tracker's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,107 +67,68 @@ impl TrackerParams {
             solve: SolveOptions::from(e),
         }
     }
+
+    /// The gate, loss and reset ([`crate::track`]).
+    pub fn gating(&self) -> Gating {
+        Gating {
+            speed_mps: self.speed_mps,
+            gate_sigma: self.gate_sigma,
+            reset_trace_m2: self.reset_trace_m2,
+            reset_gated_slots: self.reset_gated_slots,
+            solve: self.solve,
+        }
+    }
 }
 
-/// What the tracker did in one slot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TrackStep {
-    /// Not yet initialised, or lost with fewer than 3 reports: predicted only.
-    Predicted,
-    /// (Re-)initialised from the least squares of this slot's reports.
-    Initialised,
-    /// Predicted and updated with `fused` reports; `gated` were dropped.
-    Updated { fused: usize, gated: usize },
-}
-
-/// The EKF over `[u, v]`.
+/// The constant-velocity EKF over `[u, v]`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Tracker {
-    params: TrackerParams,
+pub struct CvFilter {
+    slot_s: f64,
+    process_noise_mps2: f64,
     x: Vector6<f64>,
     p: Matrix6<f64>,
-    initialised: bool,
-    lost: bool,
-    /// Whether a slot has been estimated (the first one needs no prediction).
-    started: bool,
-    all_gated_run: usize,
-    /// Reports dropped by the gate since the start.
-    pub gated_total: u64,
-    /// Times the target was lost since the start.
-    pub resets: u64,
-    order: Vec<usize>,
-    scratch: Vec<Measurement>,
 }
 
-impl Tracker {
+/// The tracker: the constant-velocity EKF through its slots.
+pub type Tracker = Track<CvFilter>;
+
+impl Track<CvFilter> {
     /// A tracker whose first prediction starts at `initial` (the passive UAVs' centroid).
     pub fn new(params: TrackerParams, initial: Vec3) -> Self {
-        let mut t = Self {
-            params,
+        let filter = CvFilter {
+            slot_s: params.slot_s,
+            process_noise_mps2: params.process_noise_mps2,
             x: Vector6::zeros(),
             p: Matrix6::zeros(),
-            initialised: false,
-            lost: false,
-            started: false,
-            all_gated_run: 0,
-            gated_total: 0,
-            resets: 0,
-            order: Vec::new(),
-            scratch: Vec::new(),
         };
-        t.reset(initial);
-        t
-    }
-
-    /// Starts a new episode from `initial`.
-    pub fn reset(&mut self, initial: Vec3) {
-        self.x = Vector6::zeros();
-        self.x.fixed_rows_mut::<3>(0).copy_from(&initial);
-        let vv = self.params.speed_mps.powi(2).max(1e-6);
-        self.p = Matrix6::from_diagonal(&Vector6::new(
-            START_STD_M.powi(2),
-            START_STD_M.powi(2),
-            START_STD_M.powi(2),
-            vv,
-            vv,
-            vv,
-        ));
-        self.initialised = false;
-        self.lost = false;
-        self.started = false;
-        self.all_gated_run = 0;
-        self.gated_total = 0;
-        self.resets = 0;
-    }
-
-    pub fn position(&self) -> Vec3 {
-        self.x.fixed_rows::<3>(0).into_owned()
+        Self::with_filter(filter, params.gating(), initial)
     }
 
     pub fn velocity(&self) -> Vec3 {
-        self.x.fixed_rows::<3>(3).into_owned()
+        self.filter.x.fixed_rows::<3>(3).into_owned()
     }
 
     /// The full state covariance (position first, then velocity).
     pub fn covariance(&self) -> Matrix6<f64> {
-        self.p
+        self.filter.p
     }
+}
 
-    pub fn position_covariance(&self) -> Matrix3<f64> {
-        self.p.fixed_view::<3, 3>(0, 0).into_owned()
-    }
-
-    pub fn is_initialised(&self) -> bool {
-        self.initialised
-    }
-
-    pub fn is_lost(&self) -> bool {
-        self.lost
+impl RangeFilter for CvFilter {
+    fn start_from_fix(&mut self, position: Vec3, position_cov: Matrix3<f64>, speed: f64) {
+        let vv = speed.powi(2).max(1e-6);
+        self.x = Vector6::zeros();
+        self.x.fixed_rows_mut::<3>(0).copy_from(&position);
+        self.p = Matrix6::zeros();
+        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&position_cov);
+        for i in 3..6 {
+            self.p[(i, i)] = vv;
+        }
     }
 
     fn predict(&mut self) {
-        let dt = self.params.slot_s;
-        let q2 = self.params.process_noise_mps2.powi(2);
+        let dt = self.slot_s;
+        let q2 = self.process_noise_mps2.powi(2);
         let mut f = Matrix6::identity();
         let mut q = Matrix6::zeros();
         for i in 0..3 {
@@ -178,123 +142,16 @@ impl Tracker {
         self.p = f * self.p * f.transpose() + q;
     }
 
-    /// Re-initialises from the least squares of `reports`, started at the current estimate.
-    fn initialise(&mut self, active: Vec3, reports: &[RangeReport]) -> bool {
-        self.scratch.clear();
-        self.scratch.extend(reports.iter().map(|r| Measurement {
-            position: r.position,
-            range_m: r.range_m,
-            weight: 1.0 / r.sigma_m.powi(2),
-        }));
-        let Some(s) = solve(active, &self.scratch, self.position(), &self.params.solve)
-            .ok()
-            .filter(|s| s.position.iter().all(|x| x.is_finite()))
-        else {
-            return false;
-        };
-        let u = s.position;
-        let g0 = (u - active) / (u - active).norm().max(1e-9);
-        let mut info = Matrix3::zeros();
-        for m in &self.scratch {
-            let row = (u - m.position) / (u - m.position).norm().max(1e-9) + g0;
-            info += m.weight * row * row.transpose();
-        }
-        let pos_cov = info
-            .try_inverse()
-            .filter(|c| c.iter().all(|x| x.is_finite()) && c.trace() > 0.0)
-            .unwrap_or_else(|| Matrix3::identity() * START_STD_M.powi(2));
-        let vv = self.params.speed_mps.powi(2).max(1e-6);
-        self.x = Vector6::zeros();
-        self.x.fixed_rows_mut::<3>(0).copy_from(&u);
-        self.p = Matrix6::zeros();
-        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&pos_cov);
-        for i in 3..6 {
-            self.p[(i, i)] = vv;
-        }
-        self.initialised = true;
-        self.lost = false;
-        self.all_gated_run = 0;
-        true
+    fn update(&mut self, active: Vec3, r: &RangeReport, gate_sigma: f64) -> bool {
+        let inn = Innovation::of(&self.x, &self.p, active, r);
+        !inn.gated(gate_sigma) && inn.apply(&mut self.x, &mut self.p)
     }
 
-    /// One scalar EKF update; returns false when the report was gated.
-    fn update(&mut self, active: Vec3, r: &RangeReport) -> bool {
-        let u = self.position();
-        let to0 = u - active;
-        let tok = u - r.position;
-        let (d0, dk) = (to0.norm().max(1e-9), tok.norm().max(1e-9));
-        let row = to0 / d0 + tok / dk;
-        let h = Vector6::new(row.x, row.y, row.z, 0.0, 0.0, 0.0);
-        let ph = self.p * h;
-        let var = r.sigma_m * r.sigma_m;
-        let s = h.dot(&ph) + var;
-        let nu = r.range_m - (d0 + dk);
-        let nis = nu * nu / s;
-        if nis > self.params.gate_sigma.powi(2) || nis.is_nan() {
-            return false;
-        }
-        let k = ph / s;
-        let x = self.x + k * nu;
-        let ikh = Matrix6::identity() - k * h.transpose();
-        let p = ikh * self.p * ikh.transpose() + k * k.transpose() * var;
-        if !(x.iter().chain(p.iter()).all(|v| v.is_finite())) {
-            return false;
-        }
-        (self.x, self.p) = (x, p);
-        true
+    fn position(&self) -> Vec3 {
+        self.x.fixed_rows::<3>(0).into_owned()
     }
 
-    /// Estimates slot t's target position from the reports that arrived.
-    pub fn step(&mut self, active: Vec3, reports: &[RangeReport]) -> TrackStep {
-        if self.started {
-            self.predict();
-        }
-        self.started = true;
-        let usable = |r: &RangeReport| {
-            r.position.iter().all(|x| x.is_finite())
-                && r.range_m.is_finite()
-                && r.sigma_m > 0.0
-                && r.sigma_m.is_finite()
-        };
-        let mut step = TrackStep::Predicted;
-        if self.initialised && !self.lost {
-            self.order.clear();
-            self.order
-                .extend((0..reports.len()).filter(|&i| usable(&reports[i])));
-            self.order
-                .sort_by(|&a, &b| reports[a].sigma_m.total_cmp(&reports[b].sigma_m));
-            let (mut fused, mut gated) = (0, 0);
-            for i in 0..self.order.len() {
-                if self.update(active, &reports[self.order[i]]) {
-                    fused += 1;
-                } else {
-                    gated += 1;
-                }
-            }
-            self.gated_total += gated as u64;
-            if gated > 0 && fused == 0 {
-                self.all_gated_run += 1;
-            } else if fused > 0 {
-                self.all_gated_run = 0;
-            }
-            let trace = self.position_covariance().trace();
-            if trace > self.params.reset_trace_m2
-                || trace.is_nan()
-                || self.all_gated_run >= self.params.reset_gated_slots
-            {
-                self.lost = true;
-                self.resets += 1;
-            }
-            step = TrackStep::Updated { fused, gated };
-        }
-        if (!self.initialised || self.lost)
-            && reports.iter().filter(|r| usable(r)).count() >= MIN_REPORTS
-        {
-            let good: Vec<RangeReport> = reports.iter().copied().filter(usable).collect();
-            if self.initialise(active, &good) {
-                step = TrackStep::Initialised;
-            }
-        }
-        step
+    fn position_covariance(&self) -> Matrix3<f64> {
+        self.p.fixed_view::<3, 3>(0, 0).into_owned()
     }
 }

@@ -777,7 +777,11 @@ fn valid_config() -> impl Strategy<Value = RunConfig> {
         (
             1usize..=1000,
             positive(),
-            prop::sample::select(vec![EstimatorMethod::Ls, EstimatorMethod::Tracker]),
+            prop::sample::select(vec![
+                EstimatorMethod::Ls,
+                EstimatorMethod::Tracker,
+                EstimatorMethod::Imm,
+            ]),
             positive(),
             1.0..=1000.0f64,
             positive(),

@@ -67,11 +67,25 @@ pub enum EstimatorMethod {
     /// An extended Kalman filter over position and velocity that fuses however many
     /// reports arrived, each weighted by the σ its UAV reported, with gating and resets.
     Tracker,
+    /// An interacting-multiple-model filter over a nearly-constant-velocity and a
+    /// coordinated-turn model ([`Imm`]), each with the tracker's report update, gating,
+    /// loss and reset.
+    Imm,
 }
 
 impl EstimatorMethod {
-    pub const NAMES: &'static str = "ls | tracker";
+    pub const NAMES: &'static str = "ls | tracker | imm";
 }
+
+/// The standard deviation (m, per axis) of the tracking filters' starting guess of the
+/// target's position (the passive UAVs' centroid): the estimator's prior, which the world's
+/// floor (the posterior Cramér–Rao bound) starts from too. The velocity's prior is zero
+/// with the target's speed as its standard deviation per axis.
+pub const START_STD_M: f64 = 500.0;
+
+/// The IMM's models, in the order of its matrices' rows and columns: the
+/// nearly-constant-velocity model and the coordinated turn with its turn rate as a state.
+pub const IMM_MODELS: [&str; 2] = ["cv", "ct"];
 
 /// The BS's positioning: the least-squares solver (used by both methods: the tracker
 /// initialises and resets from it) and the tracker's parameters.
@@ -94,4 +108,31 @@ pub struct Estimator {
     /// Tracker: the target is also lost after this many consecutive slots in which every
     /// report that arrived was gated.
     pub reset_gated_slots: usize,
+    /// The IMM's models and switching (`method = "imm"`); its gate, loss and reset are the
+    /// keys above.
+    pub imm: Imm,
+}
+
+/// `[estimator.imm]`: the interacting-multiple-model filter's switching probabilities and
+/// its models' noise. Matrices and lists are in [`IMM_MODELS`] order (cv, ct).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Imm {
+    /// The Markov switching probabilities: `transition[i][j]` = P(model j in the next slot
+    /// | model i in this one). Each row sums to 1.
+    pub transition: Vec<Vec<f64>>,
+    /// The models' probabilities at the start of an episode and after a reset; they sum
+    /// to 1.
+    pub start: Vec<f64>,
+    /// The nearly-constant-velocity model's white-noise acceleration, standard deviation
+    /// per axis (m/s²).
+    pub cv_noise_mps2: f64,
+    /// The coordinated-turn model's white-noise acceleration, standard deviation per axis
+    /// (m/s²).
+    pub ct_noise_mps2: f64,
+    /// The coordinated-turn model's turn-rate noise: the standard deviation of the turn
+    /// rate's change per second, per second (deg/s²).
+    pub turn_noise_dps2: f64,
+    /// The turn rate's standard deviation at a start or reset (deg/s); its mean is 0.
+    pub turn_rate_start_dps: f64,
 }

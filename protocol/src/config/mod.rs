@@ -24,7 +24,10 @@ use serde::{Deserialize, Serialize};
 pub use crate::codes::Precision;
 
 pub use algo::Algo;
-pub use bs::{Estimator, EstimatorMethod, PenaltyMode, Reward, SHAPING_CAP_M2, Shaping};
+pub use bs::{
+    Estimator, EstimatorMethod, IMM_MODELS, Imm, PenaltyMode, Reward, SHAPING_CAP_M2, START_STD_M,
+    Shaping,
+};
 pub use cluster::{Cluster, Restart, RestartPolicy, Restarts, Wire};
 pub use learner::{Epochs, Learning, MovementMode, QHead, Seeds, Split};
 pub use load::ConfigLoadError;

@@ -13,6 +13,80 @@ pub const ADDED_AT_DEFAULT: [(&str, &str); 3] = [
     ("learning", "split = \"exact\""),
 ];
 
+/// Tables added to the schema after runs were kept: a table whose every key is at its
+/// default is left out of [`RunConfig::to_hash_text`] with its header, as the keys of
+/// [`ADDED_AT_DEFAULT`] are (its values span several lines of the canonical text, so it is
+/// compared as a whole). Both presets hold the same values in these tables.
+pub const ADDED_TABLES_AT_DEFAULT: [&str; 1] = ["estimator.imm"];
+
+/// The body (the lines under the header, without the blank lines that end it) the
+/// canonical text writes for each table of [`ADDED_TABLES_AT_DEFAULT`] at its default, in
+/// that order.
+fn added_table_bodies() -> &'static [Vec<String>] {
+    static BODIES: std::sync::OnceLock<Vec<Vec<String>>> = std::sync::OnceLock::new();
+    BODIES.get_or_init(|| {
+        let text = RunConfig::default_preset().to_toml_string();
+        let tables = split_tables(&text);
+        ADDED_TABLES_AT_DEFAULT
+            .iter()
+            .map(|name| {
+                tables
+                    .iter()
+                    .find(|t| t.name == *name)
+                    .map(|t| t.body().iter().map(|l| l.to_string()).collect())
+                    .unwrap_or_default()
+            })
+            .collect()
+    })
+}
+
+/// One table of a canonical text: its header line (none for the lines before the first)
+/// and the lines under it.
+struct Section<'a> {
+    header: Option<&'a str>,
+    name: &'a str,
+    lines: Vec<&'a str>,
+}
+
+impl Section<'_> {
+    /// The lines without the blank lines that end them.
+    fn body(&self) -> &[&str] {
+        let mut body: &[&str] = &self.lines;
+        while let [rest @ .., ""] = body {
+            body = rest;
+        }
+        body
+    }
+}
+
+/// `text` by table; a header is a line `[name]`.
+fn split_tables(text: &str) -> Vec<Section<'_>> {
+    let mut out = vec![Section {
+        header: None,
+        name: "",
+        lines: Vec::new(),
+    }];
+    for line in text.lines() {
+        match line
+            .strip_prefix('[')
+            .and_then(|l| l.strip_suffix(']'))
+            .filter(|name| !name.is_empty() && !name.starts_with('['))
+        {
+            Some(name) => out.push(Section {
+                header: Some(line),
+                name,
+                lines: Vec::new(),
+            }),
+            None => out
+                .last_mut()
+                .expect("one section from the start")
+                .lines
+                .push(line),
+        }
+    }
+    out
+}
+
 impl RunConfig {
     /// The config as TOML, as written to a run folder.
     pub fn to_toml_string(&self) -> String {
@@ -43,17 +117,39 @@ impl RunConfig {
     }
 }
 
-/// `text` without the lines of [`ADDED_AT_DEFAULT`] (and a table left empty by that).
+/// `text` without the lines of [`ADDED_AT_DEFAULT`] and the tables of
+/// [`ADDED_TABLES_AT_DEFAULT`] at their defaults (and a table left empty by that).
 fn without_added_defaults(text: &str) -> String {
     let mut out: Vec<&str> = Vec::new();
-    let mut table = "";
-    for line in text.lines() {
-        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
-            table = name;
-        } else if ADDED_AT_DEFAULT.contains(&(table, line)) {
+    let bodies = added_table_bodies();
+    for section in split_tables(text) {
+        let at_default = ADDED_TABLES_AT_DEFAULT
+            .iter()
+            .position(|t| *t == section.name)
+            .is_some_and(|i| {
+                section
+                    .body()
+                    .iter()
+                    .copied()
+                    .eq(bodies[i].iter().map(String::as_str))
+            });
+        if at_default {
+            // The table goes with the blank line before its header; the blank lines after
+            // its body stay before the next header.
+            if out.last().is_some_and(|l| l.is_empty()) {
+                out.pop();
+            }
+            let body = section.body().len();
+            out.extend(&section.lines[body..]);
             continue;
         }
-        out.push(line);
+        out.extend(section.header);
+        out.extend(
+            section
+                .lines
+                .iter()
+                .filter(|line| !ADDED_AT_DEFAULT.contains(&(section.name, **line))),
+        );
     }
     // Drop the header of an added key's table that no key follows, with the blank line
     // before it.
@@ -93,6 +189,13 @@ mod tests {
             .expect("the wire table is written last")
             .replace("update_every = 1\n", "")
             .replace("split = \"exact\"\n", "");
+        // The IMM's table, added whole, with the blank line before its header.
+        let imm = before
+            .find("\n\n[estimator.imm]\n")
+            .expect("the IMM's table");
+        let next = imm + 2 + before[imm + 2..].find("\n\n[").expect("a table follows");
+        let before = format!("{}{}", &before[..imm], &before[next..]);
+        assert!(!before.contains("imm") && before.contains("\n\n[planner]\n"));
         let before = before.as_str();
         assert_eq!(c.to_hash_text(), before);
         // The text of the older format reads back to the same config and hash text.
@@ -116,5 +219,26 @@ mod tests {
                 .ends_with("[wire]\nprecision = \"bf16\"\n")
         );
         assert_ne!(bf16.to_hash_text(), c.to_hash_text());
+        // So is a table added whole, away from its default; the other keys keep their lines.
+        let mut imm = c.clone();
+        let (at, away) = (
+            c.estimator.imm.cv_noise_mps2,
+            c.estimator.imm.cv_noise_mps2 + 0.125,
+        );
+        imm.estimator.imm.cv_noise_mps2 = away;
+        let text = imm.to_hash_text();
+        let line = |x: f64| format!("cv_noise_mps2 = {x}\n");
+        assert!(text.contains("\n[estimator.imm]\n") && text.contains(&line(away)));
+        assert_eq!(text.replace(&line(away), &line(at)), imm_at_default(&c));
+        assert!(!imm.is_written_as(&c.to_toml_string()));
+    }
+
+    /// The hash text of `c` with its IMM table kept at the default.
+    fn imm_at_default(c: &RunConfig) -> String {
+        c.to_toml_string()
+            .strip_suffix("\n[wire]\nprecision = \"f32\"\n")
+            .expect("the wire table is written last")
+            .replace("update_every = 1\n", "")
+            .replace("split = \"exact\"\n", "")
     }
 }

@@ -4,7 +4,10 @@
 
 use std::fmt;
 
-use super::{Geometry, Point, RunConfig, Trajectory};
+use super::{Geometry, IMM_MODELS, Point, RunConfig, Trajectory};
+
+/// How far from 1 a row of probabilities may sum (rounding of decimal fractions).
+pub const PROBABILITY_SUM_TOLERANCE: f64 = 1e-9;
 
 /// One value outside its allowed range.
 #[derive(Debug, Clone, PartialEq)]
@@ -186,6 +189,18 @@ pub const LIMITS: &[Limit] = &[
     limit("estimator.reset_gated_slots", Count(1, 1000), |c| {
         c.estimator.reset_gated_slots as f64
     }),
+    limit("estimator.imm.cv_noise_mps2", Positive, |c| {
+        c.estimator.imm.cv_noise_mps2
+    }),
+    limit("estimator.imm.ct_noise_mps2", Positive, |c| {
+        c.estimator.imm.ct_noise_mps2
+    }),
+    limit("estimator.imm.turn_noise_dps2", Positive, |c| {
+        c.estimator.imm.turn_noise_dps2
+    }),
+    limit("estimator.imm.turn_rate_start_dps", Positive, |c| {
+        c.estimator.imm.turn_rate_start_dps
+    }),
     limit("planner.horizon_slots", Count(1, 100), |c| {
         c.planner.horizon_slots as f64
     }),
@@ -274,6 +289,7 @@ impl RunConfig {
             v.bound(l.key, (l.get)(self), l.bound);
         }
         self.check_geometry(&mut v);
+        self.check_imm(&mut v);
         self.check_relations(&mut v);
         v.finish()
     }
@@ -323,6 +339,25 @@ impl RunConfig {
                 Range(-90.0, 90.0),
             );
         }
+    }
+
+    /// The IMM's probabilities: one row of the transition matrix per model and one
+    /// probability per model in each row and in the start, each in [0, 1], each row and the
+    /// start summing to 1.
+    fn check_imm(&self, v: &mut Checker) {
+        let imm = &self.estimator.imm;
+        let n = IMM_MODELS.len();
+        if imm.transition.len() != n {
+            v.push(
+                "estimator.imm.transition",
+                imm.transition.len() as f64,
+                &format!("{n} rows, one per model ({})", IMM_MODELS.join(", ")),
+            );
+        }
+        for (i, row) in imm.transition.iter().enumerate() {
+            v.distribution(&format!("estimator.imm.transition[{i}]"), row, n);
+        }
+        v.distribution("estimator.imm.start", &imm.start, n);
     }
 
     /// Bounds set by another key: each names that key, so the message points at both.
@@ -453,6 +488,37 @@ impl Checker {
         }
     }
 
+    /// `p` as `n` probabilities, one per IMM model: each in [0, 1] (so not NaN), summing
+    /// to 1.
+    fn distribution(&mut self, key: &str, p: &[f64], n: usize) {
+        if p.len() != n {
+            self.push(
+                key,
+                p.len() as f64,
+                &format!(
+                    "{n} probabilities, one per model ({})",
+                    IMM_MODELS.join(", ")
+                ),
+            );
+            return;
+        }
+        let mut each = true;
+        for (j, x) in p.iter().enumerate() {
+            each &= Range(0.0, 1.0).allows(*x);
+            self.bound(&format!("{key}[{j}]"), *x, Range(0.0, 1.0));
+        }
+        let sum: f64 = p.iter().sum();
+        if each && !((sum - 1.0).abs() <= PROBABILITY_SUM_TOLERANCE) {
+            self.push(
+                key,
+                sum,
+                &format!(
+                    "probabilities that sum to 1 (±{PROBABILITY_SUM_TOLERANCE:e}); the value is their sum"
+                ),
+            );
+        }
+    }
+
     fn inside_box(&mut self, key: &str, p: Point, g: &Geometry) {
         for (axis, ((&x, &lo), &hi)) in p.iter().zip(&g.box_min).zip(&g.box_max).enumerate() {
             if !(x >= lo && x <= hi) {
@@ -473,5 +539,117 @@ impl Checker {
         } else {
             Err(self.0)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{EstimatorMethod, RunConfig};
+
+    /// The error of loading `[estimator.imm]` with `lines`, as text.
+    fn refused(lines: &str) -> String {
+        RunConfig::from_toml_str(&format!(
+            "[estimator]\nmethod = \"imm\"\n[estimator.imm]\n{lines}\n"
+        ))
+        .expect_err(lines)
+        .to_string()
+    }
+
+    #[test]
+    fn the_imm_keys_are_read_over_the_preset() {
+        let c = RunConfig::from_toml_str(
+            "[estimator]\nmethod = \"imm\"\n[estimator.imm]\ntransition = [[0.9, 0.1], [0.2, 0.8]]\nct_noise_mps2 = 2.0\n",
+        )
+        .unwrap();
+        assert_eq!(c.estimator.method, EstimatorMethod::Imm);
+        assert_eq!(c.estimator.imm.transition, [[0.9, 0.1], [0.2, 0.8]]);
+        assert_eq!(c.estimator.imm.ct_noise_mps2, 2.0);
+        let d = RunConfig::default_preset();
+        assert_eq!(c.estimator.imm.start, d.estimator.imm.start);
+        assert_eq!(c.estimator.imm.cv_noise_mps2, d.estimator.imm.cv_noise_mps2);
+        assert!(d.validate().is_ok() && RunConfig::paper_preset().validate().is_ok());
+    }
+
+    #[test]
+    fn imm_probabilities_that_do_not_sum_to_one_or_are_negative_or_nan_are_refused_naming_the_key()
+    {
+        for (lines, key, says) in [
+            (
+                "transition = [[0.9, 0.2], [0.1, 0.9]]",
+                "estimator.imm.transition[0] = 1.1",
+                "sum to 1",
+            ),
+            (
+                "transition = [[0.95, 0.05], [0.5, 0.4]]",
+                "estimator.imm.transition[1] = 0.9",
+                "sum to 1",
+            ),
+            (
+                "transition = [[1.05, -0.05], [0.1, 0.9]]",
+                "estimator.imm.transition[0][1] = -0.05",
+                "[0, 1]",
+            ),
+            (
+                "transition = [[0.95, 0.05], [nan, 0.9]]",
+                "estimator.imm.transition[1][0] = NaN",
+                "[0, 1]",
+            ),
+            (
+                "transition = [[0.95, 0.05]]",
+                "estimator.imm.transition = 1",
+                "2 rows",
+            ),
+            (
+                "transition = [[1.0], [0.0, 1.0]]",
+                "estimator.imm.transition[0] = 1",
+                "2 probabilities",
+            ),
+            (
+                "start = [0.7, 0.7]",
+                "estimator.imm.start = 1.4",
+                "sum to 1",
+            ),
+            (
+                "start = [-0.5, 1.5]",
+                "estimator.imm.start[0] = -0.5",
+                "[0, 1]",
+            ),
+            (
+                "start = [nan, 0.5]",
+                "estimator.imm.start[0] = NaN",
+                "[0, 1]",
+            ),
+        ] {
+            let e = refused(lines);
+            assert!(e.contains(key) && e.contains(says), "{lines}: {e}");
+        }
+        // Decimal fractions that sum to 1 up to rounding are accepted.
+        RunConfig::from_toml_str(
+            "[estimator.imm]\ntransition = [[0.7, 0.3], [0.1, 0.9]]\nstart = [0.1, 0.9]\n",
+        )
+        .expect("rows summing to 1 up to rounding");
+    }
+
+    #[test]
+    fn imm_noise_that_is_not_positive_is_refused_naming_the_key() {
+        for key in [
+            "cv_noise_mps2",
+            "ct_noise_mps2",
+            "turn_noise_dps2",
+            "turn_rate_start_dps",
+        ] {
+            for value in ["0.0", "-1.0", "nan", "inf"] {
+                let e = refused(&format!("{key} = {value}"));
+                assert!(
+                    e.contains(&format!("estimator.imm.{key}")) && e.contains("finite and > 0"),
+                    "{key} = {value}: {e}"
+                );
+            }
+        }
+        // The table is checked whatever the method: a config is valid or not on its own.
+        let e = RunConfig::from_toml_str("[estimator.imm]\ncv_noise_mps2 = 0.0\n")
+            .expect_err("a tracker config with a bad IMM key")
+            .to_string();
+        assert!(e.contains("estimator.imm.cv_noise_mps2"), "{e}");
     }
 }
