@@ -57,6 +57,7 @@ impl EpisodeScore {
             rewards: Vec::with_capacity(c.motion.episode_slots),
             totals: Totals {
                 episodes: 1,
+                episode_sq_errors_m2: vec![0.0],
                 ..Totals::default()
             },
         }
@@ -104,6 +105,12 @@ impl EpisodeScore {
         t.passive_to_bs_sum_m += g.passive_to_bs_m;
         t.shannon_sum_bps_hz += g.shannon_bps_hz;
         t.cellular_sum_bps_hz += g.cellular_bps_hz;
+        t.floor_sum_m2 += g.floor_mse_m2;
+        if let Some(p) = self.positioner.turn_probability() {
+            t.turn_probability_sum += p;
+            t.turn_probability_slots += 1;
+        }
+        t.episode_sq_errors_m2[0] += xi * xi;
         self.rewards.push(r);
         estimate
     }
@@ -496,6 +503,7 @@ mod tests {
             passive_to_bs_m: 900.0,
             shannon_bps_hz: 1.5,
             cellular_bps_hz: 0.6,
+            floor_mse_m2: 0.5,
         };
         (truth, active, reports, geometry)
     }
@@ -624,6 +632,10 @@ mod tests {
         assert_eq!(d.predicted_mse_m2, 10.0);
         assert_eq!(d.passive_to_bs_m, 900.0);
         assert_eq!((d.shannon_bps_hz, d.cellular_bps_hz), (1.5, 0.6));
+        // The world's floor is passed through; the tracker has no turn model.
+        assert_eq!(d.floor_mse_m2, 0.5);
+        assert!(d.turn_probability.is_nan());
+        assert_eq!(t.episode_sq_errors_m2.len(), 1);
         // The bucket MSEs, weighted by their shares, add up to the MSE.
         let parts = d.mse_4plus_m2 * d.share_4plus
             + d.mse_3_m2 * d.share_3

@@ -34,7 +34,17 @@ pub struct Totals {
     /// over slots: Shannon's bound and the practical uplink's.
     pub shannon_sum_bps_hz: f64,
     pub cellular_sum_bps_hz: f64,
+    /// The world's floor ([`armarl_sim_world::floor`]), summed over the slots (m²).
+    pub floor_sum_m2: f64,
+    /// The IMM's probability of its turn model, summed over the slots it estimated.
+    pub turn_probability_sum: f64,
+    pub turn_probability_slots: u64,
+    /// Each episode's summed squared error (m²), in order: how many episodes set the mean.
+    pub episode_sq_errors_m2: Vec<f64>,
 }
+
+/// The share of the episodes whose squared errors [`Diagnostics::worst_share`] sums.
+pub const WORST_EPISODES: f64 = 0.05;
 
 /// The slots' classes by how many reports reached the BS.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -93,6 +103,11 @@ impl Totals {
         self.passive_to_bs_sum_m += o.passive_to_bs_sum_m;
         self.shannon_sum_bps_hz += o.shannon_sum_bps_hz;
         self.cellular_sum_bps_hz += o.cellular_sum_bps_hz;
+        self.floor_sum_m2 += o.floor_sum_m2;
+        self.turn_probability_sum += o.turn_probability_sum;
+        self.turn_probability_slots += o.turn_probability_slots;
+        self.episode_sq_errors_m2
+            .extend_from_slice(&o.episode_sq_errors_m2);
     }
 
     fn per_slot(&self, sum: f64) -> f64 {
@@ -168,6 +183,37 @@ impl Totals {
     pub fn cellular_bps_hz(&self) -> f64 {
         self.per_slot(self.cellular_sum_bps_hz)
     }
+
+    /// The mean floor over the slots (m²); NaN without a slot.
+    pub fn floor_mse_m2(&self) -> f64 {
+        if self.slots == 0 {
+            f64::NAN
+        } else {
+            self.per_slot(self.floor_sum_m2)
+        }
+    }
+
+    /// The IMM's mean probability of its turn model; NaN for another estimator.
+    pub fn turn_probability(&self) -> f64 {
+        if self.turn_probability_slots == 0 {
+            f64::NAN
+        } else {
+            self.turn_probability_sum / self.turn_probability_slots as f64
+        }
+    }
+
+    /// The share of the summed squared error that the worst `share` of the episodes
+    /// carry (at least one episode); NaN without an error.
+    pub fn worst_episodes_share(&self, share: f64) -> f64 {
+        let mut e = self.episode_sq_errors_m2.clone();
+        let total: f64 = e.iter().sum();
+        if e.is_empty() || total.is_nan() || total <= 0.0 {
+            return f64::NAN;
+        }
+        e.sort_by(|a, b| b.total_cmp(a));
+        let worst = ((share * e.len() as f64).ceil() as usize).clamp(1, e.len());
+        e[..worst].iter().sum::<f64>() / total
+    }
 }
 
 /// Where an evaluation's error comes from: `metrics.csv`'s diagnostic columns, in
@@ -194,10 +240,21 @@ pub struct Diagnostics {
     /// when read from a file written before they were measured.
     pub shannon_bps_hz: f64,
     pub cellular_bps_hz: f64,
+    /// The mean floor of any estimator (m²): the posterior Cramér–Rao bound of the target's
+    /// position given the reports delivered so far ([`armarl_sim_world::floor`]), and the
+    /// estimator's efficiency against it, MSE ÷ floor (≥ 1).
+    pub floor_mse_m2: f64,
+    pub mse_over_floor: f64,
+    /// The IMM's mean probability of its coordinated-turn model (NaN for another
+    /// estimator).
+    pub turn_probability: f64,
+    /// The share of the summed squared error carried by the worst 5 % of the episodes (at
+    /// least one): near 0.05 when every episode errs alike, near 1 when a few set the mean.
+    pub worst_share: f64,
 }
 
 impl Diagnostics {
-    pub const HEADER: &'static str = "error_median_m,error_p95_m,mse_4plus_m2,mse_3_m2,mse_2minus_m2,share_4plus,share_3,share_2minus,predicted_mse_m2,active_to_target_m,passive_to_target_m,passive_to_bs_m,shannon_bps_hz,cellular_bps_hz";
+    pub const HEADER: &'static str = "error_median_m,error_p95_m,mse_4plus_m2,mse_3_m2,mse_2minus_m2,share_4plus,share_3,share_2minus,predicted_mse_m2,active_to_target_m,passive_to_target_m,passive_to_bs_m,shannon_bps_hz,cellular_bps_hz,floor_mse_m2,mse_over_floor,turn_probability,worst5pct_share";
 
     pub fn of(t: &Totals) -> Self {
         use DeliveredBucket::*;
@@ -216,6 +273,10 @@ impl Diagnostics {
             passive_to_bs_m: t.passive_to_bs_m(),
             shannon_bps_hz: t.shannon_bps_hz(),
             cellular_bps_hz: t.cellular_bps_hz(),
+            floor_mse_m2: t.floor_mse_m2(),
+            mse_over_floor: t.mse_m2() / t.floor_mse_m2(),
+            turn_probability: t.turn_probability(),
+            worst_share: t.worst_episodes_share(WORST_EPISODES),
         }
     }
 
@@ -236,6 +297,10 @@ impl Diagnostics {
             self.passive_to_bs_m,
             self.shannon_bps_hz,
             self.cellular_bps_hz,
+            self.floor_mse_m2,
+            self.mse_over_floor,
+            self.turn_probability,
+            self.worst_share,
         ]
         .map(|v| v.to_string())
         .join(",")
@@ -313,6 +378,10 @@ impl FinalEvaluation {
                 passive_to_bs_m: get("passive_to_bs_m")?,
                 shannon_bps_hz: get("shannon_bps_hz").unwrap_or(f64::NAN),
                 cellular_bps_hz: get("cellular_bps_hz").unwrap_or(f64::NAN),
+                floor_mse_m2: get("floor_mse_m2").unwrap_or(f64::NAN),
+                mse_over_floor: get("mse_over_floor").unwrap_or(f64::NAN),
+                turn_probability: get("turn_probability").unwrap_or(f64::NAN),
+                worst_share: get("worst5pct_share").unwrap_or(f64::NAN),
             },
         })
     }
@@ -361,6 +430,10 @@ mod tests {
             errors_m: vec![1.0, 2.0, 2.0, 3.0],
             shannon_sum_bps_hz: 6.0,
             cellular_sum_bps_hz: 2.0,
+            floor_sum_m2: 8.0,
+            turn_probability_sum: 1.0,
+            turn_probability_slots: 4,
+            episode_sq_errors_m2: vec![5.0, 15.0],
             ..Totals::default()
         };
         t.slots_by_delivered = [4, 0, 0];
@@ -383,14 +456,47 @@ mod tests {
     fn a_final_evaluation_written_before_the_link_columns_reads_them_as_nan() {
         let text = evaluation().csv();
         let (header, row) = text.trim_end().split_once('\n').unwrap();
+        // The link columns and the four after them (floor, efficiency, turn, tail).
         let keep = |line: &str| -> String {
             let v: Vec<&str> = line.split(',').collect();
-            v[..v.len() - 2].join(",")
+            v[..v.len() - 6].join(",")
         };
         let old = format!("{}\n{}\n", keep(header), keep(row));
-        assert!(!old.contains("shannon"), "{old}");
+        assert!(!old.contains("shannon") && !old.contains("floor"), "{old}");
         let e = FinalEvaluation::parse(&old).expect("an older file parses");
         assert_eq!(e.mse_m2, 5.0);
-        assert!(e.diagnostics.shannon_bps_hz.is_nan() && e.diagnostics.cellular_bps_hz.is_nan());
+        let d = e.diagnostics;
+        assert!(d.shannon_bps_hz.is_nan() && d.cellular_bps_hz.is_nan());
+        assert!(d.floor_mse_m2.is_nan() && d.mse_over_floor.is_nan() && d.worst_share.is_nan());
+    }
+
+    #[test]
+    fn the_floor_the_turn_model_and_the_worst_episodes_share_are_read_back() {
+        let e = evaluation();
+        // The floor's sum 8 m² over 4 slots is 2 m²; the MSE 5 m² is 2.5 times it.
+        assert_eq!(
+            (e.diagnostics.floor_mse_m2, e.diagnostics.mse_over_floor),
+            (2.0, 2.5)
+        );
+        assert_eq!(e.diagnostics.turn_probability, 0.25);
+        // Two episodes: the worst 5 % is one, with 15 of the 20 m².
+        assert_eq!(e.diagnostics.worst_share, 0.75);
+        let (d, back) = (e.diagnostics, FinalEvaluation::parse(&e.csv()).unwrap().diagnostics);
+        assert_eq!(
+            (back.floor_mse_m2, back.mse_over_floor, back.turn_probability, back.worst_share),
+            (d.floor_mse_m2, d.mse_over_floor, d.turn_probability, d.worst_share)
+        );
+        // Forty equal episodes: the worst two carry their 5 %.
+        let t = Totals {
+            episode_sq_errors_m2: vec![3.0; 40],
+            ..Totals::default()
+        };
+        assert!((t.worst_episodes_share(WORST_EPISODES) - 0.05).abs() < 1e-12);
+        assert!(
+            Totals::default()
+                .worst_episodes_share(WORST_EPISODES)
+                .is_nan()
+        );
+        assert!(Totals::default().turn_probability().is_nan());
     }
 }

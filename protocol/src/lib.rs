@@ -26,4 +26,4 @@ pub mod wire;
 pub use config::{ConfigLoadError, RunConfig};
 
 /// Version of the wire protocol; a peer with another version is refused at its hello.
-pub const PROTOCOL_VERSION: u32 = 6;
+pub const PROTOCOL_VERSION: u32 = 7;

@@ -90,7 +90,7 @@ proptest! {
             .collect();
         let _ = validate::reports("s", &SlotReports {
             stamp: s, episode: a, slot: b, what: c % 4, delivered: d % 16, missed: e, violations: e, done: c % 3, active: pos, truth,
-            predicted_mse_m2: pos[0], active_to_target_m: pos[1], passive_to_target_m: pos[2], passive_to_bs_m: truth[0], shannon_bps_hz: truth[1], cellular_bps_hz: truth[2],
+            predicted_mse_m2: pos[0], active_to_target_m: pos[1], passive_to_target_m: pos[2], passive_to_bs_m: truth[0], shannon_bps_hz: truth[1], cellular_bps_hz: truth[2], floor_mse_m2: pos[1],
         }, &reports, RUN, expect, agents);
         let _ = validate::estimate("s", &Estimate { stamp: s, episode: a, slot: b, _pad: 0, position: pos }, RUN, expect);
         let _ = validate::update_request("s", &UpdateRequest { stamp: s, update: a, batch: b % 16, _pad: 0 }, &codes, RUN, d as usize % 16);
@@ -200,5 +200,9 @@ proptest! {
         prop_assert!(validate::reports("r", &bad_rate, &payload, RUN, (episode, slot), agents).is_err());
         let bad_rate = SlotReports { cellular_bps_hz: f64::NAN, ..r };
         prop_assert!(validate::reports("r", &bad_rate, &payload, RUN, (episode, slot), agents).is_err());
+        for floor in [-1.0, f64::NAN, f64::INFINITY] {
+            let bad_floor = SlotReports { floor_mse_m2: floor, ..r };
+            prop_assert!(validate::reports("r", &bad_floor, &payload, RUN, (episode, slot), agents).is_err());
+        }
     }
 }

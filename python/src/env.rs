@@ -256,6 +256,7 @@ impl WorldCore {
             pyo3::intern!(py, "predicted_mse_m2"),
             out.geometry.predicted_mse_m2,
         )?;
+        info.set_item(pyo3::intern!(py, "floor_mse_m2"), out.geometry.floor_mse_m2)?;
         info.set_item(
             pyo3::intern!(py, "estimate"),
             (estimate.x, estimate.y, estimate.z),

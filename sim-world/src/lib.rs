@@ -11,6 +11,8 @@
 //! - [`link`]: the report link: path loss, shadowing, paths, fading, FAS ports, SINR, latency.
 //! - [`constraints`]: the distance, box and deadline constraints.
 //! - [`geometry`]: the bistatic Jacobian and the predicted MSE `Tr((WᵀΣ⁻¹W)⁻¹)` of a slot.
+//! - [`floor`]: the floor of any estimator, the posterior Cramér–Rao bound of the target's
+//!   position given the reports delivered so far.
 //! - [`observe`]: each agent's normalised local observation, written in the contract's
 //!   layout.
 //! - [`planner`]: the oracle planner (the reachable floor of the world) and the `straight`
@@ -22,6 +24,7 @@
 //! - [`role`]: the `world` process: episodes in lockstep with the agents and the BS.
 
 pub mod constraints;
+pub mod floor;
 pub mod geometry;
 pub mod link;
 pub mod motion;

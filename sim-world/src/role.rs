@@ -296,6 +296,7 @@ fn send_slot<S: Transport>(
             passive_to_bs_m: out.geometry.passive_to_bs_m,
             shannon_bps_hz: out.geometry.shannon_bps_hz,
             cellular_bps_hz: out.geometry.cellular_bps_hz,
+            floor_mse_m2: out.geometry.floor_mse_m2,
         },
         &[payload],
     )?;

@@ -98,6 +98,11 @@ impl TargetMotion {
         self.speed
     }
 
+    /// The target's velocity at its start, heading 0 (m/s).
+    pub fn start_velocity(&self) -> Vec3 {
+        Vec3::new(self.horizontal, 0.0, self.vertical) / self.dt
+    }
+
     /// The probability `p` of a random turn per slot.
     pub fn uncertainty(&self) -> f64 {
         self.uncertainty

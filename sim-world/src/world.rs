@@ -11,6 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::constraints::{ConstraintSet, Violations};
+use crate::floor::PositionFloor;
 use crate::link::{LinkModel, SlotChannel, shadowing_correlation};
 use crate::motion::{Action, ActionError, ActionSpace, Moves, UavState, Vec3};
 use crate::observe::{Features, ObservationLayout};
@@ -172,6 +173,10 @@ pub struct SlotGeometry {
     /// traffic would get on the same link (see `armarl comm-report`).
     pub shannon_bps_hz: f64,
     pub cellular_bps_hz: f64,
+    /// The floor of any estimator at this slot ([`crate::floor`]): the posterior
+    /// Cramér–Rao bound of the target's position given the reports delivered so far, under
+    /// the world's motion law from the estimator's starting prior (m²).
+    pub floor_mse_m2: f64,
 }
 
 impl SlotOutcome {
@@ -188,6 +193,7 @@ pub struct World {
     state: WorldState,
     received_w: Vec<f64>,
     sinr: Vec<f64>,
+    floor: PositionFloor,
 }
 
 /// The seed an episode's world is drawn from: `seeds.seed` for training episodes,
@@ -248,11 +254,18 @@ impl World {
             streams,
         };
         draw_slot(&params, &mut state);
+        let floor = PositionFloor::new(
+            params.slot_s,
+            armarl_protocol::config::START_STD_M,
+            params.target.speed(),
+            params.target.start_velocity(),
+        );
         Self {
             params,
             state,
             received_w: vec![0.0; n],
             sinr: vec![0.0; n],
+            floor,
         }
     }
 
@@ -318,7 +331,16 @@ impl World {
         let active = self.state.uavs[0].position;
         let truth = self.state.target.position;
         let (reports, mut violations) = self.reports(&decoded);
+        let floor_mse_m2 = self.floor.measure(
+            active,
+            reports
+                .iter()
+                .filter(|r| r.delivered)
+                .map(|r| (r.position, r.sigma_m)),
+            truth,
+        );
         self.advance(&decoded);
+        self.floor.moved(truth, self.state.target.position);
         let p = &self.params;
         let s = &mut self.state;
         // The geometry constraints are checked at t+1.
@@ -327,7 +349,10 @@ impl World {
         violations.target_distance = geometry.target_distance;
         violations.separation = geometry.separation;
         violations.out_of_box = geometry.out_of_box;
-        let geometry = slot_geometry(active, &reports, truth, p.bs);
+        let geometry = SlotGeometry {
+            floor_mse_m2,
+            ..slot_geometry(active, &reports, truth, p.bs)
+        };
         let slot = s.slot;
         s.slot += 1;
         draw_slot(p, s);
@@ -439,6 +464,7 @@ fn slot_geometry(active: Vec3, reports: &[Report], truth: Vec3, bs: Vec3) -> Slo
         passive_to_bs_m: mean(&|r| (r.position - bs).norm()),
         shannon_bps_hz: mean(&|r| crate::link::shannon_efficiency(r.sinr)),
         cellular_bps_hz: mean(&|r| crate::link::CELLULAR_UPLINK.efficiency(r.sinr)),
+        floor_mse_m2: f64::NAN,
     }
 }
 

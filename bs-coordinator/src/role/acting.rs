@@ -47,6 +47,7 @@ impl<S: Transport> Ctx<'_, S> {
                     passive_to_bs_m: r.passive_to_bs_m,
                     shannon_bps_hz: r.shannon_bps_hz,
                     cellular_bps_hz: r.cellular_bps_hz,
+                    floor_mse_m2: r.floor_mse_m2,
                 },
             });
             if r.done == 1 {

@@ -44,7 +44,7 @@ fn layouts() -> Vec<String> {
         layout!(Action; stamp, episode, slot, _pad, action),
         layout!(SlotReports; stamp, episode, slot, what, delivered, missed, violations, done,
             active, truth, predicted_mse_m2, active_to_target_m, passive_to_target_m,
-            passive_to_bs_m, shannon_bps_hz, cellular_bps_hz),
+            passive_to_bs_m, shannon_bps_hz, cellular_bps_hz, floor_mse_m2),
         layout!(Report; agent, _pad, range_m, position, sigma_m),
         layout!(Estimate; stamp, episode, slot, _pad, position),
         layout!(UpdateRequest; stamp, update, batch, _pad),
@@ -59,16 +59,16 @@ fn layouts() -> Vec<String> {
     ]
 }
 
-/// The layouts of protocol version 6. A header whose size, alignment, field order or
+/// The layouts of protocol version 7. A header whose size, alignment, field order or
 /// type name changes fails here: raise `PROTOCOL_VERSION` (so that old and new
 /// processes refuse each other at the hello) and pin the new layouts with it.
-const PINNED: (u32, &str) = (6, "\
+const PINNED: (u32, &str) = (7, "\
 armarl::Stamp 16 8 run_id@0 version@8 sender@12
 armarl::Status 88 8 stamp@0 what@16 kind@20 actions@24 chi@32 obs_len@36 epoch@40 steps@48 epsilon@56 forward_s@64 backward_s@72 instance@80 precision@84
 armarl::Control 64 8 stamp@0 command@16 reason@20 expected@24 got@32 episode@40 epoch@48 instance@56 _pad@60
 armarl::Observation 40 8 stamp@0 episode@16 slot@24 last@28 advice@32
 armarl::Action 40 8 stamp@0 episode@16 slot@24 _pad@28 action@32
-armarl::SlotReports 144 8 stamp@0 episode@16 slot@24 what@28 delivered@32 missed@36 violations@40 done@44 active@48 truth@72 predicted_mse_m2@96 active_to_target_m@104 passive_to_target_m@112 passive_to_bs_m@120 shannon_bps_hz@128 cellular_bps_hz@136
+armarl::SlotReports 152 8 stamp@0 episode@16 slot@24 what@28 delivered@32 missed@36 violations@40 done@44 active@48 truth@72 predicted_mse_m2@96 active_to_target_m@104 passive_to_target_m@112 passive_to_bs_m@120 shannon_bps_hz@128 cellular_bps_hz@136 floor_mse_m2@144
 armarl::Report 48 8 agent@0 _pad@4 range_m@8 position@16 sigma_m@40
 armarl::Estimate 56 8 stamp@0 episode@16 slot@24 _pad@28 position@32
 armarl::UpdateRequest 32 8 stamp@0 update@16 batch@24 _pad@28

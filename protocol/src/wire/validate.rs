@@ -192,6 +192,7 @@ pub fn reports(
                 ("passive_to_bs_m", r.passive_to_bs_m, distance),
                 ("shannon_bps_hz", r.shannon_bps_hz, efficiency),
                 ("cellular_bps_hz", r.cellular_bps_hz, efficiency),
+                ("floor_mse_m2", r.floor_mse_m2, "a finite MSE ≥ 0"),
             ] {
                 if !(v.is_finite() && v >= 0.0) {
                     return Err(WireError::Field {

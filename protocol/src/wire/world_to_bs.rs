@@ -50,6 +50,9 @@ pub struct SlotReports {
     /// SINRs (bit/s/Hz): Shannon's bound and the practical uplink's (metrics only).
     pub shannon_bps_hz: f64,
     pub cellular_bps_hz: f64,
+    /// The floor of any estimator at this slot (metrics only): the posterior Cramér–Rao
+    /// bound of the target's position given the reports delivered so far (m²).
+    pub floor_mse_m2: f64,
 }
 
 plain!(SlotReports, Report);
