@@ -239,7 +239,7 @@ mod tests {
         let line = |x: f64| format!("cv_noise_mps2 = {x}\n");
         assert!(text.contains("\n[estimator.imm]\n") && text.contains(&line(away)));
         assert_eq!(text.replace(&line(away), &line(at)), imm_at_default(&c));
-        assert!(!imm.is_written_as(&c.to_toml_string()));
+        assert_ne!(RunConfig::from_toml_str(&c.to_toml_string()).unwrap(), imm);
     }
 
     /// The hash text of `c` with its IMM table kept at the default.
