@@ -7,5 +7,6 @@ mod damage;
 mod experiment;
 mod faults;
 mod model_report;
+mod readme;
 mod soak;
 mod train;

@@ -1,8 +1,10 @@
 //! Support for the end-to-end tests: builds the `armarl` binary once per test run and gives
 //! every test its own temporary folder.
 //!
-//! The tests themselves are in `e2e/`, one module per command.
+//! The tests themselves are in `e2e/`, one module per command; [`markdown`] reads the
+//! documentation for the README's checks (`e2e/readme.rs`).
 
+pub mod markdown;
 #[cfg(feature = "zenoh")]
 pub mod netns;
 

@@ -81,7 +81,7 @@ pub enum Command {
         link: LinkArgs,
     },
     /// The world role: started by `armarl train`, or by hand on its host with --listen or
-    /// --connect (the README's "Across hosts").
+    /// --connect (docs/guide/hosts.md).
     World(RoleArgs),
     /// One agent role: started by `armarl train`, or by hand on its host with --connect.
     Agent {
