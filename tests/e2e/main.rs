@@ -8,5 +8,6 @@ mod experiment;
 mod faults;
 mod model_report;
 mod old_runs;
+mod readme;
 mod soak;
 mod train;
