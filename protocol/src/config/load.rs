@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use super::error::ConfigLoadError;
 use super::schema::{Reading, Record, leaves};
-use super::{Preset, RunConfig, Violation};
+use super::{Preset, RunConfig};
 
 impl RunConfig {
     /// Reads, resolves and validates a config file.
@@ -170,23 +171,6 @@ fn merge_tables(base: &mut toml::Table, over: toml::Table) {
             }
         }
     }
-}
-
-/// Why a config could not be loaded.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigLoadError {
-    #[error("cannot read config file {path}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("config is not valid TOML: {0}")]
-    Syntax(String),
-    #[error("config key `{key}`: {message}")]
-    Key { key: String, message: String },
-    #[error("config has {} invalid value(s):\n  {}", .0.len(), .0.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("\n  "))]
-    Invalid(Vec<Violation>),
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@
 mod algo;
 mod bs;
 mod cluster;
+mod error;
 mod learner;
 mod load;
 mod presets;
@@ -27,8 +28,8 @@ pub use crate::codes::Precision;
 pub use algo::Algo;
 pub use bs::{Estimator, EstimatorMethod, PenaltyMode, Reward, SHAPING_CAP_M2, Shaping};
 pub use cluster::{Cluster, Restart, RestartPolicy, Restarts, Wire};
+pub use error::ConfigLoadError;
 pub use learner::{Epochs, Learning, MovementMode, QHead, Seeds, Split};
-pub use load::ConfigLoadError;
 pub use text::ADDED_AT_DEFAULT;
 pub use validate::{Bound, LIMITS, Limit, Violation};
 pub use world::{

@@ -15,7 +15,7 @@
 //! takes its earlier value: the value at which this armarl does what the armarl before
 //! the key did.
 
-use super::ConfigLoadError;
+use super::error::ConfigLoadError;
 
 /// The schema this armarl writes. 1: every config written before the record; 2: the
 /// record, and every key of [`ADDED`].
