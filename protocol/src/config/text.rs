@@ -249,5 +249,6 @@ mod tests {
             .expect("the wire table is written last")
             .replace("update_every = 1\n", "")
             .replace("split = \"exact\"\n", "")
+            .replace("backoff_max_s = 30.0\n", "")
     }
 }
