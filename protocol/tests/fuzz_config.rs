@@ -340,6 +340,10 @@ const VEC_FIELDS: &[&str] = &[
     "geometry.passive_start",
     "motion.heading_changes_deg",
     "motion.climb_angles_deg",
+    "estimator.imm.start",
+    "estimator.imm.transition",
+    "estimator.imm.transition[0]",
+    "estimator.imm.transition[1]",
 ];
 
 struct Applied {

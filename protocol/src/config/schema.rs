@@ -61,7 +61,7 @@ use Earlier::{Preset, Value};
 
 /// Every key the first run folders' configs lack, in the order they arrived (`git log -p
 /// protocol/src/config`), with the value that keeps an earlier config's meaning.
-pub const ADDED: [Added; 32] = [
+pub const ADDED: [Added; 38] = [
     // One output per port before the shared port scorer (5fe0f00).
     added("learning.shared_port_scorer", Value("false")),
     // A process that died ended the run before the restart policy (c7cd36b); a restarted
@@ -107,6 +107,14 @@ pub const ADDED: [Added; 32] = [
     added("cluster.restart.bs.backoff_max_s", Preset),
     added("cluster.restart.world.backoff_max_s", Preset),
     added("cluster.restart.agents.backoff_max_s", Preset),
+    // The IMM's table (schema 2): read only by `estimator.method = "imm"`, which no
+    // earlier config can hold.
+    added("estimator.imm.transition", Preset),
+    added("estimator.imm.start", Preset),
+    added("estimator.imm.cv_noise_mps2", Preset),
+    added("estimator.imm.ct_noise_mps2", Preset),
+    added("estimator.imm.turn_noise_dps2", Preset),
+    added("estimator.imm.turn_rate_start_dps", Preset),
 ];
 
 /// The record at the top of a config armarl wrote: which armarl, which schema.
