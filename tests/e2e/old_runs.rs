@@ -59,14 +59,17 @@ fn text(o: &Output) -> String {
     )
 }
 
-/// The final figures of a run folder equal what fixture `name`'s armarl ended with.
+/// The final figures of a run folder equal what fixture `name`'s armarl ended with, in
+/// every column that armarl wrote (columns added since are appended at the end of a row).
 fn ends_as_its_armarl_did(run: &Path, name: &str) {
     for file in ["metrics.csv", "final_eval.csv"] {
-        assert_eq!(
-            read(&run.join(file)),
-            read(&fixture(name).join("expected").join(file)),
-            "{name}: {file}"
-        );
+        let expected = read(&fixture(name).join("expected").join(file));
+        let columns = expected.lines().next().map_or(0, |h| h.split(',').count());
+        let got = read(&run.join(file))
+            .lines()
+            .map(|l| l.split(',').take(columns).collect::<Vec<_>>().join(",") + "\n")
+            .collect::<String>();
+        assert_eq!(got, expected, "{name}: {file}");
     }
 }
 

@@ -127,7 +127,9 @@ fn assert_finite_metrics(metrics: &str) {
             let empty = classes
                 .iter()
                 .any(|(mse, share)| i == column(mse) && x.is_nan() && v[column(share)] == "0");
-            assert!(empty, "{} = {value} in\n{metrics}", header[i]);
+            // the IMM's turn-model probability: none unless `estimator.method = "imm"`
+            let no_imm = header[i] == "turn_probability" && x.is_nan();
+            assert!(empty || no_imm, "{} = {value} in\n{metrics}", header[i]);
         }
     }
 }

@@ -128,23 +128,36 @@ impl Files {
 }
 
 /// Opens a CSV table for appending: created with `header`, or, resuming after `epoch`,
-/// rewritten (atomically) with the rows whose first field is at most `epoch`.
+/// rewritten (atomically) with the rows whose first field is at most `epoch`. A table an
+/// earlier armarl wrote, whose header is the start of today's (columns are only ever added
+/// at the end), gets today's header and `NaN` in the added columns of its rows: the
+/// earlier armarl did not measure them.
 fn table(path: &Path, header: &str, resume: Option<u64>) -> Result<BufWriter<File>, BsRoleError> {
     let mut text = format!("{header}\n");
     if let Some(epoch) = resume {
         let old = std::fs::read_to_string(path).map_err(io_err(path))?;
         let mut lines = old.lines();
-        if lines.next() != Some(header) {
+        let old_header = lines.next().unwrap_or("");
+        let added = if old_header == header {
+            0
+        } else if header
+            .strip_prefix(old_header)
+            .is_some_and(|rest| !old_header.is_empty() && rest.starts_with(','))
+        {
+            header.split(',').count() - old_header.split(',').count()
+        } else {
             return Err(BsRoleError::Resume {
                 path: path.display().to_string(),
-                why: format!("its header is not `{header}`"),
+                why: format!("its header is not `{header}` nor the start of it"),
             });
-        }
+        };
+        let padding = ",NaN".repeat(added);
         for line in lines {
             let e = line.split(',').next().and_then(|f| f.parse::<u64>().ok());
             match e {
                 Some(e) if e <= epoch => {
                     text.push_str(line);
+                    text.push_str(&padding);
                     text.push('\n');
                 }
                 Some(_) => {}
@@ -202,5 +215,43 @@ pub fn latest_epoch(run_dir: &Path) -> Result<Option<u64>, BsRoleError> {
             path: path.display().to_string(),
             source,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn resumed(old: &str, header: &str, epoch: u64) -> Result<String, BsRoleError> {
+        let dir = std::env::temp_dir().join(format!(
+            "armarl-files-{}-{}",
+            std::process::id(),
+            old.len() * 31 + header.len()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.csv");
+        std::fs::write(&path, old).unwrap();
+        let got =
+            table(&path, header, Some(epoch)).map(|_| std::fs::read_to_string(&path).unwrap());
+        std::fs::remove_dir_all(&dir).unwrap();
+        got
+    }
+
+    #[test]
+    fn a_resumed_table_keeps_its_finished_rows_and_an_earlier_armarls_gets_the_added_columns_as_nan()
+     {
+        assert_eq!(
+            resumed("epoch,a\n0,1\n1,2\n2,3\n", "epoch,a", 1).unwrap(),
+            "epoch,a\n0,1\n1,2\n"
+        );
+        assert_eq!(
+            resumed("epoch,a\n0,1\n1,2\n", "epoch,a,b,c", 1).unwrap(),
+            "epoch,a,b,c\n0,1,NaN,NaN\n1,2,NaN,NaN\n"
+        );
+        // Another table, or a header that is not the start of today's at a column's end.
+        for old in ["epoch,b\n0,1\n", "epoch,ab\n0,1\n", "\n0,1\n"] {
+            let e = resumed(old, "epoch,a,b", 0).unwrap_err().to_string();
+            assert!(e.contains("its header is not `epoch,a,b`"), "{e}");
+        }
     }
 }
