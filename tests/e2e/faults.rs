@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use armarl_tests::{SmallConfig, TempDir, armarl_bin};
 
-use crate::train::{leftovers, ok, read, read_or_empty, wait_with_deadline};
+use crate::train::{leftovers, ok, read, read_or_empty, spawn_train, wait_with_deadline};
 
 /// Epochs of the fault runs: long enough for three kills and their restarts.
 const EPOCHS: usize = 40;
@@ -52,16 +52,7 @@ fn start(dir: &Path, out: &Path, extra: &[&str]) -> Child {
     if !file.exists() {
         std::fs::write(&file, config(4)).unwrap();
     }
-    Command::new(armarl_bin())
-        .args(["train", "--quiet", "--config"])
-        .arg(&file)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("armarl starts")
+    spawn_train(&file, out, extra)
 }
 
 /// The uninterrupted run every fault run is compared with (run once per test binary).

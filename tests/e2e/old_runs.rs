@@ -10,7 +10,7 @@ use std::time::Duration;
 use armarl_tests::{TempDir, armarl_bin, workspace_root};
 
 use crate::faults::{rows, wait_until};
-use crate::train::{ok, read, wait_with_deadline};
+use crate::train::{ok, read, spawn_train, wait_with_deadline};
 
 /// The fixtures: the last armarl before the config schema record, and the last before
 /// `learning.port_level` (its checkpoints have no `agent.port_level` tensor).
@@ -57,6 +57,14 @@ fn text(o: &Output) -> String {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     )
+}
+
+/// What `o` printed (stdout and stderr) holds every one of `parts`.
+fn says_all(o: &Output, parts: &[&str]) {
+    let said = text(o);
+    for part in parts {
+        assert!(said.contains(part), "no `{part}` in:\n{said}");
+    }
 }
 
 /// The final figures of a run folder equal what fixture `name`'s armarl ended with, in
@@ -147,17 +155,17 @@ fn checkpoints_that_do_not_load_are_refused_naming_both_armarls_and_nothing_chan
     let before = files(&run);
     let refused = armarl(&["train", "--quiet", "--resume"], &[&run]);
     assert!(!refused.status.success());
-    let said = text(&refused);
-    for part in [
-        "cannot be resumed by this armarl",
-        "made by armarl 0.0.9, config schema 2",
-        "this is armarl ",
-        "tensor agent.port_level is missing",
-        "written by an armarl before the version record",
-        "armarl train --config",
-    ] {
-        assert!(said.contains(part), "no `{part}` in:\n{said}");
-    }
+    says_all(
+        &refused,
+        &[
+            "cannot be resumed by this armarl",
+            "made by armarl 0.0.9, config schema 2",
+            "this is armarl ",
+            "tensor agent.port_level is missing",
+            "written by an armarl before the version record",
+            "armarl train --config",
+        ],
+    );
     // Refused before a process started: the folder is as it was.
     assert_eq!(files(&run), before);
 }
@@ -196,15 +204,7 @@ fn an_earlier_armarls_checkpoint_swaps_in_with_the_config_it_was_trained_with() 
     assert!(long.contains("count = 200\n"));
     let config = dir.write("long.toml", &long);
     let out = dir.path().join("run");
-    let child = Command::new(armarl_bin())
-        .args(["train", "--quiet", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_train(&config, &out, &[]);
     wait_until("an epoch", Duration::from_secs(120), || rows(&out) >= 1);
     let old = fixture(BEFORE_PORT_LEVEL).join("run");
     let checkpoint = old.join("checkpoints/epoch-0000/agent-1.safetensors");
@@ -221,15 +221,15 @@ fn an_earlier_armarls_checkpoint_swaps_in_with_the_config_it_was_trained_with() 
     // Under this run's config its networks lack the level term: refused, naming both.
     let refused = run_swap(&[]);
     assert!(!refused.status.success());
-    let said = text(&refused);
-    for part in [
-        "written by an armarl before the version record",
-        "tensor agent.port_level is missing",
-        "this is armarl ",
-        "--config",
-    ] {
-        assert!(said.contains(part), "no `{part}` in:\n{said}");
-    }
+    says_all(
+        &refused,
+        &[
+            "written by an armarl before the version record",
+            "tensor agent.port_level is missing",
+            "this is armarl ",
+            "--config",
+        ],
+    );
     // With the config it was trained with, it takes over.
     let with_config = run_swap(&["--config", old.join("config.toml").to_str().unwrap()]);
     ok(&with_config);

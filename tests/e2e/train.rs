@@ -50,22 +50,22 @@ pub(crate) fn train_with(
 ) -> (Output, PathBuf) {
     let config = dir.write(&format!("{name}.toml"), toml);
     let out = dir.path().join(name);
-    let mut args = vec![
-        "train".to_string(),
-        "--config".into(),
-        config.display().to_string(),
-        "--out".into(),
-        out.display().to_string(),
-        "--quiet".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let child = Command::new(armarl_bin())
-        .args(&args)
+    let child = spawn_train(&config, &out, extra);
+    (wait_with_deadline(child, Duration::from_secs(180)), out)
+}
+
+/// `armarl train --quiet --config CONFIG --out OUT EXTRA…`, started with its output piped.
+pub(crate) fn spawn_train(config: &Path, out: &Path, extra: &[&str]) -> Child {
+    Command::new(armarl_bin())
+        .args(["train", "--quiet", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("armarl starts");
-    (wait_with_deadline(child, Duration::from_secs(180)), out)
+        .expect("armarl starts")
 }
 
 pub(crate) fn wait_with_deadline(mut child: Child, deadline: Duration) -> Output {
@@ -706,15 +706,7 @@ fn ctrl_c_stops_every_process_and_leaves_no_shared_memory() {
     let dir = TempDir::new("train-sigint");
     let config = dir.write("tiny.toml", &tiny(PORTS));
     let out = dir.path().join("run");
-    let child = Command::new(armarl_bin())
-        .args(["train", "--quiet", "--epochs", "1000", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("armarl starts");
+    let child = spawn_train(&config, &out, &["--epochs", "1000"]);
     // wait for the first epoch, then interrupt as Ctrl-C would
     let start = Instant::now();
     while read_or_empty(&out.join("metrics.csv")).lines().count() < 2 {

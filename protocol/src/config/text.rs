@@ -191,12 +191,7 @@ mod tests {
     fn a_key_added_at_its_default_leaves_the_hash_text_as_it_was_before_the_key() {
         let c = RunConfig::default_preset();
         let text = c.to_toml_string();
-        let before = text
-            .strip_suffix("\n[wire]\nprecision = \"f32\"\n")
-            .expect("the wire table is written last")
-            .replace("update_every = 1\n", "")
-            .replace("split = \"exact\"\n", "")
-            .replace("backoff_max_s = 30.0\n", "");
+        let before = without_added_keys(&text);
         // The IMM's table, added whole, with the blank line before its header.
         let imm = before
             .find("\n\n[estimator.imm]\n")
@@ -238,14 +233,18 @@ mod tests {
         let text = imm.to_hash_text();
         let line = |x: f64| format!("cv_noise_mps2 = {x}\n");
         assert!(text.contains("\n[estimator.imm]\n") && text.contains(&line(away)));
-        assert_eq!(text.replace(&line(away), &line(at)), imm_at_default(&c));
+        // (the hash text of `c` with its IMM table kept at the default)
+        assert_eq!(
+            text.replace(&line(away), &line(at)),
+            without_added_keys(&c.to_toml_string())
+        );
         assert_ne!(RunConfig::from_toml_str(&c.to_toml_string()).unwrap(), imm);
     }
 
-    /// The hash text of `c` with its IMM table kept at the default.
-    fn imm_at_default(c: &RunConfig) -> String {
-        c.to_toml_string()
-            .strip_suffix("\n[wire]\nprecision = \"f32\"\n")
+    /// A canonical text of the default preset without the lines of [`ADDED_AT_DEFAULT`]'s
+    /// keys (the `[wire]` table, written last, goes with its only key).
+    fn without_added_keys(text: &str) -> String {
+        text.strip_suffix("\n[wire]\nprecision = \"f32\"\n")
             .expect("the wire table is written last")
             .replace("update_every = 1\n", "")
             .replace("split = \"exact\"\n", "")
