@@ -14,7 +14,7 @@ use armarl_bs_coordinator::role::{checkpoint_path as bs_checkpoint_path, latest_
 use armarl_nn::checkpoint::{Checkpoint, epoch_dir};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::RestartPolicy;
-use armarl_protocol::config::schema::{Record, Written, this_armarl};
+use armarl_protocol::config::schema::{Reading, Record, Written, this_armarl};
 use armarl_protocol::ids::RunId;
 use armarl_protocol::run_dir::{self, RunDir};
 
@@ -34,8 +34,10 @@ pub struct TrainOptions {
     pub hosts: Option<crate::hosts::Hosts>,
     /// Print one line per epoch instead of a progress bar.
     pub quiet: bool,
-    /// Continue the run in `out` (its config, its checkpoints) instead of starting one.
-    pub resume: bool,
+    /// Continue the run in `out` (its config, its checkpoints) instead of starting one:
+    /// how its `config.toml` was read (who wrote it, in which schema), from the read that
+    /// gave `config`.
+    pub resume: Option<Reading>,
     /// Start a fresh run even in a folder that holds one (its results are replaced).
     pub force: bool,
     /// Fault injection (tests): agent `.0`'s forward tensors of update `.1` carry a NaN.
@@ -52,7 +54,7 @@ impl TrainOptions {
             in_process: false,
             hosts: None,
             quiet: false,
-            resume: false,
+            resume: None,
             force: false,
             poison: None,
             panic: None,
@@ -208,7 +210,7 @@ pub fn train(options: TrainOptions) -> anyhow::Result<TrainOutcome> {
 fn check_run_dir(options: &TrainOptions) -> anyhow::Result<()> {
     let dir = &options.out;
     let files = RunDir::new(dir);
-    if options.resume {
+    if options.resume.is_some() {
         if !files.config().exists() {
             bail!(
                 "{} is not a run folder: it has no config.toml",
@@ -240,7 +242,7 @@ fn check_run_dir(options: &TrainOptions) -> anyhow::Result<()> {
 fn start_or_resume(options: &TrainOptions) -> anyhow::Result<Option<u64>> {
     let (c, dir) = (&options.config, &options.out);
     let files = RunDir::new(dir);
-    if !options.resume {
+    let Some(reading) = &options.resume else {
         let config_path = files.config();
         std::fs::write(&config_path, c.to_recorded_toml())
             .with_context(|| format!("writing {}", config_path.display()))?;
@@ -249,7 +251,7 @@ fn start_or_resume(options: &TrainOptions) -> anyhow::Result<Option<u64>> {
         let _ = std::fs::remove_dir_all(files.comm_counts());
         let _ = std::fs::remove_file(files.events());
         return Ok(None);
-    }
+    };
     if let Some(old) = std::fs::read_to_string(files.run_id())
         .ok()
         .and_then(|s| RunId::parse(s.trim()))
@@ -258,19 +260,17 @@ fn start_or_resume(options: &TrainOptions) -> anyhow::Result<Option<u64>> {
         wait_until_gone(old, Duration::from_secs(20))?;
         remove_shared_memory(old);
     }
-    let (_, reading) = RunConfig::read_file(&files.config())
-        .with_context(|| format!("reading {}", files.config().display()))?;
     let ours = reading.written == Written::Recorded(Record::current());
     let resume_epoch = match usable_epoch(c, dir) {
         // Checkpoints another armarl wrote may be whole and still not open here.
-        Err(e) if !ours => return Err(resume_refusal(dir, &reading, &format!("{e:#}"))),
+        Err(e) if !ours => return Err(resume_refusal(dir, reading, &format!("{e:#}"))),
         other => other?,
     };
     if let Some(epoch) = resume_epoch
         && let Err(m) = crate::fit::epoch_fits(c, dir, epoch)
     {
         let why = format!("the checkpoints of epoch {epoch} do not load here: {m}");
-        return Err(resume_refusal(dir, &reading, &why));
+        return Err(resume_refusal(dir, reading, &why));
     }
     let mut line = format!(
         "resumed after {} by {}",

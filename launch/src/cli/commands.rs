@@ -121,7 +121,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
 
 /// `armarl train`: one run, or the resumption of one.
 fn train(args: TrainArgs) -> anyhow::Result<Exit> {
-    let (c, out) = train_config(&args)?;
+    let (c, out, resume) = train_config(&args)?;
     if let Err(v) = c.validate() {
         let lines: Vec<String> = v.iter().map(|x| format!("  {x}")).collect();
         anyhow::bail!("the config is not valid:\n{}", lines.join("\n"));
@@ -145,7 +145,7 @@ fn train(args: TrainArgs) -> anyhow::Result<Exit> {
         in_process: args.in_process,
         hosts,
         quiet: args.quiet,
-        resume: args.resume.is_some(),
+        resume,
         force: args.force,
         poison,
         panic,
@@ -161,19 +161,25 @@ fn train(args: TrainArgs) -> anyhow::Result<Exit> {
     Ok(Exit::Success)
 }
 
-/// The config and the run folder of `armarl train`: a resumed run's own, or the file (or
-/// the default) with the command line's overrides.
-fn train_config(args: &TrainArgs) -> anyhow::Result<(RunConfig, PathBuf)> {
+/// The config and the run folder of `armarl train`: a resumed run's own (with how its file
+/// was read), or the file (or the default) with the command line's overrides.
+fn train_config(
+    args: &TrainArgs,
+) -> anyhow::Result<(
+    RunConfig,
+    PathBuf,
+    Option<armarl_protocol::config::schema::Reading>,
+)> {
     if let Some(dir) = &args.resume {
         let path = armarl_protocol::run_dir::RunDir::new(dir).config();
-        let c = RunConfig::load(&path).with_context(|| {
+        let (c, reading) = RunConfig::read_file(&path).with_context(|| {
             format!(
                 "loading {} (is {} a run folder?)",
                 path.display(),
                 dir.display()
             )
         })?;
-        return Ok((c, dir.clone()));
+        return Ok((c, dir.clone(), Some(reading)));
     }
     let mut c = load_config(args.config.as_ref())?;
     if let Some(a) = &args.algo {
@@ -186,7 +192,7 @@ fn train_config(args: &TrainArgs) -> anyhow::Result<(RunConfig, PathBuf)> {
         c.seeds.seed = s;
     }
     let out = args.out.clone().unwrap_or_else(|| default_run_dir(&c));
-    Ok((c, out))
+    Ok((c, out, None))
 }
 
 /// What `armarl train` prints at the end of a run: `summary.txt`'s text, then where the
