@@ -27,8 +27,8 @@ import armarl
 
 
 class Hybrid:
-    def __init__(self, mover, porter, name):
-        self.mover, self.porter, self.name = mover, porter, name
+    def __init__(self, mover, porter):
+        self.mover, self.porter = mover, porter
 
     def begin(self, env):
         self.mover.begin(env)
@@ -48,19 +48,6 @@ class Hybrid:
         return out
 
 
-class Bound:
-    """A reference policy that binds itself to the env ``evaluate`` plays in."""
-
-    def __init__(self, name):
-        self.policy = armarl.reference_policy(name)
-
-    def begin(self, env):
-        self.policy.begin(env)
-
-    def __call__(self, observations):
-        return self.policy(observations)
-
-
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("runs", nargs="+")
@@ -69,15 +56,17 @@ def main():
     print("run,policy,mse_m2,score,error_median_m,deadline_miss_rate")
     for run_dir in args.runs:
         run = armarl.policy_from_run(run_dir)
-        seed = None  # the run's config carries its seed
+        # a reference policy binds itself to the env evaluate plays in (its begin)
+        level = armarl.reference_policy
         cases = [
             ("run", run),
-            ("run movement + level ports", Hybrid(run, Bound("heuristic_level"), "a")),
-            ("formation + run ports", Hybrid(Bound("heuristic_level"), run, "b")),
-            ("heuristic_level", Bound("heuristic_level")),
+            ("run movement + level ports", Hybrid(run, level("heuristic_level"))),
+            ("formation + run ports", Hybrid(level("heuristic_level"), run)),
+            ("heuristic_level", level("heuristic_level")),
         ]
         for name, policy in cases:
-            ev = armarl.evaluate(policy, config=run.armarl_config, seed=seed, stream=args.stream)
+            # seed None: the run's config carries its seed
+            ev = armarl.evaluate(policy, config=run.armarl_config, stream=args.stream, name=name)
             print(
                 f"{run_dir},{name},{ev.mse_m2:.3f},{ev.score:.4f},{ev.error_median_m:.3f},"
                 f"{ev.deadline_miss_rate:.4f}",

@@ -49,6 +49,7 @@ import platform
 import shutil
 import sys
 import time
+import zipfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -297,12 +298,13 @@ def latest_checkpoint(bm_dir):
         if stem.isdigit():
             found.append((int(stem), path))
     for _, path in sorted(found, reverse=True):
-        try:  # a run killed while writing its newest checkpoint leaves it cut short
-            import torch
-
-            torch.load(path, map_location="cpu", weights_only=False)
+        # A run killed while writing its newest checkpoint leaves it cut short: torch's
+        # zip format writes its central directory last, so a cut file has none (checked
+        # here without reading the file's 1 GB, which BenchMARL then loads).
+        try:
+            zipfile.ZipFile(path).close()
             return path
-        except Exception as e:  # noqa: BLE001 - any unreadable file is passed over
+        except (zipfile.BadZipFile, OSError) as e:
             print(f"passing over the unreadable checkpoint {path}: {e}", flush=True)
     return None
 
