@@ -7,9 +7,9 @@
 //! linearly: `v_{t+1} = R_t v_t`, `u_{t+1} = u_t + Δt v_{t+1}`, `R_t` the rotation about the
 //! vertical by the heading change of the step — the shape's turn and, with uncertainty, the
 //! random turn the target took. So `F_t = [[I, Δt R_t], [0, R_t]]` and the motion has no
-//! noise (`Q = 0`). The prior is the estimator's starting prior: position
-//! `START_STD_M` per axis around its guess, velocity 0 with the target's speed as its
-//! standard deviation per axis.
+//! noise (`Q = 0`). The prior is the estimators' start — position at their starting guess
+//! (the passive UAVs' centroid), velocity 0 — with the spread the world's start has about
+//! it, isotropic ([`PositionFloor::for_start`]).
 //!
 //! Tichavský, Muravchik & Nehorai (1998)'s recursion for `x_{t+1} = F_t x_t + w_t`,
 //! `w_t ~ N(0, Q)`, with the delivered reports' Fisher information `J_z` is
@@ -37,10 +37,41 @@ pub struct PositionFloor {
 }
 
 impl PositionFloor {
+    /// The prior of an episode that the estimators start at `guess` with velocity 0, whose
+    /// target starts at `start` with `start_velocity` at `speed_mps`: isotropic, with the
+    /// mean square the world's start has about the estimators' — position variance
+    /// `‖start − guess‖²/3` per axis, velocity `speed²/3` per axis (each at least 1e-6).
+    /// The estimators' own prior is wider (`START_STD_M` = 500 m and the speed per axis);
+    /// docs/floor.md measures why the floor does not take it.
+    pub fn for_start(
+        slot_s: f64,
+        guess: Vec3,
+        start: Vec3,
+        speed_mps: f64,
+        start_velocity: Vec3,
+    ) -> Self {
+        let position_std_m = ((start - guess).norm_squared() / 3.0).sqrt();
+        Self::new(
+            slot_s,
+            position_std_m,
+            speed_mps / 3f64.sqrt(),
+            start_velocity,
+        )
+    }
+
     /// The prior of an episode whose target starts with `start_velocity` (m/s): position
-    /// `position_std_m` per axis, velocity `speed_mps` per axis (floored at 1 mm/s).
-    pub fn new(slot_s: f64, position_std_m: f64, speed_mps: f64, start_velocity: Vec3) -> Self {
-        let (pp, vv) = (position_std_m.powi(2), speed_mps.powi(2).max(1e-6));
+    /// `position_std_m` per axis, velocity `velocity_std_mps` per axis (each variance at
+    /// least 1e-6).
+    pub fn new(
+        slot_s: f64,
+        position_std_m: f64,
+        velocity_std_mps: f64,
+        start_velocity: Vec3,
+    ) -> Self {
+        let (pp, vv) = (
+            position_std_m.powi(2).max(1e-6),
+            velocity_std_mps.powi(2).max(1e-6),
+        );
         Self {
             slot_s,
             p: Matrix6::from_diagonal(&Vector6::new(pp, pp, pp, vv, vv, vv)),
@@ -199,6 +230,22 @@ mod tests {
         // No report: the bound only moves with the target (no process noise, nothing lost).
         let before = floor.position_bound();
         assert!(floor.measure(active, [], u) == before);
+    }
+
+    #[test]
+    fn the_prior_has_the_spread_of_the_worlds_start_about_the_estimators_guess() {
+        let guess = Vec3::new(100.0, 100.0, 100.0);
+        let start = guess + Vec3::new(30.0, 40.0, 0.0);
+        let f = PositionFloor::for_start(1.0, guess, start, 6.0, Vec3::new(6.0, 0.0, 0.0));
+        let p = f.covariance();
+        // E‖u₀ − guess‖² = 50² over three axes; E‖v₀‖² = 6² over three axes.
+        assert!((p[(0, 0)] - 2500.0 / 3.0).abs() < 1e-9 && (p[(2, 2)] - 2500.0 / 3.0).abs() < 1e-9);
+        assert!((p[(4, 4)] - 12.0).abs() < 1e-9 && p[(0, 1)] == 0.0);
+        assert!((f.position_bound() - 2500.0).abs() < 1e-9);
+        // A guess at the truth leaves (almost) nothing to find.
+        assert!(
+            PositionFloor::for_start(1.0, guess, guess, 6.0, Vec3::zeros()).position_bound() < 1e-5
+        );
     }
 
     #[test]

@@ -175,7 +175,8 @@ pub struct SlotGeometry {
     pub cellular_bps_hz: f64,
     /// The floor of any estimator at this slot ([`crate::floor`]): the posterior
     /// Cramér–Rao bound of the target's position given the reports delivered so far, under
-    /// the world's motion law from the estimator's starting prior (m²).
+    /// the world's motion law, from the estimators' starting guess with the spread of the
+    /// world's start about it (m²).
     pub floor_mse_m2: f64,
 }
 
@@ -254,19 +255,21 @@ impl World {
             streams,
         };
         draw_slot(&params, &mut state);
-        let floor = PositionFloor::new(
-            params.slot_s,
-            armarl_protocol::config::START_STD_M,
-            params.target.speed(),
-            params.target.start_velocity(),
-        );
-        Self {
+        let mut world = Self {
+            floor: PositionFloor::new(params.slot_s, 0.0, 0.0, Vec3::zeros()),
             params,
             state,
             received_w: vec![0.0; n],
             sinr: vec![0.0; n],
-            floor,
-        }
+        };
+        world.floor = PositionFloor::for_start(
+            world.params.slot_s,
+            world.passive_centroid(),
+            target_start,
+            world.params.target.speed(),
+            world.params.target.start_velocity(),
+        );
+        world
     }
 
     pub fn params(&self) -> &WorldParams {

@@ -78,9 +78,10 @@ impl EstimatorMethod {
 }
 
 /// The standard deviation (m, per axis) of the tracking filters' starting guess of the
-/// target's position (the passive UAVs' centroid): the estimator's prior, which the world's
-/// floor (the posterior Cramér–Rao bound) starts from too. The velocity's prior is zero
-/// with the target's speed as its standard deviation per axis.
+/// target's position (the passive UAVs' centroid): the estimators' prior. The velocity's
+/// prior is zero with the target's speed as its standard deviation per axis. (The world's
+/// floor starts from the same guess with the spread the world's start has about it:
+/// `sim-world`'s `floor`.)
 pub const START_STD_M: f64 = 500.0;
 
 /// The IMM's models, in the order of its matrices' rows and columns: the
