@@ -10,7 +10,7 @@ use armarl_sim_world::world::WorldConfigError;
 use crate::episode::{FinalEvaluation, Reference, final_ids, reference_totals, score};
 
 /// The header of the table as `summary.txt` and `armarl train` print it.
-pub const TABLE_HEADER: &str = "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score";
+pub const TABLE_HEADER: &str = "on the same episodes:                mean (m)   MSE (m²)  median (m)  p95 (m)   misses   score  floor (m²)  MSE/floor";
 
 /// The run's final evaluation and each reference policy's on the same episodes.
 #[derive(Debug, Clone)]
@@ -88,18 +88,20 @@ impl ReferenceTable {
     /// `references.csv`.
     pub fn csv(&self) -> String {
         let mut t = String::from(
-            "policy,mean_error_m,mse_m2,error_median_m,error_p95_m,error_p99_m,deadline_miss_rate,score\n",
+            "policy,mean_error_m,mse_m2,error_median_m,error_p95_m,error_p99_m,deadline_miss_rate,score,floor_mse_m2,mse_over_floor\n",
         );
         for (name, e) in &self.rows {
             t.push_str(&format!(
-                "{name},{},{},{},{},{},{},{}\n",
+                "{name},{},{},{},{},{},{},{},{},{}\n",
                 e.mean_error_m,
                 e.mse_m2,
                 e.diagnostics.error_median_m,
                 e.diagnostics.error_p95_m,
                 e.error_p99_m,
                 e.deadline_miss_rate,
-                self.score(e.mse_m2)
+                self.score(e.mse_m2),
+                e.diagnostics.floor_mse_m2,
+                e.diagnostics.mse_over_floor,
             ));
         }
         t
@@ -111,13 +113,15 @@ impl ReferenceTable {
             .iter()
             .map(|(name, e)| {
                 format!(
-                    "  {name:<20} {:>9.3} {:>11.2} {:>9.3} {:>9.3} {:>8.2} % {:>7.3}\n",
+                    "  {name:<20} {:>9.3} {:>11.2} {:>9.3} {:>9.3} {:>8.2} % {:>7.3} {:>11.2} {:>10.2}\n",
                     e.mean_error_m,
                     e.mse_m2,
                     e.diagnostics.error_median_m,
                     e.diagnostics.error_p95_m,
                     100.0 * e.deadline_miss_rate,
-                    self.score(e.mse_m2)
+                    self.score(e.mse_m2),
+                    e.diagnostics.floor_mse_m2,
+                    e.diagnostics.mse_over_floor,
                 )
             })
             .collect()

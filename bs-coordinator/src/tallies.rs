@@ -481,10 +481,23 @@ mod tests {
         assert_eq!(e.diagnostics.turn_probability, 0.25);
         // Two episodes: the worst 5 % is one, with 15 of the 20 m².
         assert_eq!(e.diagnostics.worst_share, 0.75);
-        let (d, back) = (e.diagnostics, FinalEvaluation::parse(&e.csv()).unwrap().diagnostics);
+        let (d, back) = (
+            e.diagnostics,
+            FinalEvaluation::parse(&e.csv()).unwrap().diagnostics,
+        );
         assert_eq!(
-            (back.floor_mse_m2, back.mse_over_floor, back.turn_probability, back.worst_share),
-            (d.floor_mse_m2, d.mse_over_floor, d.turn_probability, d.worst_share)
+            (
+                back.floor_mse_m2,
+                back.mse_over_floor,
+                back.turn_probability,
+                back.worst_share
+            ),
+            (
+                d.floor_mse_m2,
+                d.mse_over_floor,
+                d.turn_probability,
+                d.worst_share
+            )
         );
         // Forty equal episodes: the worst two carry their 5 %.
         let t = Totals {
