@@ -1,6 +1,7 @@
 //! The tracking BS against synthetic targets with known Gaussian ranging noise, and against
 //! the per-slot least squares on report streams recorded from the default world.
 
+use armarl_bs_coordinator::imm::Imm;
 use armarl_bs_coordinator::positioning::{Method, PositionEstimator, RangeReport};
 use armarl_bs_coordinator::tracker::{TrackStep, Tracker, TrackerParams};
 use armarl_protocol::RunConfig;
@@ -304,6 +305,8 @@ struct Slot {
     active: Vec3,
     reports: Vec<RangeReport>,
     truth: Vec3,
+    /// The world's floor of the slot (m²).
+    floor: f64,
 }
 
 struct Stream {
@@ -343,6 +346,7 @@ fn record(c: &RunConfig, episodes: u64, random_ports: bool) -> Vec<Stream> {
                         })
                         .collect(),
                     truth: out.truth,
+                    floor: out.geometry.floor_mse_m2,
                 });
             }
             Stream { start, slots }
@@ -365,7 +369,7 @@ fn errors(c: &RunConfig, method: EstimatorMethod, streams: &[Stream]) -> Stats {
         let mut est = PositionEstimator::new(&c, s.start);
         for slot in &s.slots {
             let u = est.estimate(slot.active, &slot.reports);
-            if method == EstimatorMethod::Tracker {
+            if method != EstimatorMethod::Ls {
                 assert!(!matches!(u.method, Method::Solved { .. }));
             }
             e.push((u.position - slot.truth).norm());
@@ -463,5 +467,146 @@ fn the_estimator_keys_are_read_and_bad_values_refused_naming_the_key() {
             .expect_err(line)
             .to_string();
         assert!(e.contains(key) && e.contains(allowed), "{line}: {e}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The IMM tracker, on the same kinds of scenes and streams.
+
+fn imm(s: &Scene) -> Imm {
+    let mut c = s.config.clone();
+    c.estimator.method = EstimatorMethod::Imm;
+    Imm::from_config(&c, s.start())
+}
+
+#[test]
+fn the_imm_gates_an_outlier_and_reinitialises_a_lost_target_as_the_tracker_does() {
+    let s = scene();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut t = imm(&s);
+    assert_eq!(t.step(s.active, &[]), TrackStep::Predicted);
+    assert_eq!(
+        t.step(s.active, &s.reports(straight(1.0), &[0, 1, 2, 3], &mut rng)),
+        TrackStep::Initialised
+    );
+    for i in 2..10 {
+        t.step(
+            s.active,
+            &s.reports(straight(i as f64), &[0, 1, 2, 3], &mut rng),
+        );
+    }
+    let mut with_outlier = s.reports(straight(10.0), &[0, 1, 2, 3], &mut rng);
+    with_outlier[2].range_m += 500.0;
+    assert_eq!(
+        t.step(s.active, &with_outlier),
+        TrackStep::Updated { fused: 3, gated: 1 }
+    );
+    assert!((t.position() - straight(10.0)).norm() < 10.0);
+    let p = t.mode_probabilities();
+    assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12 && p.iter().all(|&x| x >= 0.0));
+    // A jump of 208 m that moves every report's range by 100 m or more (along z alone one
+    // range would move by 8 m, inside the turn model's wider gate): every report gated for
+    // `reset_gated_slots` slots, then the least squares starts it again.
+    let jumped = |i: usize| straight(i as f64) + Vec3::new(120.0, 120.0, 120.0);
+    let n = s.config.estimator.reset_gated_slots;
+    for i in 11..11 + n - 1 {
+        let step = t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], &mut rng));
+        assert_eq!(step, TrackStep::Updated { fused: 0, gated: 4 });
+    }
+    let i = 11 + n - 1;
+    assert_eq!(
+        t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], &mut rng)),
+        TrackStep::Initialised
+    );
+    assert_eq!(t.resets, 1);
+    let (err, spread) = (
+        (t.position() - jumped(i)).norm(),
+        t.position_covariance().trace().sqrt(),
+    );
+    assert!(
+        err < 3.0 * spread,
+        "re-initialised {err} m off, covariance trace {spread}²"
+    );
+    assert_eq!(
+        t.mode_probabilities(),
+        [0.5, 0.5],
+        "a reset starts at `start`"
+    );
+}
+
+#[test]
+fn the_imm_knows_a_straight_target_from_a_turning_one() {
+    // 60 slots, all four reports: on the straight line the turn model loses weight; on a
+    // 50 m circle at 15 m/s (17°/s) it holds more than twice as much, and the mixture's
+    // turn rate has the circle's sign and size (the mixing with the constant-velocity
+    // model, which turns at no rate, pulls it low by about a fifth).
+    let s = scene();
+    let circle = |t: f64| {
+        let (r, w) = (50.0, 0.3);
+        Vec3::from(T0) + r * Vec3::new((w * t).sin(), 1.0 - (w * t).cos(), 0.0)
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut turn = [0.0; 2];
+    let mut rate = 0.0;
+    for (k, path) in [straight as fn(f64) -> Vec3, circle]
+        .into_iter()
+        .enumerate()
+    {
+        let mut t = imm(&s);
+        for i in 0..60 {
+            t.step(
+                s.active,
+                &s.reports(path(i as f64), &[0, 1, 2, 3], &mut rng),
+            );
+            if i >= 30 {
+                turn[k] += t.mode_probabilities()[1] / 30.0;
+                if k == 1 {
+                    rate += t.turn_rate() / 30.0;
+                }
+            }
+        }
+    }
+    println!(
+        "turn model's mean probability: straight {:.3}, circle {:.3}; circle's rate {:.4} rad/s",
+        turn[0], turn[1], rate
+    );
+    assert!(turn[0] < 0.25 && turn[1] > 2.0 * turn[0], "{turn:?}");
+    assert!((rate - 0.3).abs() < 0.1, "{rate}");
+}
+
+/// The IMM against the tracker, and the world's floor under both, on the recorded streams
+/// of straight flight: the default path, a tight circle at 15 m/s and the S line at 10 m/s.
+#[test]
+fn the_imm_follows_turns_the_tracker_loses_and_the_floor_is_below_both() {
+    use armarl_protocol::config::Trajectory;
+    for (name, trajectory, speed, better) in [
+        ("default (c_line, 5 m/s)", Trajectory::CLine, 5.0, 1.05),
+        (
+            "uniform_circle, 15 m/s",
+            Trajectory::UniformCircle,
+            15.0,
+            0.8,
+        ),
+        ("s_line, 10 m/s", Trajectory::SLine, 10.0, 0.8),
+    ] {
+        let mut c = RunConfig::default_preset();
+        c.target.trajectory = trajectory;
+        c.target.speed_mps = speed;
+        let streams = record(&c, 100, false);
+        let tr = errors(&c, EstimatorMethod::Tracker, &streams);
+        let im = errors(&c, EstimatorMethod::Imm, &streams);
+        let slots: Vec<&Slot> = streams.iter().flat_map(|s| &s.slots).collect();
+        let floor = slots.iter().map(|s| s.floor).sum::<f64>() / slots.len() as f64;
+        println!(
+            "{name}: MSE tracker {:.1}, IMM {:.1}, floor {floor:.2} m²",
+            tr.mse, im.mse
+        );
+        assert!(
+            im.mse < better * tr.mse,
+            "{name}: IMM {} vs tracker {}",
+            im.mse,
+            tr.mse
+        );
+        assert!(floor < im.mse && floor < tr.mse, "{name}: floor {floor}");
     }
 }

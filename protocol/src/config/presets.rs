@@ -96,12 +96,14 @@ impl RunConfig {
                 gate_sigma: 4.0,
                 reset_trace_m2: 1e4,
                 reset_gated_slots: 2,
+                // Tuned on the training episodes of seeds 1 and 2 at the nine points of
+                // Fig. 7 (docs/results.md, "Targets that turn").
                 imm: Imm {
-                    transition: vec![vec![0.95, 0.05], vec![0.05, 0.95]],
+                    transition: vec![vec![0.85, 0.15], vec![0.15, 0.85]],
                     start: vec![0.5, 0.5],
-                    cv_noise_mps2: 0.2,
-                    ct_noise_mps2: 0.5,
-                    turn_noise_dps2: 10.0,
+                    cv_noise_mps2: 0.1,
+                    ct_noise_mps2: 2.5,
+                    turn_noise_dps2: 100.0,
                     turn_rate_start_dps: 10.0,
                 },
             },
