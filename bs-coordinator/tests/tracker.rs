@@ -3,6 +3,7 @@
 
 use armarl_bs_coordinator::imm::Imm;
 use armarl_bs_coordinator::positioning::{Method, PositionEstimator, RangeReport};
+use armarl_bs_coordinator::track::{RangeFilter, Track};
 use armarl_bs_coordinator::tracker::{TrackStep, Tracker, TrackerParams};
 use armarl_protocol::RunConfig;
 use armarl_protocol::config::EstimatorMethod;
@@ -242,6 +243,39 @@ fn a_gross_outlier_is_gated_and_barely_moves_the_estimate() {
     assert!((b.position() - u).norm() < 10.0);
 }
 
+/// The straight-line target jumps by `jump` at slot `from`: every report is gated for
+/// `n − 1` slots, the n-th declares the target lost and restarts the filter from the least
+/// squares of its reports, within three standard deviations of the truth. Returns that
+/// slot.
+fn lost_and_restarted<F: RangeFilter>(
+    t: &mut Track<F>,
+    s: &Scene,
+    rng: &mut ChaCha8Rng,
+    jump: Vec3,
+    from: usize,
+    n: usize,
+) -> usize {
+    let jumped = |i: usize| straight(i as f64) + jump;
+    let resets = t.resets;
+    for i in from..from + n - 1 {
+        let step = t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], rng));
+        assert_eq!(step, TrackStep::Updated { fused: 0, gated: 4 });
+    }
+    let i = from + n - 1;
+    assert_eq!(
+        t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], rng)),
+        TrackStep::Initialised
+    );
+    assert_eq!(t.resets, resets + 1);
+    let err = (t.position() - jumped(i)).norm();
+    let spread = t.position_covariance().trace().sqrt();
+    assert!(
+        err < 3.0 * spread,
+        "re-initialised {err} m off, covariance trace {spread}²"
+    );
+    i
+}
+
 #[test]
 fn a_lost_target_is_reinitialised_from_the_least_squares() {
     let s = scene();
@@ -262,24 +296,9 @@ fn a_lost_target_is_reinitialised_from_the_least_squares() {
     }
     // The target jumps 200 m: every report is gated for `reset_gated_slots` slots, then the
     // filter re-initialises from the least squares in the slot that declared it lost.
-    let jumped = |i: usize| straight(i as f64) + Vec3::new(0.0, 0.0, 200.0);
-    let n = params.reset_gated_slots;
-    for i in 10..10 + n - 1 {
-        let step = t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], &mut rng));
-        assert_eq!(step, TrackStep::Updated { fused: 0, gated: 4 });
-    }
-    let i = 10 + n - 1;
-    assert_eq!(
-        t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], &mut rng)),
-        TrackStep::Initialised
-    );
-    assert_eq!(t.resets, 1);
-    let err = (t.position() - jumped(i)).norm();
-    let spread = t.position_covariance().trace().sqrt();
-    assert!(
-        err < 3.0 * spread,
-        "re-initialised {err} m off, covariance trace {spread}²"
-    );
+    let jump = Vec3::new(0.0, 0.0, 200.0);
+    let jumped = |i: usize| straight(i as f64) + jump;
+    let i = lost_and_restarted(&mut t, &s, &mut rng, jump, 10, params.reset_gated_slots);
     // Losing it by covariance: no report for long enough that the trace passes the limit.
     // While lost with fewer than 3 reports it predicts; 3 reports re-initialise it.
     let mut slot = i + 1;
@@ -507,26 +526,8 @@ fn the_imm_gates_an_outlier_and_reinitialises_a_lost_target_as_the_tracker_does(
     // A jump of 208 m that moves every report's range by 100 m or more (along z alone one
     // range would move by 8 m, inside the turn model's wider gate): every report gated for
     // `reset_gated_slots` slots, then the least squares starts it again.
-    let jumped = |i: usize| straight(i as f64) + Vec3::new(120.0, 120.0, 120.0);
     let n = s.config.estimator.reset_gated_slots;
-    for i in 11..11 + n - 1 {
-        let step = t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], &mut rng));
-        assert_eq!(step, TrackStep::Updated { fused: 0, gated: 4 });
-    }
-    let i = 11 + n - 1;
-    assert_eq!(
-        t.step(s.active, &s.reports(jumped(i), &[0, 1, 2, 3], &mut rng)),
-        TrackStep::Initialised
-    );
-    assert_eq!(t.resets, 1);
-    let (err, spread) = (
-        (t.position() - jumped(i)).norm(),
-        t.position_covariance().trace().sqrt(),
-    );
-    assert!(
-        err < 3.0 * spread,
-        "re-initialised {err} m off, covariance trace {spread}²"
-    );
+    lost_and_restarted(&mut t, &s, &mut rng, Vec3::new(120.0, 120.0, 120.0), 11, n);
     assert_eq!(
         t.mode_probabilities(),
         [0.5, 0.5],

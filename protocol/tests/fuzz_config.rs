@@ -340,7 +340,18 @@ const VEC_FIELDS: &[&str] = &[
     "geometry.passive_start",
     "motion.heading_changes_deg",
     "motion.climb_angles_deg",
+    "estimator.imm.transition",
+    "estimator.imm.start",
 ];
+
+/// Whether the array at `path` is a `Vec`: one of [`VEC_FIELDS`] or a row of the IMM's
+/// transition matrix (a `Vec` of `Vec`s).
+fn is_vec(path: &str) -> bool {
+    VEC_FIELDS.contains(&path)
+        || path
+            .strip_prefix("estimator.imm.transition[")
+            .is_some_and(|rest| !rest.contains('.') && rest.matches('[').count() == 0)
+}
 
 struct Applied {
     /// The node the change wrote, dotted.
@@ -453,7 +464,7 @@ fn apply(doc: &mut Value, change: &Change) -> Option<Applied> {
                 Resize::Clear => a.clear(),
             }
             let written = Value::Array(a.clone());
-            let expect = if VEC_FIELDS.contains(&dotted(&path).as_str()) {
+            let expect = if is_vec(&dotted(&path)) {
                 Expect::NoKeyError
             } else {
                 Expect::KeyError

@@ -105,7 +105,8 @@ fn csv_row<'a>(csv: &'a str, first: &str) -> Vec<&'a str> {
 }
 
 /// Every value of `metrics.csv` is finite, but the MSE of a class of slots (4+, 3, 2 or
-/// fewer reports) that no slot fell in, which is NaN: an empty class has no mean.
+/// fewer reports) that no slot fell in, which is NaN: an empty class has no mean; and the
+/// IMM's turn-model probability, NaN for another estimator.
 fn assert_finite_metrics(metrics: &str) {
     let mut lines = metrics.lines();
     let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
@@ -127,7 +128,13 @@ fn assert_finite_metrics(metrics: &str) {
             let empty = classes
                 .iter()
                 .any(|(mse, share)| i == column(mse) && x.is_nan() && v[column(share)] == "0");
-            assert!(empty, "{} = {value} in\n{metrics}", header[i]);
+            // The IMM's turn-model probability: none for the run's tracker.
+            let no_turn_model = i == column("turn_probability") && x.is_nan();
+            assert!(
+                empty || no_turn_model,
+                "{} = {value} in\n{metrics}",
+                header[i]
+            );
         }
     }
 }
@@ -277,11 +284,18 @@ fn the_reference_policies_through_the_cluster_equal_the_same_policies_in_memory(
             row(algo),
             "{algo}: the cluster and the in-memory play differ:\n{csv}"
         );
+        let score = csv
+            .lines()
+            .next()
+            .and_then(|h| h.split(',').position(|c| c == "score"))
+            .expect("a score column")
+            - 1; // a row comes without its policy's name
+
         if algo == "straight" {
-            assert_eq!(row(algo).last().copied(), Some("0"));
+            assert_eq!(row(algo).get(score).copied(), Some("0"));
         }
         if algo == "oracle" {
-            assert_eq!(row(algo).last().copied(), Some("1"));
+            assert_eq!(row(algo).get(score).copied(), Some("1"));
         }
     }
 }
