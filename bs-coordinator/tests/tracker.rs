@@ -243,6 +243,20 @@ fn a_gross_outlier_is_gated_and_barely_moves_the_estimate() {
     assert!((b.position() - u).norm() < 10.0);
 }
 
+/// Slot 0 without a report only predicts; slot 1's four reports start the filter from the
+/// least squares; slots 2–9 track the straight-line target.
+fn started_and_tracked<F: RangeFilter>(t: &mut Track<F>, s: &Scene, rng: &mut ChaCha8Rng) {
+    assert_eq!(t.step(s.active, &[]), TrackStep::Predicted);
+    assert!(!t.is_initialised());
+    assert_eq!(
+        t.step(s.active, &s.reports(straight(1.0), &[0, 1, 2, 3], rng)),
+        TrackStep::Initialised
+    );
+    for i in 2..10 {
+        t.step(s.active, &s.reports(straight(i as f64), &[0, 1, 2, 3], rng));
+    }
+}
+
 /// The straight-line target jumps by `jump` at slot `from`: every report is gated for
 /// `n − 1` slots, the n-th declares the target lost and restarts the filter from the least
 /// squares of its reports, within three standard deviations of the truth. Returns that
@@ -282,18 +296,7 @@ fn a_lost_target_is_reinitialised_from_the_least_squares() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let params = TrackerParams::from_config(&s.config);
     let mut t = Tracker::new(params, s.start());
-    assert_eq!(t.step(s.active, &[]), TrackStep::Predicted);
-    assert!(!t.is_initialised());
-    assert_eq!(
-        t.step(s.active, &s.reports(straight(1.0), &[0, 1, 2, 3], &mut rng)),
-        TrackStep::Initialised
-    );
-    for i in 2..10 {
-        t.step(
-            s.active,
-            &s.reports(straight(i as f64), &[0, 1, 2, 3], &mut rng),
-        );
-    }
+    started_and_tracked(&mut t, &s, &mut rng);
     // The target jumps 200 m: every report is gated for `reset_gated_slots` slots, then the
     // filter re-initialises from the least squares in the slot that declared it lost.
     let jump = Vec3::new(0.0, 0.0, 200.0);
@@ -503,17 +506,7 @@ fn the_imm_gates_an_outlier_and_reinitialises_a_lost_target_as_the_tracker_does(
     let s = scene();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut t = imm(&s);
-    assert_eq!(t.step(s.active, &[]), TrackStep::Predicted);
-    assert_eq!(
-        t.step(s.active, &s.reports(straight(1.0), &[0, 1, 2, 3], &mut rng)),
-        TrackStep::Initialised
-    );
-    for i in 2..10 {
-        t.step(
-            s.active,
-            &s.reports(straight(i as f64), &[0, 1, 2, 3], &mut rng),
-        );
-    }
+    started_and_tracked(&mut t, &s, &mut rng);
     let mut with_outlier = s.reports(straight(10.0), &[0, 1, 2, 3], &mut rng);
     with_outlier[2].range_m += 500.0;
     assert_eq!(
