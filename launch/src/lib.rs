@@ -15,6 +15,7 @@
 //! - [`comm`]: `comm.csv` from every role's send counts.
 //! - [`plot`]: the run's plots: the error per epoch and its decomposition (PNG and SVG).
 //! - [`references`]: a finished run beside the reference policies on the same episodes.
+//! - [`rescore`]: `armarl rescore`: a finished run's references evaluated again by this armarl.
 //! - [`experiment`]: `armarl experiment`: a paper figure as a set of cached training runs,
 //!   its aggregates, figure and measured claims.
 //! - [`ui`]: lines above the progress bar, `events.log`, the tail of a role's log.
@@ -30,6 +31,7 @@ pub mod link;
 pub mod model_report;
 pub mod plot;
 pub mod references;
+pub mod rescore;
 pub mod roles;
 pub mod swap;
 pub mod train;

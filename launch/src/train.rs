@@ -445,7 +445,6 @@ fn restart_policy<'c>(c: &'c RunConfig, role: &str) -> Option<&'c RestartPolicy>
 
 /// The results of a finished run: comm.csv, the references, the plots, the summary.
 fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome> {
-    use crate::references::TABLE_HEADER;
     let c = &options.config;
     let dir = &options.out;
     let files = RunDir::new(dir);
@@ -455,7 +454,8 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
         .map(|&(_, e)| e)
         .with_context(|| format!("{} has no epoch row", files.metrics().display()))?;
     write_comm_csv(dir, c).context("writing comm.csv")?;
-    let (table, lines) = evaluate_references(c, dir, options.quiet)?;
+    let (table, lines) = evaluate_references(c, dir, options.quiet, true)?;
+    let lines = lines.expect("asked for the plot's lines");
     crate::plot::plot_errors(dir, &errors, &lines).context("plotting the error per epoch")?;
     crate::plot::plot_decomposition(dir).context("plotting the error's decomposition")?;
     // The traffic report is derived from the run's files: one that cannot be made is said
@@ -471,18 +471,11 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     let run = *table.run();
     let score = table.score(run.mse_m2);
     let summary = format!(
-        "score: {score:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
-         final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
-         {TABLE_HEADER}\n{}\
+        "{}\
          last epoch's evaluation mean error: {last_epoch_error_m:.3} m ({} episodes)\n\
          clusters restarted after a process died: {restarts}\n\
          {comm}",
-        c.epochs.final_episodes,
-        run.mean_error_m,
-        run.mse_m2,
-        run.diagnostics.error_median_m,
-        run.diagnostics.error_p95_m,
-        table.text(),
+        summary_head(c, &table),
         c.epochs.eval_episodes,
     );
     std::fs::write(files.summary(), &summary).context("writing summary.txt")?;
@@ -495,18 +488,42 @@ fn finish(options: &TrainOptions, restarts: u32) -> anyhow::Result<TrainOutcome>
     })
 }
 
-/// The reference policies on the run's final episodes (its table) and on the per-epoch
-/// evaluation episodes (the error plot's lines), with a progress bar of their episodes.
-fn evaluate_references(
+/// The head of `summary.txt`: the score, the final evaluation, and the table of the
+/// reference policies on the same episodes.
+pub(crate) fn summary_head(c: &RunConfig, table: &crate::references::ReferenceTable) -> String {
+    use crate::references::TABLE_HEADER;
+    let run = table.run();
+    format!(
+        "score: {:.3} (0 = straight flight with each UAV's best port, 1 = the oracle)\n\
+         final evaluation ({} episodes, the greedy policy): mean error {:.3} m, MSE {:.2} m², median {:.3} m, p95 {:.3} m\n\
+         {TABLE_HEADER}\n{}",
+        table.score(run.mse_m2),
+        c.epochs.final_episodes,
+        run.mean_error_m,
+        run.mse_m2,
+        run.diagnostics.error_median_m,
+        run.diagnostics.error_p95_m,
+        table.text(),
+    )
+}
+
+/// The error plot's reference lines, `(label, mean error)`.
+pub(crate) type PlotLines = Vec<(&'static str, f64)>;
+
+/// The reference policies on the run's final episodes (its table) and, with `plot`, on the
+/// per-epoch evaluation episodes (the error plot's lines), with a progress bar of their
+/// episodes.
+pub(crate) fn evaluate_references(
     c: &RunConfig,
     dir: &Path,
     quiet: bool,
-) -> anyhow::Result<(crate::references::ReferenceTable, Vec<(&'static str, f64)>)> {
+    plot: bool,
+) -> anyhow::Result<(crate::references::ReferenceTable, Option<PlotLines>)> {
     use crate::references::{PLOT_LINES, ReferenceTable, plot_lines, read_final_evaluation};
     use crate::ui::Field;
     use armarl_bs_coordinator::episode::Reference;
     let (finals, evals) = (c.epochs.final_episodes, c.epochs.eval_episodes);
-    let total = Reference::ALL.len() * finals + PLOT_LINES.len() * evals;
+    let total = Reference::ALL.len() * finals + usize::from(plot) * PLOT_LINES.len() * evals;
     let bar = crate::ui::progress_bar(total as u64, quiet);
     if bar.is_hidden() && !quiet {
         eprintln!("evaluating the reference policies on the {finals} final episodes");
@@ -530,7 +547,11 @@ fn evaluate_references(
     let table =
         ReferenceTable::evaluate_with(c, read_final_evaluation(dir)?, &mut |r| tick(r, "final"))
             .context("evaluating the reference policies on the final episodes")?;
-    let lines = plot_lines(c, &mut |r| tick(r, "evaluation"))?;
+    let lines = if plot {
+        Some(plot_lines(c, &mut |r| tick(r, "evaluation"))?)
+    } else {
+        None
+    };
     bar.finish_and_clear();
     Ok((table, lines))
 }

@@ -3,9 +3,11 @@
 use armarl_protocol::RunConfig;
 use armarl_protocol::ids::EpisodeId;
 use armarl_sim_world::geometry::predicted_mse;
+use armarl_sim_world::observe::gain_db;
 use armarl_sim_world::planner::{
     LOST_SLOT_MSE_M2, Planner, PlannerOptions, delivered_mse, straight_actions,
 };
+use armarl_sim_world::policy::LEVEL_RULE_DB;
 use armarl_sim_world::{SlotOutcome, World, WorldParams};
 
 fn params(c: &RunConfig) -> WorldParams {
@@ -248,4 +250,81 @@ fn long_episodes_close_in_without_a_violation() {
             assert!(end < start && last < first);
         }
     }
+}
+
+/// The ports `rule` picks for the passive UAVs on the world's current channel, with the
+/// movements of `plan` kept.
+fn with_ports(world: &World, plan: &[u64], rule: impl Fn(&[f64]) -> usize) -> Vec<u64> {
+    let space = &world.params().actions;
+    plan.iter()
+        .enumerate()
+        .map(|(k, &a)| {
+            let mut action = space.decode(k, a).expect("a valid action");
+            if k > 0 {
+                action.port = Some(rule(&world.state().channels[k - 1].port_gain));
+            }
+            space.encode(action)
+        })
+        .collect()
+}
+
+/// The slot cost the planner minimises (the delivered set's predicted MSE) of `actions`.
+fn slot_cost(world: &World, actions: &[u64]) -> f64 {
+    delivered_mse(&world.clone().step(actions).expect("valid actions"))
+}
+
+/// The oracle's ports are the best we know on every slot: never a higher slot cost than
+/// each UAV on its strongest port, nor than each UAV on the port nearest the level rule's
+/// −110 dB, at the oracle's own positions — on the default config and off it (a stronger
+/// transmitter, which moves every UAV's ports up against the level).
+#[test]
+fn the_oracles_ports_beat_both_port_rules_on_every_slot() {
+    let level = |gains: &[f64]| {
+        let off = |n: usize| (gain_db(gains[n]) - LEVEL_RULE_DB).abs();
+        (0..gains.len())
+            .min_by(|&a, &b| off(a).total_cmp(&off(b)))
+            .expect("ports")
+    };
+    let strongest = |gains: &[f64]| {
+        (0..gains.len())
+            .max_by(|&a, &b| gains[a].total_cmp(&gains[b]))
+            .expect("ports")
+    };
+    let mut louder = RunConfig::default_preset();
+    louder.report.passive_power_w *= 10.0;
+    let (mut won_over_strongest, mut won_over_level) = (0, 0);
+    for c in [RunConfig::default_preset(), louder] {
+        let p = params(&c);
+        for e in 0..6 {
+            let mut world = World::for_episode(p.clone(), &c.seeds, EpisodeId::eval(e));
+            let mut planner = Planner::new(&p, PlannerOptions::default(), 7);
+            while !world.is_done() {
+                let _observations = world.observations();
+                let plan = planner.plan(&world);
+                let oracle = slot_cost(&world, &plan);
+                for (rule, won) in [
+                    (
+                        &strongest as &dyn Fn(&[f64]) -> usize,
+                        &mut won_over_strongest,
+                    ),
+                    (&level, &mut won_over_level),
+                ] {
+                    let other = slot_cost(&world, &with_ports(&world, &plan, rule));
+                    assert!(
+                        oracle <= other,
+                        "episode {e}: the oracle's ports cost {oracle} m², a port rule's {other}"
+                    );
+                    *won += usize::from(oracle < other);
+                }
+                world.step(&plan).expect("valid actions");
+            }
+        }
+    }
+    println!(
+        "slots where the oracle's ports beat the strongest ports: {won_over_strongest}, the level rule: {won_over_level}"
+    );
+    assert!(
+        won_over_strongest > 0,
+        "the strongest ports were never worse"
+    );
 }

@@ -9,5 +9,6 @@ mod faults;
 mod model_report;
 mod old_runs;
 mod readme;
+mod rescore;
 mod soak;
 mod train;

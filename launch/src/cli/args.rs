@@ -59,6 +59,17 @@ pub enum Command {
         #[arg(long)]
         figure: bool,
     },
+    /// Evaluate a finished run's reference policies again with this armarl, when a
+    /// reference has changed since the run was made: rewrites references.csv and the head
+    /// of summary.txt (the score and the table), keeps the run's own final evaluation, and
+    /// prints what moved.
+    Rescore {
+        /// The run folder of a finished run.
+        run_dir: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Replace one agent of a running multi-process run at its next epoch boundary: the new
     /// process joins and takes over the UAV's memory; the old one is stopped after.
     Swap {

@@ -79,6 +79,11 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
                 print!("{}", report.text());
             }
         }
+        Command::Rescore { run_dir, quiet } => {
+            let rescored = crate::rescore::rescore(&run_dir, quiet)
+                .with_context(|| format!("rescoring {}", run_dir.display()))?;
+            print!("{}", rescored.text(&run_dir));
+        }
         Command::Train(args) => return train(args),
         Command::Experiment(args) => return experiment(args),
         Command::Swap {

@@ -50,7 +50,13 @@
 //! incumbent stays on ties; a sweep that changes nothing ends the descent). Ports of the
 //! current slot are chosen jointly on the actual current channel to minimise the current
 //! slot's cost `C(D_t)` at the current positions and the true target: coordinate descent
-//! over the ports, starting from each UAV's own strongest port, at most `sweeps` sweeps.
+//! over the ports, at most `sweeps` sweeps, run twice — from each UAV's own strongest port
+//! and from each UAV's port nearest the level rule's −110 dB
+//! ([`crate::policy::LEVEL_RULE_DB`]) — and the end of lower cost taken (the strongest
+//! ports' on a tie). One port at a time cannot leave the convention it starts in (a UAV
+//! alone at the level drowns in the others' strong reports), so either start alone can stop
+//! in the worse one (issue #30: from the strongest ports alone the fixed level beat the
+//! oracle's ports on straight flight, 16.40 against 16.56 m²).
 //!
 //! *Independent* (`coordinated = false`, "oracle_independent"): each UAV minimises `J` with
 //! every other UAV assumed to hold its course (heading change 0, its current climb), one

@@ -4,6 +4,8 @@
 use super::Planner;
 use super::cache::{Ctx, delivered_mask};
 use crate::motion::{Action, nearest};
+use crate::observe::gain_db;
+use crate::policy::LEVEL_RULE_DB;
 use crate::world::World;
 
 impl Planner {
@@ -91,17 +93,45 @@ impl Planner {
     }
 
     /// Ports of the current slot chosen jointly on the actual channel: coordinate descent
-    /// on the current slot's cost from each UAV's own strongest port.
+    /// on the current slot's cost, run from two starts — each UAV's own strongest port, and
+    /// each UAV's port nearest the level rule's [`LEVEL_RULE_DB`] — and the end of lower
+    /// cost taken (the strongest ports' on a tie). One port at a time cannot leave the
+    /// convention it starts in when the others hold theirs (a UAV alone at the level still
+    /// drowns in the others' strong reports), so a single start can stop in the worse one.
     fn joint_ports(&mut self, world: &World) -> Vec<usize> {
         let p = world.params();
         let st = world.state();
-        let sc = &mut self.scratch;
         let active = st.uavs[0].position;
         let target = st.target.position;
+        let sc = &mut self.scratch;
         sc.positions.clear();
         sc.positions.extend(st.uavs[1..].iter().map(|u| u.position));
         sc.slot_information(p, active, target);
-        let mut ports: Vec<usize> = st.channels.iter().map(|c| c.best_port()).collect();
+        let strongest: Vec<usize> = st.channels.iter().map(|c| c.best_port()).collect();
+        let level: Vec<usize> = st
+            .channels
+            .iter()
+            .map(|c| nearest_level(&c.port_gain, LEVEL_RULE_DB))
+            .collect();
+        let (from_strongest, cost_strongest) = self.descend(world, strongest);
+        if level == from_strongest {
+            return from_strongest;
+        }
+        let (from_level, cost_level) = self.descend(world, level);
+        if cost_level < cost_strongest {
+            from_level
+        } else {
+            from_strongest
+        }
+    }
+
+    /// Coordinate descent over the ports from `ports` on the current slot's cost (the
+    /// slot's information already in the scratch): at most `sweeps` sweeps, a port moves
+    /// only to a strictly lower cost. Returns the ports and their cost.
+    fn descend(&mut self, world: &World, mut ports: Vec<usize>) -> (Vec<usize>, f64) {
+        let p = world.params();
+        let st = world.state();
+        let sc = &mut self.scratch;
         for (r, (c, &n)) in sc.received.iter_mut().zip(st.channels.iter().zip(&ports)) {
             *r = p.link.power_w * c.port_gain[n];
         }
@@ -131,6 +161,15 @@ impl Planner {
                 break;
             }
         }
-        ports
+        (ports, cost)
     }
+}
+
+/// The port whose power gain is nearest `level_db` (dB), as the level rule picks it from
+/// its observation; the first such port on a tie.
+fn nearest_level(port_gain: &[f64], level_db: f64) -> usize {
+    let off = |n: usize| (gain_db(port_gain[n]) - level_db).abs();
+    (0..port_gain.len())
+        .min_by(|&a, &b| off(a).total_cmp(&off(b)))
+        .expect("a channel has ports")
 }
