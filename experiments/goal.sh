@@ -6,6 +6,9 @@
 # skipped, so the script resumes where it stopped. The two series run side by side.
 #
 #   bash experiments/goal.sh NAME [CONFIG.toml]
+#   SERIES=ar BIN=/path/to/armarl bash experiments/goal.sh NAME CONFIG.toml
+#     (only the learner's series; a fixed binary, so that rebuilding the workspace while
+#     the runs go on does not change what they run)
 #   python3 experiments/tables/goal.py results/goal-NAME/ar-s* -- results/goal-NAME/frozen-s*
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,8 +16,12 @@ name=${1:?usage: experiments/goal.sh NAME [CONFIG.toml]}
 config=${2:-}
 out="results/goal-$name"
 mkdir -p "$out"
-cargo build --release --bin armarl
-bin=target/release/armarl
+if [ -n "${BIN:-}" ]; then
+  bin=$BIN
+else
+  cargo build --release --bin armarl
+  bin=target/release/armarl
+fi
 if [ -n "$config" ]; then
   [ "$config" -ef "$out/learned.toml" ] || cp "$config" "$out/learned.toml"
 else
@@ -46,6 +53,11 @@ series() {
     echo "$kind seed $seed: $(grep '(this run)' "$run/summary.txt")"
   done
 }
-series ar "$out/learned.toml" &
-series frozen "$out/frozen.toml" &
+for kind in ${SERIES:-ar frozen}; do
+  case $kind in
+    ar) series ar "$out/learned.toml" & ;;
+    frozen) series frozen "$out/frozen.toml" & ;;
+    *) echo "SERIES names ar and frozen, not $kind" >&2; exit 2 ;;
+  esac
+done
 wait

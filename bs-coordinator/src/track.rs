@@ -9,7 +9,11 @@
 //!    it), then let the filter close the slot;
 //! 3. the target is lost when the trace of the position covariance exceeds
 //!    `reset_trace_m2` or after `reset_gated_slots` consecutive slots in which every report
-//!    that arrived was gated;
+//!    that arrived was gated; and, with `fix_gate_sigma` > 0, when the least squares of a
+//!    slot's own ≥ 3 usable reports (started from the passive UAVs' centroid, not from the
+//!    filter) lies farther from the filter's position than `fix_gate_sigma` standard
+//!    deviations of their difference, `d² = δᵀ(P_filter + P_fix)⁻¹δ` — a filter that runs
+//!    away while some reports still pass its gate, which the two rules above miss;
 //! 4. until the first slot with ≥ 3 reports, and while lost, the filter only predicts; that
 //!    slot starts it again from the least squares of its reports (position and its
 //!    covariance `(JᵀWJ)⁻¹`, velocity 0 with the target's speed as its standard deviation
@@ -53,6 +57,8 @@ pub struct Gating {
     pub reset_trace_m2: f64,
     /// Lost after this many consecutive all-gated slots.
     pub reset_gated_slots: usize,
+    /// Lost when the slot's own fix is this many standard deviations away (0: off).
+    pub fix_gate_sigma: f64,
     pub solve: SolveOptions,
 }
 
@@ -143,20 +149,23 @@ impl<F: RangeFilter> Track<F> {
         self.lost
     }
 
-    /// Re-initialises from the least squares of `reports`, started at the current estimate.
-    fn initialise(&mut self, active: Vec3, reports: &[RangeReport]) -> bool {
+    /// The least squares of `reports` started at `start`: the position and its covariance
+    /// `(JᵀWJ)⁻¹` (`START_STD_M²` per axis where the geometry gives none).
+    fn fix(
+        &mut self,
+        active: Vec3,
+        reports: &[RangeReport],
+        start: Vec3,
+    ) -> Option<(Vec3, Matrix3<f64>)> {
         self.scratch.clear();
         self.scratch.extend(reports.iter().map(|r| Measurement {
             position: r.position,
             range_m: r.range_m,
             weight: 1.0 / r.sigma_m.powi(2),
         }));
-        let Some(s) = solve(active, &self.scratch, self.position(), &self.gating.solve)
+        let s = solve(active, &self.scratch, start, &self.gating.solve)
             .ok()
-            .filter(|s| s.position.iter().all(|x| x.is_finite()))
-        else {
-            return false;
-        };
+            .filter(|s| s.position.iter().all(|x| x.is_finite()))?;
         let u = s.position;
         let g0 = (u - active) / (u - active).norm().max(1e-9);
         let mut info = Matrix3::zeros();
@@ -168,6 +177,34 @@ impl<F: RangeFilter> Track<F> {
             .try_inverse()
             .filter(|c| c.iter().all(|x| x.is_finite()) && c.trace() > 0.0)
             .unwrap_or_else(|| Matrix3::identity() * START_STD_M.powi(2));
+        Some((u, pos_cov))
+    }
+
+    /// This slot's own fix (≥ 3 usable `reports`, the least squares started from their
+    /// UAVs' centroid) when it disagrees with the filter by more than `fix_gate_sigma`
+    /// standard deviations of their difference; `None` when it agrees, or with the rule off.
+    fn disagreeing_fix(
+        &mut self,
+        active: Vec3,
+        reports: &[RangeReport],
+    ) -> Option<(Vec3, Matrix3<f64>)> {
+        let k = self.gating.fix_gate_sigma;
+        let good: Vec<RangeReport> = reports.iter().copied().filter(usable).collect();
+        if k <= 0.0 || good.len() < MIN_REPORTS {
+            return None;
+        }
+        let centroid = good.iter().fold(Vec3::zeros(), |a, r| a + r.position) / good.len() as f64;
+        let (u, pos_cov) = self.fix(active, &good, centroid)?;
+        let delta = u - self.position();
+        let inv = (pos_cov + self.position_covariance()).try_inverse()?;
+        ((delta.transpose() * inv * delta)[(0, 0)] > k * k).then_some((u, pos_cov))
+    }
+
+    /// Re-initialises from the least squares of `reports`, started at the current estimate.
+    fn initialise(&mut self, active: Vec3, reports: &[RangeReport]) -> bool {
+        let Some((u, pos_cov)) = self.fix(active, reports, self.position()) else {
+            return false;
+        };
         self.filter
             .start_from_fix(u, pos_cov, self.gating.speed_mps);
         self.initialised = true;
@@ -212,6 +249,13 @@ impl<F: RangeFilter> Track<F> {
             {
                 self.lost = true;
                 self.resets += 1;
+            } else if let Some((u, pos_cov)) = self.disagreeing_fix(active, reports) {
+                // Lost, and started again from the fix that found it so.
+                self.resets += 1;
+                self.filter
+                    .start_from_fix(u, pos_cov, self.gating.speed_mps);
+                self.all_gated_run = 0;
+                return TrackStep::Initialised;
             }
             step = TrackStep::Updated { fused, gated };
         }

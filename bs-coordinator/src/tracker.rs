@@ -51,6 +51,8 @@ pub struct TrackerParams {
     pub reset_trace_m2: f64,
     /// Lost after this many consecutive all-gated slots.
     pub reset_gated_slots: usize,
+    /// Lost when the slot's own fix is this many standard deviations away (0: off).
+    pub fix_gate_sigma: f64,
     pub solve: SolveOptions,
 }
 
@@ -64,6 +66,7 @@ impl TrackerParams {
             gate_sigma: e.gate_sigma,
             reset_trace_m2: e.reset_trace_m2,
             reset_gated_slots: e.reset_gated_slots,
+            fix_gate_sigma: e.fix_gate_sigma,
             solve: SolveOptions::from(e),
         }
     }
@@ -75,6 +78,7 @@ impl TrackerParams {
             gate_sigma: self.gate_sigma,
             reset_trace_m2: self.reset_trace_m2,
             reset_gated_slots: self.reset_gated_slots,
+            fix_gate_sigma: self.fix_gate_sigma,
             solve: self.solve,
         }
     }

@@ -604,3 +604,84 @@ fn the_imm_follows_turns_the_tracker_loses_and_the_floor_is_below_both() {
         assert!(floor < im.mse && floor < tr.mse, "{name}: floor {floor}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The loss rule against the slot's own fix (`estimator.fix_gate_sigma`).
+
+/// `t` tracks the straight-line target for 40 slots, then the target jumps 200 m: with the
+/// rule `on`, `t` is never lost while it tracks, and the slot of the jump itself restarts
+/// it from that slot's fix; without it, `t` stays 200 m off.
+fn jump_against_the_fix<F: RangeFilter>(name: &str, t: &mut Track<F>, s: &Scene, on: bool) {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    t.step(s.active, &[]);
+    for i in 1..40 {
+        t.step(
+            s.active,
+            &s.reports(straight(i as f64), &[0, 1, 2, 3], &mut rng),
+        );
+        assert_eq!(
+            t.resets, 0,
+            "{name}, rule on {on}: lost while tracking at slot {i}"
+        );
+    }
+    let truth = straight(40.0) + Vec3::new(0.0, 0.0, 200.0);
+    let step = t.step(s.active, &s.reports(truth, &[0, 1, 2, 3], &mut rng));
+    let err = (t.position() - truth).norm();
+    if on {
+        assert_eq!(step, TrackStep::Initialised, "{name}");
+        assert_eq!(t.resets, 1, "{name}");
+        let spread = t.position_covariance().trace().sqrt();
+        assert!(
+            err < 3.0 * spread,
+            "{name}: restarted {err} m off, spread {spread} m"
+        );
+    } else {
+        // A report or two can pass the gate, and neither of the other rules finds the
+        // filter lost.
+        assert!(
+            matches!(step, TrackStep::Updated { .. }),
+            "{name}: {step:?}"
+        );
+        assert_eq!(t.resets, 0, "{name}");
+        assert!(err > 100.0, "{name}: {err} m off without the rule");
+    }
+}
+
+#[test]
+fn a_filter_far_from_the_slots_own_fix_is_restarted_from_it_at_once() {
+    let s = scene();
+    for on in [false, true] {
+        let mut c = s.config.clone();
+        c.estimator.fix_gate_sigma = if on { 5.0 } else { 0.0 };
+        let mut tracker = Tracker::new(TrackerParams::from_config(&c), s.start());
+        jump_against_the_fix("tracker", &mut tracker, &s, on);
+        c.estimator.method = EstimatorMethod::Imm;
+        let mut imm = Imm::from_config(&c, s.start());
+        jump_against_the_fix("imm", &mut imm, &s, on);
+    }
+}
+
+#[test]
+fn the_fix_rule_is_off_at_zero_or_between_one_and_a_thousand_deviations() {
+    for (line, ok) in [
+        ("fix_gate_sigma = 0.0", true),
+        ("fix_gate_sigma = 5.0", true),
+        ("fix_gate_sigma = 0.5", false),
+        ("fix_gate_sigma = -1.0", false),
+        ("fix_gate_sigma = nan", false),
+        ("fix_gate_sigma = 1e9", false),
+    ] {
+        let r = RunConfig::from_toml_str(&format!("[estimator]\n{line}\n"));
+        match (r, ok) {
+            (Ok(_), true) => {}
+            (Err(e), false) => {
+                let e = e.to_string();
+                assert!(
+                    e.contains("estimator.fix_gate_sigma") && e.contains("0 (off) or [1, 1000]"),
+                    "{line}: {e}"
+                );
+            }
+            (r, _) => panic!("{line}: {r:?}"),
+        }
+    }
+}

@@ -1163,6 +1163,14 @@ fn every_limit_refuses_just_outside_its_bound_and_allows_its_edges() {
                 }
                 p
             }
+            Bound::OffOrRange(lo, hi) => vec![
+                (0.0, false),
+                (lo, false),
+                (lo / 2.0, true),
+                (-1.0, true),
+                (hi, false),
+                (hi + hi.abs().max(1.0), true),
+            ],
             Bound::Count(lo, hi) => {
                 let mut p = vec![(lo as f64, false)];
                 if lo > 0 {

@@ -1,11 +1,12 @@
-//! Every config kept under `results/` was written whole by an earlier armarl: each reads
-//! as one armarl wrote, in schema 1, with every key it holds at its own value, and a key
-//! it lacks at the value that does what its armarl did (`config::schema::ADDED`).
+//! Every config kept under `results/` was written whole by an armarl, before the version
+//! record (schema 1) or with it: each reads as one armarl wrote, with every key it holds
+//! at its own value, and a key it lacks, newer than its schema, at the value that does
+//! what its armarl did (`config::schema::ADDED`).
 
 use std::path::{Path, PathBuf};
 
 use armarl_protocol::RunConfig;
-use armarl_protocol::config::schema::{ADDED, Earlier, Written};
+use armarl_protocol::config::schema::{ADDED, Earlier, SCHEMA_KEY, VERSION_KEY, Written};
 
 fn configs(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap().flatten() {
@@ -44,9 +45,16 @@ fn every_kept_config_means_what_it_meant_when_its_run_was_made() {
         let text = std::fs::read_to_string(path).unwrap();
         let (c, reading) =
             RunConfig::read(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        assert_eq!(reading.written, Written::Whole, "{}", path.display());
+        assert!(
+            matches!(reading.written, Written::Whole | Written::Recorded(_)),
+            "{}: {:?}",
+            path.display(),
+            reading.written
+        );
         let mut kept = Vec::new();
         leaves(&toml::from_str(&text).unwrap(), "", &mut kept);
+        // The record is who wrote it, not a key of the config.
+        kept.retain(|(k, _)| k != VERSION_KEY && k != SCHEMA_KEY);
         let mut read = Vec::new();
         leaves(&toml::Table::try_from(&c).unwrap(), "", &mut read);
         for (key, value) in &kept {
@@ -54,7 +62,7 @@ fn every_kept_config_means_what_it_meant_when_its_run_was_made() {
             assert_eq!(got, Some(value), "{}: {key}", path.display());
         }
         // The keys it lacks: each at its earlier value.
-        for a in ADDED {
+        for a in ADDED.iter().filter(|a| a.since > reading.schema) {
             if kept.iter().any(|(k, _)| k == a.key) {
                 continue;
             }

@@ -125,7 +125,11 @@ fn an_earlier_run_folders_config_trains_afresh_what_it_trained_then() {
         // The new folder records this armarl, and its config says the earlier meaning.
         let written = read(&out.join("config.toml"));
         assert!(
-            written.starts_with("armarl_version = \"") && written.contains("\nconfig_schema = 2\n"),
+            written.starts_with("armarl_version = \"")
+                && written.contains(&format!(
+                    "\nconfig_schema = {}\n",
+                    armarl_protocol::config::schema::SCHEMA
+                )),
             "{written}"
         );
         let level = if name == BEFORE_PORT_LEVEL {

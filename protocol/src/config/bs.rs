@@ -109,6 +109,12 @@ pub struct Estimator {
     /// Tracker: the target is also lost after this many consecutive slots in which every
     /// report that arrived was gated.
     pub reset_gated_slots: usize,
+    /// The target is also lost when a slot with ≥ 3 usable reports has a least-squares fix
+    /// farther from the filter's position than this many standard deviations of their
+    /// difference (the Mahalanobis distance under the sum of the two position
+    /// covariances): a filter that runs away while some reports still pass its gate. 0 is
+    /// off (as before the key existed).
+    pub fix_gate_sigma: f64,
     /// The IMM's models and switching (`method = "imm"`); its gate, loss and reset are the
     /// keys above.
     pub imm: Imm,

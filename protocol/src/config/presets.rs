@@ -96,6 +96,7 @@ impl RunConfig {
                 gate_sigma: 4.0,
                 reset_trace_m2: 1e4,
                 reset_gated_slots: 2,
+                fix_gate_sigma: 0.0,
                 // Tuned on the training episodes of seeds 1 and 2 at the nine points of
                 // Fig. 7 (docs/results.md, "Targets that turn").
                 imm: Imm {

@@ -18,8 +18,8 @@
 use super::error::ConfigLoadError;
 
 /// The schema this armarl writes. 1: every config written before the record; 2: the
-/// record, and every key of [`ADDED`].
-pub const SCHEMA: u32 = 2;
+/// record, and the keys of [`ADDED`] since 2; 3: `estimator.fix_gate_sigma`.
+pub const SCHEMA: u32 = 3;
 
 /// This armarl's version, as the record names it.
 pub const ARMARL_VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -50,9 +50,13 @@ pub struct Added {
 }
 
 const fn added(key: &'static str, earlier: Earlier) -> Added {
+    added_in(2, key, earlier)
+}
+
+const fn added_in(since: u32, key: &'static str, earlier: Earlier) -> Added {
     Added {
         key,
-        since: 2,
+        since,
         earlier,
     }
 }
@@ -61,7 +65,7 @@ use Earlier::{Preset, Value};
 
 /// Every key the first run folders' configs lack, in the order they arrived (`git log -p
 /// protocol/src/config`), with the value that keeps an earlier config's meaning.
-pub const ADDED: [Added; 38] = [
+pub const ADDED: [Added; 39] = [
     // One output per port before the shared port scorer (5fe0f00).
     added("learning.shared_port_scorer", Value("false")),
     // A process that died ended the run before the restart policy (c7cd36b); a restarted
@@ -115,6 +119,8 @@ pub const ADDED: [Added; 38] = [
     added("estimator.imm.ct_noise_mps2", Preset),
     added("estimator.imm.turn_noise_dps2", Preset),
     added("estimator.imm.turn_rate_start_dps", Preset),
+    // The loss rule against the slot's own fix (schema 3), off before it existed.
+    added_in(3, "estimator.fix_gate_sigma", Value("0.0")),
 ];
 
 /// The record at the top of a config armarl wrote: which armarl, which schema.
@@ -501,7 +507,7 @@ mod tests {
             r.written,
             Written::Recorded(Record {
                 armarl_version: None,
-                config_schema: 2
+                config_schema: SCHEMA
             })
         );
         assert!(c.learning.port_level);
@@ -526,19 +532,23 @@ mod tests {
             assert_eq!(r.written, Written::Recorded(Record::current()));
             assert_eq!(
                 r.describe(),
-                format!("armarl {ARMARL_VERSION}, config schema 2")
+                format!("armarl {ARMARL_VERSION}, config schema {SCHEMA}")
             );
         }
         let refused = |text: &str| match RunConfig::read(text) {
             Err(ConfigLoadError::Key { key, message }) => (key, message),
             other => panic!("{text}: {other:?}"),
         };
-        let (key, message) = refused("armarl_version = \"9.0.0\"\nconfig_schema = 3\n");
+        let newer = format!(
+            "armarl_version = \"9.0.0\"\nconfig_schema = {}\n",
+            SCHEMA + 1
+        );
+        let (key, message) = refused(&newer);
         assert_eq!(key, SCHEMA_KEY);
         assert!(
             message.contains("armarl 9.0.0")
                 && message.contains(&format!("this is armarl {ARMARL_VERSION}"))
-                && message.contains("schemas 1 to 2"),
+                && message.contains(&format!("schemas 1 to {SCHEMA}")),
             "{message}"
         );
         for text in [

@@ -8,7 +8,8 @@ use super::schema::Record;
 /// writes at its default, in its table. At that default a config behaves as one written
 /// before the key existed, so the line is left out of [`RunConfig::to_hash_text`]: kept
 /// runs keep their hashes, and a kept config of the older format is today's config.
-pub const ADDED_AT_DEFAULT: [(&str, &str); 6] = [
+pub const ADDED_AT_DEFAULT: [(&str, &str); 7] = [
+    ("estimator", "fix_gate_sigma = 0.0"),
     ("wire", "precision = \"f32\""),
     ("learning", "update_every = 1"),
     ("learning", "split = \"exact\""),
@@ -249,5 +250,6 @@ mod tests {
             .replace("update_every = 1\n", "")
             .replace("split = \"exact\"\n", "")
             .replace("backoff_max_s = 30.0\n", "")
+            .replace("fix_gate_sigma = 0.0\n", "")
     }
 }

@@ -34,6 +34,8 @@ pub enum Bound {
     Positive,
     /// Finite and in `[lo, hi]`; `hi = f64::MAX` is no upper bound.
     Range(f64, f64),
+    /// 0 (a rule switched off), or finite and in `[lo, hi]`.
+    OffOrRange(f64, f64),
     /// A whole number (or a list's length) from `lo` to `hi`; `hi = usize::MAX` is no upper
     /// bound.
     Count(usize, usize),
@@ -45,6 +47,7 @@ impl Bound {
         match self {
             Bound::Positive => x > 0.0 && x.is_finite(),
             Bound::Range(lo, hi) => x >= lo && x <= hi && x.is_finite(),
+            Bound::OffOrRange(lo, hi) => x == 0.0 || (x >= lo && x <= hi && x.is_finite()),
             Bound::Count(lo, hi) => x >= lo as f64 && x <= hi as f64,
         }
     }
@@ -55,6 +58,7 @@ impl Bound {
             Bound::Positive => "finite and > 0".into(),
             Bound::Range(lo, hi) if hi == f64::MAX => format!("[{lo}, ∞]"),
             Bound::Range(lo, hi) => format!("[{lo}, {hi}]"),
+            Bound::OffOrRange(lo, hi) => format!("0 (off) or [{lo}, {hi}]"),
             Bound::Count(lo, hi) if hi == usize::MAX => format!("{lo} to ∞"),
             Bound::Count(lo, hi) => format!("{lo} to {hi}"),
         }
@@ -80,7 +84,7 @@ const fn limit(key: &'static str, bound: Bound, get: fn(&RunConfig) -> f64) -> L
     Limit { key, bound, get }
 }
 
-use Bound::{Count, Positive, Range};
+use Bound::{Count, OffOrRange, Positive, Range};
 
 /// Every key with a bound of its own, in the order of the schema.
 pub const LIMITS: &[Limit] = &[
@@ -188,6 +192,9 @@ pub const LIMITS: &[Limit] = &[
     }),
     limit("estimator.reset_gated_slots", Count(1, 1000), |c| {
         c.estimator.reset_gated_slots as f64
+    }),
+    limit("estimator.fix_gate_sigma", OffOrRange(1.0, 1000.0), |c| {
+        c.estimator.fix_gate_sigma
     }),
     limit("estimator.imm.cv_noise_mps2", Positive, |c| {
         c.estimator.imm.cv_noise_mps2
