@@ -18,6 +18,7 @@
 //! - [`track`]: the tracking filters' slot: gate, loss, reset, the start from the least
 //!   squares.
 //! - [`tracker`]: the tracking BS, an EKF over the target's position and velocity.
+//! - [`streams`]: the BS's inputs of recorded episodes as a CSV file, and its reader.
 //! - [`role`]: the `bs` process: admission, the schedule, updates, metrics and checkpoints.
 
 // Numeric kernels index several parallel arrays with one counter; iterator chains would hide
@@ -33,6 +34,7 @@ pub mod range_update;
 pub mod references;
 pub mod reward;
 pub mod role;
+pub mod streams;
 pub mod tallies;
 pub mod track;
 pub mod tracker;
