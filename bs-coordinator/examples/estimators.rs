@@ -1,8 +1,9 @@
 //! The BS's estimators side by side on the same report streams.
 //!
-//! Plays the reference policies whose actions do not depend on the BS's estimate —
-//! `straight` and the oracles, which plan from the truth — on a run's episodes, records
-//! every slot the world produced, and scores each estimator variant on the recorded slots
+//! Plays reference policies on a run's episodes — those whose actions do not depend on the
+//! BS's estimate, `straight` and the oracles, which plan from the truth, and (`heuristic`)
+//! those that fly around the estimate of the config's own estimator — records every slot
+//! the world produced, and scores each estimator variant on the recorded slots
 //! exactly as the BS scores an episode (`episode::EpisodeScore`): so every variant sees the
 //! same reports, and an oracle's or straight flight's figures equal `references.csv`'s for
 //! the run's estimator. Prints one CSV row per (policy, seed, variant): MSE, median, p95,
@@ -12,7 +13,8 @@
 //!
 //! `cargo run --release -p armarl-bs-coordinator --example estimators -- [CONFIG]
 //! [--seeds 11,12] [--episodes final|train] [--count N] [--policies straight,oracle]
-//! [--trajectory c_line] [--speed 15] [--per-slot] [--variant NAME:KEY=VALUE;KEY=VALUE]...`
+//! [--trajectory c_line] [--speed 15] [--per-slot] [--variant NAME:KEY=VALUE;KEY=VALUE]...
+//! [--write-streams FILE]`
 //!
 //! - `--episodes final` (default): the run's final-evaluation episodes, drawn from
 //!   `seeds.eval_seed` (the same for every seed; the oracle's channel samples follow the
@@ -22,7 +24,10 @@
 //!   episodes) of every variant beside the slot's mean floor.
 //! - A variant sets keys of `[estimator]` (TOML values; `imm.KEY` for `[estimator.imm]`),
 //!   e.g. `--variant 'imm-slow:method="imm";imm.cv_noise_mps2=0.1'`. Without one, the
-//!   variants are `tracker` and `imm` at their defaults.
+//!   variants are `ls`, `tracker` and `imm` at the config's values.
+//! - `--write-streams FILE`: also writes every recorded slot — the BS's inputs, the truth
+//!   apart, each variant's estimate — as `armarl_bs_coordinator::streams` describes, for
+//!   estimators outside armarl (`experiments/stonesoup/`). FILE must not exist yet.
 
 // Of the tests' glue this example takes only the argument reader.
 #[allow(dead_code)]
@@ -32,8 +37,10 @@ mod common;
 use armarl_bs_coordinator::episode::{
     EpisodeScore, Reference, ReferencePlayers, Totals, final_ids,
 };
+use armarl_bs_coordinator::streams;
 use armarl_protocol::RunConfig;
-use armarl_protocol::ids::EpisodeId;
+use armarl_protocol::config::START_STD_M;
+use armarl_protocol::ids::{EpisodeId, FINAL_EVAL_FIRST};
 use armarl_sim_world::{SlotOutcome, Vec3, World, WorldParams};
 
 /// One episode's recorded slots and the BS's starting guess.
@@ -42,6 +49,8 @@ struct Stream {
     slots: Vec<SlotOutcome>,
 }
 
+/// The episodes `ids` flown by `reference`, which sees the estimate of `c`'s estimator (only
+/// the heuristic reads it).
 fn record(c: &RunConfig, reference: Reference, ids: &[EpisodeId]) -> Vec<Stream> {
     let params = WorldParams::new(c).expect("a valid config");
     let mut players = ReferencePlayers::new(c, &params, reference);
@@ -49,27 +58,37 @@ fn record(c: &RunConfig, reference: Reference, ids: &[EpisodeId]) -> Vec<Stream>
         .map(|&id| {
             let mut world = World::for_episode(params.clone(), &c.seeds, id);
             let start = world.passive_centroid();
+            let mut flown = EpisodeScore::new(c, start);
             let mut slots = Vec::new();
             while !world.is_done() {
-                // The policies recorded here do not read the estimate.
-                let actions = players.act_all(&world, start);
-                slots.push(world.step(&actions).expect("a reference's actions"));
+                let actions = players.act_all(&world, flown.estimate());
+                let out = world.step(&actions).expect("a reference's actions");
+                flown.outcome(&out);
+                slots.push(out);
             }
             Stream { start, slots }
         })
         .collect()
 }
 
-fn score(c: &RunConfig, streams: &[Stream]) -> Totals {
+/// The tallies of `c`'s estimator on the streams, and its estimate of every slot.
+fn score(c: &RunConfig, streams: &[Stream]) -> (Totals, Vec<Vec<Vec3>>) {
     let mut totals = Totals::default();
+    let mut estimates = Vec::with_capacity(streams.len());
     for s in streams {
         let mut score = EpisodeScore::new(c, s.start);
-        for out in &s.slots {
-            score.outcome(out);
-        }
+        estimates.push(s.slots.iter().map(|out| score.outcome(out)).collect());
         totals.add(&score.totals);
     }
-    totals
+    (totals, estimates)
+}
+
+/// `flag`'s value parsed, or an error naming the flag and the value.
+fn parsed<T: std::str::FromStr>(flag: &str, value: &str) -> Result<T, String>
+where
+    T::Err: std::fmt::Display,
+{
+    value.parse().map_err(|e| format!("{flag} {value:?}: {e}"))
 }
 
 /// `base` with the variant's `[estimator]` keys set.
@@ -107,31 +126,47 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut speed: Option<f64> = None;
     let mut variants: Vec<(String, String)> = Vec::new();
     let mut per_slot = false;
+    let mut write_streams: Option<std::path::PathBuf> = None;
     let base = common::config_from_args(|flag, args| {
         let mut value = || args.next().ok_or(format!("{flag} needs a value"));
         match flag {
             "--seeds" => {
                 seeds = value()?
                     .split(',')
-                    .map(|s| s.parse())
+                    .map(|s| parsed(flag, s))
                     .collect::<Result<_, _>>()?
             }
-            "--episodes" => train = value()? == "train",
-            "--count" => count = Some(value()?.parse()?),
+            "--episodes" => {
+                train = match value()?.as_str() {
+                    "final" => false,
+                    "train" => true,
+                    v => return Err(format!("--episodes {v:?}: final or train").into()),
+                }
+            }
+            "--count" => {
+                let v = value()?;
+                count = Some(parsed(flag, &v)?).filter(|&n: &u64| n > 0);
+                if count.is_none() {
+                    return Err(format!("--count {v:?}: at least 1").into());
+                }
+            }
             "--policies" => {
                 policies = value()?
                     .split(',')
-                    .map(|p| Reference::from_name(p).ok_or(format!("no policy {p}")))
+                    .map(|p| Reference::from_name(p).ok_or(format!("--policies: no policy {p:?}")))
                     .collect::<Result<_, _>>()?
             }
             "--trajectory" => trajectory = Some(value()?),
             "--per-slot" => per_slot = true,
-            "--speed" => speed = Some(value()?.parse()?),
+            "--speed" => speed = Some(parsed(flag, &value()?)?),
             "--variant" => {
                 let v = value()?;
-                let (name, keys) = v.split_once(':').ok_or("--variant NAME:KEYS")?;
+                let (name, keys) = v
+                    .split_once(':')
+                    .ok_or(format!("--variant {v:?}: NAME:KEY=VALUE;..."))?;
                 variants.push((name.to_string(), keys.to_string()));
             }
+            "--write-streams" => write_streams = Some(value()?.into()),
             _ => return Ok(false),
         }
         Ok(true)
@@ -149,20 +184,50 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let base = RunConfig::from_table(table)?;
     if variants.is_empty() {
-        variants = vec![
-            ("tracker".into(), "method=\"tracker\"".into()),
-            ("imm".into(), "method=\"imm\"".into()),
-        ];
+        variants = ["ls", "tracker", "imm"]
+            .map(|m| (m.to_string(), format!("method=\"{m}\"")))
+            .into();
     }
     let configs: Vec<(String, RunConfig)> = variants
         .iter()
-        .map(|(n, k)| variant(&base, k).map(|c| (n.clone(), c)))
+        .map(|(n, k)| {
+            variant(&base, k)
+                .map(|c| (n.clone(), c))
+                .map_err(|e| format!("--variant {n}:{k}: {e}"))
+        })
         .collect::<Result<_, _>>()?;
+    let t = &base.target;
+    let trajectory = toml::Value::try_from(t.trajectory)?
+        .as_str()
+        .unwrap_or("?")
+        .to_string();
+    let names: Vec<String> = variants.iter().map(|(n, _)| n.clone()).collect();
+    let mut writer = match &write_streams {
+        Some(path) => {
+            streams::check_names(&names).map_err(|e| format!("--variant: {e}"))?;
+            let file = std::fs::File::options()
+                .write(true)
+                .create_new(true)
+                .open(path)
+                .map_err(|e| {
+                    format!(
+                        "--write-streams {}: {e} (it is not overwritten)",
+                        path.display()
+                    )
+                })?;
+            let passive = base.uav_count() - 1;
+            Some(streams::Writer::new(
+                std::io::BufWriter::new(file),
+                passive,
+                &names,
+            )?)
+        }
+        None => None,
+    };
     println!(
         "trajectory,speed_mps,episodes,policy,seed,variant,mse_m2,error_median_m,error_p95_m,floor_mse_m2,mse_over_floor,worst5pct_share,turn_probability,deadline_miss_rate"
     );
-    let t = &base.target;
-    let trajectory = format!("{:?}", t.trajectory);
+    let episodes = if train { "train" } else { "final" };
     for seed in &seeds {
         let mut c = base.clone();
         c.seeds.seed = *seed;
@@ -176,10 +241,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for &policy in &policies {
             let streams = record(&c, policy, &ids);
             let mut slot_mse: Vec<(String, Vec<f64>)> = Vec::new();
+            let mut estimates = Vec::new();
             for (name, v) in &configs {
                 let mut v = v.clone();
                 v.seeds.seed = *seed;
-                let totals = score(&v, &streams);
+                let (totals, estimated) = score(&v, &streams);
+                estimates.push(estimated);
                 slot_mse.push((
                     name.clone(),
                     by_slot(&streams, |i, k| {
@@ -189,9 +256,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let e = armarl_bs_coordinator::episode::FinalEvaluation::of(&totals);
                 let d = e.diagnostics;
                 println!(
-                    "{trajectory},{},{},{},{seed},{name},{},{},{},{},{},{},{},{}",
+                    "{trajectory},{},{episodes},{},{seed},{name},{},{},{},{},{},{},{},{}",
                     t.speed_mps,
-                    if train { "train" } else { "final" },
                     policy.name(),
                     e.mse_m2,
                     d.error_median_m,
@@ -202,6 +268,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     d.turn_probability,
                     e.deadline_miss_rate,
                 );
+            }
+            if let Some(w) = writer.as_mut() {
+                for (i, (s, id)) in streams.iter().zip(&ids).enumerate() {
+                    let by_variant: Vec<Vec<Vec3>> =
+                        estimates.iter().map(|e| e[i].clone()).collect();
+                    let episode = streams::Episode {
+                        trajectory: &trajectory,
+                        speed_mps: t.speed_mps,
+                        policy: policy.name(),
+                        seed: *seed,
+                        episodes,
+                        episode: id.index - if train { 0 } else { FINAL_EVAL_FIRST },
+                        slot_s: c.motion.slot_s,
+                        prior: s.start,
+                        prior_position_std_m: START_STD_M,
+                        prior_velocity_std_mps: t.speed_mps,
+                        slots: &s.slots,
+                    };
+                    w.episode(&episode, &by_variant)?;
+                }
             }
             if per_slot {
                 let floor = by_slot(&streams, |i, k| streams[i].slots[k].geometry.floor_mse_m2);
@@ -218,6 +304,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
         }
+    }
+    if let Some(w) = writer {
+        w.finish()?;
     }
     Ok(())
 }
