@@ -3,7 +3,7 @@
     python run.py agree STREAMS...
         Stone Soup's EKF and UKF built as armarl's tracker (its motion model, gate, loss,
         reset and start) against the tracker's estimates in the file, slot by slot.
-    python run.py score --filters NAMES --out CSV [--max-episodes N] [--jobs J] STREAMS...
+    python run.py score --filters NAMES --out CSV [--max-episodes N] [--policies P,Q] [--jobs J] STREAMS...
         Each filter's MSE per episode (rows also for armarl's estimators in the files and the
         world's floor), into CSV (which must not exist).
     python run.py tuning CSV... --out PREFIX
@@ -35,12 +35,14 @@ ORDER = {"c_line": 0, "uniform_circle": 1, "s_line": 2}
 LABEL = {"c_line": "C line", "uniform_circle": "circle", "s_line": "S line"}
 
 
-def load(paths, max_episodes=None):
+def load(paths, max_episodes=None, policies=None):
     out = []
     for p in paths:
         eps = streams.read(p)
         if max_episodes is not None:
             eps = [e for e in eps if e.episode < max_episodes]
+        if policies is not None:
+            eps = [e for e in eps if e.policy in policies]
         out += eps
     return out
 
@@ -78,7 +80,7 @@ def _new_file(path):
 
 def cmd_score(args):
     chosen = specs.select(args.filters.split(","))
-    eps = load(args.streams, args.max_episodes)
+    eps = load(args.streams, args.max_episodes, args.policies and args.policies.split(","))
     with _new_file(args.out) as f:
         w = csv.writer(f)
         w.writerow(KEYS + ["estimator", "mse_m2", "floor_mse_m2"])
@@ -132,10 +134,11 @@ def cmd_tuning(args):
             w.writerow([n, f"{geo:.3f}", below] + [f"{m[(p, pol)]:.3f}" for p in points for pol in policies])
     with _new_file(args.out + ".md") as f:
         head = [f"{LABEL[list(ORDER)[t]]} {v:g}" for (t, v) in points]
+        f.write(f"MSE (m²), {' / '.join(sorted(policies))}, each the mean over its seeds' episodes\n\n")
         f.write("| filter | geo. mean | " + " | ".join(head) + " |\n")
         f.write("| --- " * (len(head) + 2) + "|\n")
         for geo, n, m, below in ranked:
-            cells_txt = [" / ".join(f"{m[(p, pol)]:.0f}" for pol in sorted(policies, reverse=True))
+            cells_txt = [" / ".join(f"{m[(p, pol)]:.0f}" for pol in sorted(policies))
                          for p in points]
             f.write(f"| {n} | {geo:.1f} | " + " | ".join(cells_txt) + " |\n")
     for geo, n, _, below in ranked:
@@ -184,7 +187,40 @@ def cmd_final(args):
                     txt.append(f"{m:.1f} [{lo:.1f}, {hi:.1f}]")
                 fl = float(np.mean(floors[(p, pol)]))
                 f.write(f"| {LABEL[list(ORDER)[p[0]]]} {p[1]:g} | {fl:.1f} | " + " | ".join(txt) + " |\n")
+        goal(f, cells_by_episode(rows), floors)
     print(open(args.out + ".md").read())
+
+
+def cells_by_episode(rows):
+    out = defaultdict(dict)  # (point, policy) -> estimator -> {episode key: MSE}
+    for r in rows:
+        out[(_point(r), r["policy"])].setdefault(r["estimator"], {})[tuple(r[k] for k in KEYS)] = r["mse_m2"]
+    return out
+
+
+def goal(f, cells, floors):
+    """The issue's goal per point and policy: armarl's tracker and IMM against the Stone Soup
+    filter with the lowest MSE there, paired by episode."""
+    f.write("\n**The goal** — armarl's estimator minus Stone Soup's best filter at the point, "
+            "MSE (m²) paired by episode [95 % CI]; MSE ÷ floor\n\n")
+    f.write("| policy | point | Stone Soup's best | its MSE | tracker − best | imm − best | "
+            "tracker ÷ floor | imm ÷ floor | best ÷ floor |\n")
+    f.write("| --- " * 9 + "|\n")
+    for (p, pol) in sorted(cells, key=lambda k: (k[1] != "straight", k[1], k[0])):
+        by = cells[(p, pol)]
+        theirs = {n: float(np.mean(list(v.values()))) for n, v in by.items() if not n.startswith("armarl")}
+        if not theirs or "armarl-tracker" not in by:
+            continue
+        best = min(theirs, key=theirs.get)
+        fl = float(np.mean(floors[(p, pol)]))
+        diffs = []
+        for ours in ("armarl-tracker", "armarl-imm"):
+            keys = sorted(by[best])
+            m, lo, hi = interval([by[ours][k] - by[best][k] for k in keys])
+            diffs.append(f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]")
+        ratio = [float(np.mean(list(by[n].values()))) / fl for n in ("armarl-tracker", "armarl-imm", best)]
+        f.write(f"| {pol} | {LABEL[list(ORDER)[p[0]]]} {p[1]:g} | {best} | {theirs[best]:.1f} | "
+                + " | ".join(diffs) + " | " + " | ".join(f"{x:.2f}" for x in ratio) + " |\n")
 
 
 def main():
@@ -198,6 +234,7 @@ def main():
     s.add_argument("--filters", required=True)
     s.add_argument("--out", required=True)
     s.add_argument("--max-episodes", type=int)
+    s.add_argument("--policies", help="only these policies' episodes (comma-separated)")
     s.add_argument("--jobs", type=int, default=2)
     for name in ("tuning", "final"):
         t = sub.add_parser(name)
